@@ -1,0 +1,112 @@
+"""The natural policy gradient step (Rajeswaran et al. 2017, eq. 2, 4, 5) without forming the score matrix."""
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch as th
+from sb3_contrib.common.utils import conjugate_gradient_solver
+from torch.func import jvp, vjp
+
+Params = dict[str, th.Tensor]
+
+
+def flatten(tensors: Params) -> th.Tensor:
+    """:return: the tensors of a parameter dict concatenated into one flat vector (dict order)."""
+    return th.cat([tensor.reshape(-1) for tensor in tensors.values()])
+
+
+def unflatten(vector: th.Tensor, like: Params) -> Params:
+    """:return: ``vector`` cut into tensors shaped like the values of ``like`` (inverse of :func:`flatten`)."""
+    out, start = {}, 0
+    for name, tensor in like.items():
+        out[name] = vector[start : start + tensor.numel()].view_as(tensor)
+        start += tensor.numel()
+    return out
+
+
+class EmpiricalFisher:
+    """
+    Products with the empirical Fisher matrix of eq. 4, ``F = (1/N) sum_i s_i s_i^T`` with the per-sample
+    scores ``s_i = grad log pi(a_i | s_i)``, plus damping: ``F v = (1/N) J^T (J v) + damping * v``.
+
+    ``J v`` is one forward-mode product and ``J^T u`` one backward pass of the per-sample log-likelihoods,
+    so memory stays O(N + P): the N x P score matrix ``J`` is never built.
+
+    :param log_likelihood: maps a parameter dict to the per-sample log-likelihoods, shape (N,)
+    :param params: the current parameters (detached tensors)
+    :param damping: added to the diagonal, keeps the conjugate gradient well posed
+    """
+
+    def __init__(self, log_likelihood: Callable[[Params], th.Tensor], params: Params, damping: float) -> None:
+        self._log_likelihood = log_likelihood
+        self._params = params
+        self.damping = damping
+        log_likelihoods, self._vjp = vjp(log_likelihood, params)
+        self.n_samples = log_likelihoods.shape[0]
+        self.log_likelihoods = log_likelihoods.detach()
+
+    def transpose_product(self, weights: th.Tensor) -> th.Tensor:
+        """:return: ``J^T weights`` as a flat vector, i.e. ``sum_i weights_i * grad log pi(a_i | s_i)``."""
+        return flatten(self._vjp(weights)[0])
+
+    def jacobian_product(self, vector: th.Tensor) -> th.Tensor:
+        """:return: ``J vector``, the directional derivative of every sample's log-likelihood, shape (N,)."""
+        return jvp(self._log_likelihood, (self._params,), (unflatten(vector, self._params),))[1]
+
+    def __call__(self, vector: th.Tensor) -> th.Tensor:
+        """:return: ``F vector`` (damping included)."""
+        return self.transpose_product(self.jacobian_product(vector)) / self.n_samples + self.damping * vector
+
+
+@dataclass
+class NaturalStep:
+    """One policy update: ``theta += step_size * direction``, or nothing when ``skipped``."""
+
+    gradient: th.Tensor
+    direction: th.Tensor
+    step_size: float
+    skipped: bool
+    reason: str = ""
+
+    @property
+    def update(self) -> th.Tensor:
+        """:return: the change of the flat parameter vector (zeros when skipped)."""
+        return th.zeros_like(self.direction) if self.skipped else self.step_size * self.direction
+
+
+def natural_gradient_step(
+    fisher: Callable[[th.Tensor], th.Tensor],
+    gradient: th.Tensor,
+    delta: float,
+    cg_max_steps: int,
+    fixed_step_size: float | None = None,
+) -> NaturalStep:
+    """
+    Solve ``x = F^-1 g`` by conjugate gradient and scale it (eq. 5).
+
+    Normalized mode (default): ``step_size = sqrt(delta / x^T F x)``, so the applied step ``dtheta`` satisfies
+    ``dtheta^T F dtheta = delta`` exactly; for an exact solve ``x^T F x = g^T F^-1 g`` as in the paper, and
+    measuring it with ``F`` keeps the trust region exact when CG stops early.
+    With ``cg_max_steps=0`` the direction is ``g`` itself: the normalized vanilla gradient (REINFORCE, Fig. 4b).
+    Fixed mode (Appendix A): ``step_size = fixed_step_size``, i.e. ``theta += alpha F^-1 g``.
+
+    The step is skipped, never applied, when ``g^T x`` or ``x^T F x`` is not finite or not positive.
+
+    :param fisher: function computing ``F v`` (damping included)
+    :param gradient: the policy gradient ``g``
+    :param delta: normalized step size (KL-like trust region radius)
+    :param cg_max_steps: conjugate gradient iterations, 0 for the vanilla gradient direction
+    :param fixed_step_size: if given, the fixed step ``alpha`` instead of the normalized step
+    :return: the step to apply
+    """
+    direction = (
+        gradient.clone() if cg_max_steps == 0 else conjugate_gradient_solver(fisher, gradient, cg_max_steps)
+    )
+    gradient_dot_direction = float(gradient @ direction)
+    quadratic = float(direction @ fisher(direction))
+    for name, value in (("g^T F^-1 g", gradient_dot_direction), ("x^T F x", quadratic)):
+        if not math.isfinite(value) or value <= 0.0:
+            return NaturalStep(gradient, direction, 0.0, skipped=True, reason=f"{name} = {value}")
+    step_size = fixed_step_size if fixed_step_size is not None else math.sqrt(delta / quadratic)
+    return NaturalStep(gradient, direction, step_size, skipped=False)

@@ -1,0 +1,395 @@
+"""Natural Policy Gradient (Rajeswaran, Lowrey, Todorov, Kakade 2017), an SB3 ``OnPolicyAlgorithm``."""
+
+import math
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import explained_variance
+from stable_baselines3.common.vec_env import VecEnv
+from torch.func import functional_call
+from torch.nn.utils import parameters_to_vector, vector_to_parameters
+
+from sb3_npg.natural_gradient import EmpiricalFisher, natural_gradient_step
+from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
+from sb3_npg.value_functions import fit_least_squares, fit_regression
+
+SelfNPG = TypeVar("SelfNPG", bound="NPG")
+
+
+class NPG(OnPolicyAlgorithm):
+    """
+    Natural Policy Gradient with a normalized step (Rajeswaran et al. 2017, Algorithm 1).
+
+    Each iteration: collect ``n_steps * n_envs`` samples with the stochastic policy; compute GAE advantages
+    with the value function fitted on the previous iteration's data; take one natural-gradient step
+    ``theta += sqrt(delta / g^T F^-1 g) F^-1 g`` with ``F`` the empirical Fisher (eq. 4) and ``F^-1 g`` from
+    conjugate gradient; then fit the value function on this iteration's returns.
+
+    Value function default: an MLP (``value_function="mlp"`` in ``policy_kwargs``). On Hopper-v5 it reached a
+    higher return than the paper's quadratic least-squares baseline at the same budget (see
+    ``benchmarks/value_function.py``), and its cost stays small; the quadratic one is kept for comparison.
+
+    Linear and RFF policies roll out in NumPy (no PyTorch call per environment step); values and
+    log-likelihoods are computed for the whole batch at the end of the rollout.
+
+    :param policy: ``"LinearPolicy"``, ``"RFFPolicy"``, ``"MlpPolicy"`` or an :class:`NPGPolicy` subclass
+    :param env: the environment (a Gym env, a VecEnv or a registered id)
+    :param learning_rate: learning rate of the MLP value function's optimizer (float or schedule)
+    :param n_steps: steps per environment per iteration (the batch is ``n_steps * n_envs`` samples)
+    :param gamma: discount factor (the authors' code: 0.995)
+    :param gae_lambda: GAE lambda (the paper: 0.97)
+    :param delta: normalized step size, ``dtheta^T F dtheta = delta`` (the paper: 0.05 on every task)
+    :param cg_max_steps: conjugate gradient iterations for ``F^-1 g``; 0 gives the normalized vanilla
+        gradient (the paper's REINFORCE curve, Fig. 4b)
+    :param cg_damping: damping added to the Fisher's diagonal (the authors' code: 1e-4)
+    :param fixed_step_size: if set, take the fixed step ``theta += fixed_step_size * F^-1 g`` (Appendix A)
+        instead of the normalized one
+    :param normalize_advantage: standardize advantages in each batch (as the authors' code does)
+    :param n_critic_updates: epochs of MLP value-function regression per iteration
+    :param batch_size: minibatch size of the value-function regression
+    :param vf_ridge: relative ridge coefficient of the quadratic least-squares value function
+    :param stats_window_size: window of the rollout logging, in episodes
+    :param tensorboard_log: TensorBoard log folder (None: no logging)
+    :param policy_kwargs: keyword arguments of the policy (``log_std_init``, ``value_function``,
+        ``n_features``, ``bandwidth``, ``net_arch``, ...)
+    :param verbose: 0 silent, 1 info, 2 debug
+    :param seed: random seed; two runs with the same seed give the same result
+    :param device: PyTorch device; the CPU is fastest for these small models
+    :param monitor_wrapper: wrap the env in a ``Monitor`` (episode statistics)
+    :param _init_setup_model: build the network at creation
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "LinearPolicy": LinearPolicy,
+        "RFFPolicy": RFFPolicy,
+        "MlpPolicy": MlpPolicy,
+    }
+    policy: NPGPolicy
+
+    def __init__(
+        self,
+        policy: str | type[NPGPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
+        n_steps: int = 2048,
+        gamma: float = 0.995,
+        gae_lambda: float = 0.97,
+        delta: float = 0.05,
+        cg_max_steps: int = 10,
+        cg_damping: float = 1e-4,
+        fixed_step_size: float | None = None,
+        normalize_advantage: bool = True,
+        n_critic_updates: int = 5,
+        batch_size: int = 256,
+        vf_ridge: float = 1e-5,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "cpu",
+        monitor_wrapper: bool = True,
+        _init_setup_model: bool = True,
+    ) -> None:
+        _check_hyperparameters(
+            delta=delta,
+            cg_max_steps=cg_max_steps,
+            cg_damping=cg_damping,
+            fixed_step_size=fixed_step_size,
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            n_steps=n_steps,
+            n_critic_updates=n_critic_updates,
+            batch_size=batch_size,
+            vf_ridge=vf_ridge,
+        )
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            ent_coef=0.0,
+            vf_coef=0.0,
+            max_grad_norm=0.0,
+            use_sde=False,
+            sde_sample_freq=-1,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            monitor_wrapper=monitor_wrapper,
+            _init_setup_model=False,
+            # Checked below with a ValueError instead of SB3's assertion.
+            supported_action_spaces=None,
+        )
+        if not isinstance(self.action_space, spaces.Box):
+            raise ValueError(
+                f"NPG supports only continuous (gymnasium.spaces.Box) action spaces, got {self.action_space}"
+            )
+        if not isinstance(self.observation_space, spaces.Box):
+            raise ValueError(f"NPG supports only Box observation spaces, got {self.observation_space}")
+        if self.env is not None and self.n_steps * self.env.num_envs < 2:
+            raise ValueError(
+                f"n_steps * n_envs = {self.n_steps} * {self.env.num_envs} gives fewer than 2 samples per "
+                "iteration: advantages cannot be normalized nor a value function fitted"
+            )
+        self.delta = delta
+        self.cg_max_steps = cg_max_steps
+        self.cg_damping = cg_damping
+        self.fixed_step_size = fixed_step_size
+        self.normalize_advantage = normalize_advantage
+        self.n_critic_updates = n_critic_updates
+        self.batch_size = batch_size
+        self.vf_ridge = vf_ridge
+        self.n_episodes = 0
+        self.n_skipped_steps = 0
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if not isinstance(self.policy, NPGPolicy):
+            raise ValueError(
+                f"NPG needs an NPGPolicy (LinearPolicy, RFFPolicy, MlpPolicy), got {type(self.policy)}"
+            )
+
+    # -- rollouts ---------------------------------------------------------------------------------------------
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        rollout_buffer: RolloutBuffer,
+        n_rollout_steps: int,
+    ) -> bool:
+        """
+        Fill ``rollout_buffer`` with ``n_rollout_steps`` steps of every env.
+
+        For linear-head policies the actions come from a NumPy copy of the policy and the exploration noise is
+        drawn for the whole rollout at once, so no PyTorch call happens per step; values, log-likelihoods and
+        the timeout bootstrap ``r += gamma V(s_terminal)`` are computed in one batch after the rollout. This is
+        the same computation as SB3's generic loop (the policy does not change during a rollout), done where it
+        is cheap. Other policies use SB3's loop.
+
+        :param env: the training environment
+        :param callback: called at every step, and at the rollout's start and end
+        :param rollout_buffer: buffer to fill
+        :param n_rollout_steps: steps per environment
+        :return: False if a callback stopped the training
+        """
+        mean_action = self.policy.numpy_mean_action()
+        if mean_action is None:
+            keep_going = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+            self.logger.record("time/episodes", self.n_episodes)
+            return keep_going
+
+        assert self._last_obs is not None, "No previous observation was provided"
+        self.policy.set_training_mode(False)
+        rollout_buffer.reset()
+        callback.on_rollout_start()
+
+        n_envs = env.num_envs
+        std = np.exp(self.policy.actor.log_std.detach().cpu().numpy())
+        # One draw of the whole rollout's noise from the seeded PyTorch generator: reproducible and cheap.
+        noise = th.randn(n_rollout_steps, n_envs, std.shape[0]).numpy() * std
+        low, high = self.action_space.low, self.action_space.high
+        terminal_steps: list[tuple[int, int, np.ndarray]] = []
+
+        for n_steps in range(n_rollout_steps):
+            actions = (mean_action(self._last_obs) + noise[n_steps]).astype(np.float32)
+            clipped_actions = np.clip(actions, low, high)
+            new_obs, rewards, dones, infos = env.step(clipped_actions)
+            self.num_timesteps += n_envs
+
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+
+            if dones.any():
+                for idx in np.flatnonzero(dones):
+                    terminal_obs = infos[idx].get("terminal_observation")
+                    if terminal_obs is not None and infos[idx].get("TimeLimit.truncated", False):
+                        terminal_steps.append((n_steps, idx, terminal_obs))
+
+            rollout_buffer.observations[n_steps] = self._last_obs
+            rollout_buffer.actions[n_steps] = actions
+            rollout_buffer.rewards[n_steps] = rewards
+            rollout_buffer.episode_starts[n_steps] = self._last_episode_starts
+            self._last_obs = new_obs
+            self._last_episode_starts = dones
+
+        rollout_buffer.pos, rollout_buffer.full = n_rollout_steps, True
+        self._evaluate_rollout(rollout_buffer, terminal_steps)
+        with th.no_grad():
+            last_values = self.policy.predict_values(self.policy.obs_to_tensor(new_obs)[0])
+        rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones)
+        self.logger.record("time/episodes", self.n_episodes)
+
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        """Also count finished episodes (``time/episodes``, the x-axis of the paper's Table 2)."""
+        super()._update_info_buffer(infos, dones)
+        if dones is not None:
+            self.n_episodes += int(np.sum(dones))
+
+    def _evaluate_rollout(
+        self, rollout_buffer: RolloutBuffer, terminal_steps: list[tuple[int, int, np.ndarray]]
+    ) -> None:
+        """Batch-compute values and log-likelihoods of a NumPy rollout; bootstrap the truncated episodes."""
+        n_rollout_steps, n_envs = rollout_buffer.rewards.shape
+        observations = th.as_tensor(rollout_buffer.observations.reshape(n_rollout_steps * n_envs, -1))
+        actions = th.as_tensor(rollout_buffer.actions.reshape(n_rollout_steps * n_envs, -1))
+        if isinstance(self.policy, RFFPolicy) and self.policy.needs_bandwidth:
+            nu = self.policy.fit_bandwidth(observations)
+            if self.verbose >= 1:
+                print(f"RFF bandwidth estimated from the first rollout: nu = {nu:.4g}")
+        with th.no_grad():
+            values, log_probs, _ = self.policy.evaluate_actions(observations, actions)
+            rollout_buffer.values[:] = values.reshape(n_rollout_steps, n_envs).numpy()
+            rollout_buffer.log_probs[:] = log_probs.reshape(n_rollout_steps, n_envs).numpy()
+            if terminal_steps:
+                terminal_obs = th.as_tensor(np.stack([obs for _, _, obs in terminal_steps]), dtype=th.float32)
+                terminal_values = self.policy.predict_values(terminal_obs).flatten().numpy()
+                for (step, idx, _), value in zip(terminal_steps, terminal_values, strict=True):
+                    rollout_buffer.rewards[step, idx] += self.gamma * value
+
+    # -- the update ---------------------------------------------------------------------------------------------
+
+    def train(self) -> None:
+        """One natural-gradient step of the policy, then the value function fitted on this batch."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        batch = next(self.rollout_buffer.get(batch_size=None))
+        observations, actions, returns = batch.observations, batch.actions, batch.returns
+        advantages = batch.advantages
+        if self.normalize_advantage:
+            advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+
+        self._policy_step(observations, actions, advantages)
+        value_loss = self._fit_value_function(observations, returns)
+
+        self._n_updates += 1
+        self.logger.record("train/value_loss", value_loss)
+        self.logger.record(
+            "train/explained_variance",
+            explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()),
+        )
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+    def _policy_step(self, observations: th.Tensor, actions: th.Tensor, advantages: th.Tensor) -> None:
+        actor = self.policy.actor
+        with th.no_grad():
+            features = self.policy.actor_inputs(observations)
+            old_mean, old_log_std = actor(features)
+        params = {name: param.detach() for name, param in actor.named_parameters()}
+
+        def log_likelihood(params: dict[str, th.Tensor]) -> th.Tensor:
+            mean, log_std = functional_call(actor, params, (features,))
+            return gaussian_log_prob(actions, mean, log_std)
+
+        fisher = EmpiricalFisher(log_likelihood, params, damping=self.cg_damping)
+        gradient = fisher.transpose_product(advantages / fisher.n_samples)
+        step = natural_gradient_step(fisher, gradient, self.delta, self.cg_max_steps, self.fixed_step_size)
+
+        old_vector = parameters_to_vector(actor.parameters()).detach()
+        new_vector = old_vector + step.update
+        if not step.skipped and not bool(th.isfinite(new_vector).all()):
+            step.skipped, step.reason = True, "non-finite parameters after the step"
+        if step.skipped:
+            self.n_skipped_steps += 1
+            if self.verbose >= 1:
+                print(f"NPG: skipped the policy step ({step.reason}); parameters left unchanged")
+        else:
+            vector_to_parameters(new_vector, actor.parameters())
+
+        with th.no_grad():
+            new_mean, new_log_std = actor(features)
+            kl = gaussian_kl(old_mean, old_log_std, new_mean, new_log_std).mean().item()
+        self.logger.record("train/kl", kl)
+        self.logger.record("train/step_size", 0.0 if step.skipped else step.step_size)
+        self.logger.record("train/grad_norm", step.gradient.norm().item())
+        self.logger.record("train/natural_grad_norm", step.direction.norm().item())
+        self.logger.record("train/std", th.exp(actor.log_std).mean().item())
+        self.logger.record("train/skipped_steps", self.n_skipped_steps)
+
+    def _fit_value_function(self, observations: th.Tensor, returns: th.Tensor) -> float:
+        flat_obs = self.policy.flat_observations(observations)
+        if self.policy.value_function == "quadratic":
+            features = self.policy.value_features(flat_obs)
+            return fit_least_squares(self.policy.value_net, features, returns, self.vf_ridge)
+        return fit_regression(
+            self.policy.value_net,
+            self.policy.optimizer,
+            flat_obs,
+            returns,
+            self.n_critic_updates,
+            self.batch_size,
+        )
+
+    def learn(
+        self: SelfNPG,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "NPG",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfNPG:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+
+def _check_hyperparameters(**values: Any) -> None:
+    """Raise a ``ValueError`` that names the first invalid hyperparameter."""
+    checks = {
+        "delta": lambda v: math.isfinite(v) and v > 0,
+        "cg_max_steps": lambda v: isinstance(v, int | np.integer) and v >= 0,
+        "cg_damping": lambda v: math.isfinite(v) and v >= 0,
+        "fixed_step_size": lambda v: v is None or (math.isfinite(v) and v > 0),
+        "gamma": lambda v: 0 < v <= 1,
+        "gae_lambda": lambda v: 0 <= v <= 1,
+        "n_steps": lambda v: isinstance(v, int | np.integer) and v >= 1,
+        "n_critic_updates": lambda v: isinstance(v, int | np.integer) and v >= 0,
+        "batch_size": lambda v: isinstance(v, int | np.integer) and v >= 1,
+        "vf_ridge": lambda v: math.isfinite(v) and v >= 0,
+    }
+    expected = {
+        "delta": "a positive number",
+        "cg_max_steps": "an integer >= 0",
+        "cg_damping": "a number >= 0",
+        "fixed_step_size": "None or a positive number",
+        "gamma": "in (0, 1]",
+        "gae_lambda": "in [0, 1]",
+        "n_steps": "an integer >= 1",
+        "n_critic_updates": "an integer >= 0",
+        "batch_size": "an integer >= 1",
+        "vf_ridge": "a number >= 0",
+    }
+    for name, value in values.items():
+        try:
+            valid = checks[name](value)
+        except TypeError:
+            valid = False
+        if not valid:
+            raise ValueError(f"NPG: {name} must be {expected[name]}, got {value!r}")

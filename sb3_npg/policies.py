@@ -1,0 +1,313 @@
+"""Gaussian policies for NPG: linear, random Fourier features (the paper's "RBF" policy) and MLP."""
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import get_flattened_obs_dim, preprocess_obs
+from stable_baselines3.common.torch_layers import create_mlp
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+from sb3_npg.torch_layers import QuadraticFeatures, RandomFourierFeatures
+
+VALUE_FUNCTIONS = ("mlp", "quadratic")
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:
+    """:return: per-sample log-density of a diagonal Gaussian, summed over action dimensions, shape (N,)."""
+    z = (actions - mean) * th.exp(-log_std)
+    return (-0.5 * z * z - log_std - 0.5 * LOG_2PI).sum(dim=-1)
+
+
+def gaussian_kl(
+    mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Tensor, log_std_q: th.Tensor
+) -> th.Tensor:
+    """:return: per-sample ``KL(p || q)`` between diagonal Gaussians, shape (N,)."""
+    var_ratio = th.exp(2.0 * (log_std_p - log_std_q))
+    mean_term = ((mean_p - mean_q) * th.exp(-log_std_q)) ** 2
+    return 0.5 * (var_ratio + mean_term - 1.0 - 2.0 * (log_std_p - log_std_q)).sum(dim=-1)
+
+
+class GaussianActor(nn.Module):
+    """
+    The trainable part of the policy: ``mean = W h(y) + b`` and a state-independent ``log_std``.
+
+    :param features_dim: size of the actor's fixed input features ``y``
+    :param action_dim: size of the action
+    :param net_arch: hidden layers of ``h``; empty for a policy that is linear in ``y``
+    :param activation_fn: activation of the hidden layers
+    :param log_std_init: initial log standard deviation of every action dimension
+    """
+
+    def __init__(
+        self,
+        features_dim: int,
+        action_dim: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module],
+        log_std_init: float,
+    ) -> None:
+        super().__init__()
+        self.net = nn.Sequential(*create_mlp(features_dim, -1, net_arch, activation_fn))
+        self.action_net = nn.Linear(net_arch[-1] if net_arch else features_dim, action_dim)
+        # Zero initial mean action: the first rollout is pure exploration noise, whatever the features.
+        nn.init.zeros_(self.action_net.weight)
+        nn.init.zeros_(self.action_net.bias)
+        self.log_std = nn.Parameter(th.full((action_dim,), float(log_std_init)))
+
+    @property
+    def is_linear(self) -> bool:
+        """Whether the mean is linear in the features (no hidden layers)."""
+        return len(self.net) == 0
+
+    def forward(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        return self.action_net(self.net(features)), self.log_std
+
+
+class NPGPolicy(BasePolicy):
+    """
+    Policy and value function for NPG: ``a ~ N(W h(phi(s)) + b, diag(sigma^2))`` where ``phi`` is a fixed
+    (never trained) feature map, ``h`` an optional MLP, and ``sigma`` state independent. The value function
+    ``V(s)`` sees the observation itself, never the actor's features.
+
+    Subclasses choose ``phi`` with :meth:`make_actor_features`.
+
+    :param observation_space: observation space (a ``Box``)
+    :param action_space: action space (a ``Box``)
+    :param lr_schedule: learning rate schedule of the value function optimizer
+    :param use_sde: must be False (gSDE is not supported)
+    :param net_arch: hidden layers of the actor's MLP ``h``; empty (default) for a linear head
+    :param activation_fn: activation of all hidden layers
+    :param log_std_init: initial log standard deviation (the authors' code uses 0)
+    :param value_function: ``"mlp"`` (an MLP trained by regression) or ``"quadratic"`` (least squares on
+        the features ``[1, s, s^2]``, fitted in closed form, as in the paper's baseline)
+    :param value_net_arch: hidden layers of the MLP value function
+    :param optimizer_class: optimizer of the MLP value function
+    :param optimizer_kwargs: extra keyword arguments of the optimizer
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        use_sde: bool = False,
+        net_arch: list[int] | None = None,
+        activation_fn: type[nn.Module] = nn.Tanh,
+        log_std_init: float = 0.0,
+        value_function: str = "mlp",
+        value_net_arch: list[int] | None = None,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        if not isinstance(action_space, spaces.Box):
+            raise ValueError(f"{type(self).__name__} supports only Box action spaces, got {action_space}")
+        if not isinstance(observation_space, spaces.Box):
+            raise ValueError(
+                f"{type(self).__name__} supports only Box observation spaces, got {observation_space}"
+            )
+        if use_sde:
+            raise ValueError("NPG policies do not support gSDE (use_sde=True)")
+        if value_function not in VALUE_FUNCTIONS:
+            raise ValueError(f"value_function must be one of {VALUE_FUNCTIONS}, got {value_function!r}")
+        if not math.isfinite(log_std_init):
+            raise ValueError(f"log_std_init must be finite, got {log_std_init}")
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            squash_output=False,
+        )
+        self.net_arch = list(net_arch or [])
+        self.activation_fn = activation_fn
+        self.log_std_init = log_std_init
+        self.value_function = value_function
+        self.value_net_arch = [64, 64] if value_net_arch is None else list(value_net_arch)
+        obs_dim = get_flattened_obs_dim(observation_space)
+        action_dim = int(np.prod(action_space.shape))
+
+        self.actor_features = self.make_actor_features(obs_dim)
+        self.actor = GaussianActor(
+            self.actor_features_dim, action_dim, self.net_arch, activation_fn, log_std_init
+        )
+        self.action_dist = DiagGaussianDistribution(action_dim)
+        if value_function == "quadratic":
+            self.value_features: nn.Module = QuadraticFeatures(obs_dim)
+            self.value_net: nn.Module = nn.Linear(2 * obs_dim, 1)
+            nn.init.zeros_(self.value_net.weight)
+            nn.init.zeros_(self.value_net.bias)
+        else:
+            self.value_features = nn.Identity()
+            self.value_net = nn.Sequential(*create_mlp(obs_dim, 1, self.value_net_arch, activation_fn))
+        # Only the value function is trained by gradient descent; the actor moves by natural-gradient steps.
+        self.optimizer = self.optimizer_class(
+            self.value_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+
+    # -- pieces a subclass may change ---------------------------------------------------------------------
+
+    def make_actor_features(self, obs_dim: int) -> nn.Module:
+        """
+        :param obs_dim: size of the flattened observation
+        :return: the actor's fixed feature map ``phi`` (identity here: the actor sees the observation)
+        """
+        self.actor_features_dim = obs_dim
+        return nn.Identity()
+
+    def actor_inputs(self, obs: th.Tensor) -> th.Tensor:
+        """:return: the fixed features ``phi(s)`` that the trainable actor sees, shape (N, features_dim)."""
+        return self.actor_features(self.flat_observations(obs))
+
+    def numpy_mean_action(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        """
+        A NumPy copy of the current mean action, for rollouts without per-step PyTorch overhead.
+
+        :return: a function from a batch of observations to mean actions, or None if the actor is not linear
+        """
+        if not self.actor.is_linear:
+            return None
+        weight_t = self.actor.action_net.weight.detach().cpu().numpy().T.copy()
+        bias = self.actor.action_net.bias.detach().cpu().numpy().copy()
+        return lambda observations: observations.reshape(len(observations), -1) @ weight_t + bias
+
+    # -- SB3 policy interface -----------------------------------------------------------------------------
+
+    def flat_observations(self, obs: PyTorchObs) -> th.Tensor:
+        """:return: observations as a float tensor of shape (N, obs_dim)."""
+        observations = preprocess_obs(obs, self.observation_space, normalize_images=False)
+        return observations.reshape(observations.shape[0], -1)
+
+    def mean_and_log_std(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
+        """:return: the Gaussian's mean action, shape (N, action_dim), and its log standard deviation."""
+        return self.actor(self.actor_inputs(obs))
+
+    def get_distribution(self, obs: PyTorchObs) -> DiagGaussianDistribution:
+        mean, log_std = self.mean_and_log_std(obs)
+        return self.action_dist.proba_distribution(mean, log_std)
+
+    def predict_values(self, obs: PyTorchObs) -> th.Tensor:
+        return self.value_net(self.value_features(self.flat_observations(obs)))
+
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        distribution = self.get_distribution(obs)
+        actions = distribution.get_actions(deterministic=deterministic)
+        return actions, self.predict_values(obs), distribution.log_prob(actions)
+
+    def evaluate_actions(self, obs: PyTorchObs, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        distribution = self.get_distribution(obs)
+        return self.predict_values(obs), distribution.log_prob(actions), distribution.entropy()
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self.get_distribution(observation).get_actions(deterministic=deterministic)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            net_arch=self.net_arch,
+            activation_fn=self.activation_fn,
+            log_std_init=self.log_std_init,
+            value_function=self.value_function,
+            value_net_arch=self.value_net_arch,
+            lr_schedule=self._dummy_schedule,
+        )
+        return data
+
+
+class LinearPolicy(NPGPolicy):
+    """
+    The paper's linear policy ``a ~ N(W s + b, sigma)`` (Section 2.2). Same parameters as :class:`NPGPolicy`
+    except ``net_arch``, which is always empty.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        if kwargs.get("net_arch"):
+            raise ValueError("LinearPolicy has no hidden layers; use MlpPolicy for net_arch")
+        super().__init__(*args, **kwargs)
+
+
+class RFFPolicy(NPGPolicy):
+    """
+    The paper's "RBF" policy: ``a ~ N(W y + b, sigma)`` on random Fourier features
+    ``y = sin(P s / nu + phi)`` (eq. 6). Only ``W``, ``b`` and ``log sigma`` learn.
+
+    :param n_features: number of random Fourier features (the paper uses up to 500)
+    :param bandwidth: the bandwidth ``nu``; ``None`` (default) estimates it as the mean pairwise distance between
+        the observations of the first rollout
+    :param kwargs: the other parameters of :class:`NPGPolicy` (``net_arch`` must stay empty)
+    """
+
+    def __init__(
+        self, *args: Any, n_features: int = 500, bandwidth: float | None = None, **kwargs: Any
+    ) -> None:
+        if kwargs.get("net_arch"):
+            raise ValueError("RFFPolicy has no hidden layers; use MlpPolicy for net_arch")
+        self.n_features = n_features
+        self.initial_bandwidth = bandwidth
+        super().__init__(*args, **kwargs)
+
+    def make_actor_features(self, obs_dim: int) -> nn.Module:
+        self.actor_features_dim = self.n_features
+        return RandomFourierFeatures(obs_dim, self.n_features, self.initial_bandwidth)
+
+    @property
+    def needs_bandwidth(self) -> bool:
+        """Whether the bandwidth ``nu`` still has to be estimated from data."""
+        return not self.actor_features.bandwidth_is_set
+
+    def _mean_ignores_features(self) -> bool:
+        return not bool(self.actor.action_net.weight.any())
+
+    def actor_inputs(self, obs: th.Tensor) -> th.Tensor:
+        flat = self.flat_observations(obs)
+        if self.needs_bandwidth:
+            if not self._mean_ignores_features():
+                raise RuntimeError(
+                    "RFFPolicy has trained weights but no bandwidth: set it with fit_bandwidth()"
+                )
+            # Before the bandwidth is estimated W = 0, so the mean W y + b = b does not depend on y.
+            return th.zeros(flat.shape[0], self.n_features, dtype=flat.dtype, device=flat.device)
+        return self.actor_features(flat)
+
+    def fit_bandwidth(self, observations: th.Tensor) -> float:
+        """
+        Estimate ``nu`` as the mean pairwise distance between ``observations``.
+
+        :param observations: batch of observations
+        :return: the bandwidth
+        """
+        return self.actor_features.fit_bandwidth(self.flat_observations(observations))
+
+    def numpy_mean_action(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        linear_head = super().numpy_mean_action()
+        if self.needs_bandwidth:
+            if not self._mean_ignores_features():
+                raise RuntimeError(
+                    "RFFPolicy has trained weights but no bandwidth: set it with fit_bandwidth()"
+                )
+            bias = self.actor.action_net.bias.detach().cpu().numpy().copy()
+            return lambda observations: np.broadcast_to(bias, (len(observations), bias.shape[0])).copy()
+        features = self.actor_features.numpy_forward()
+        return lambda observations: linear_head(features(observations.reshape(len(observations), -1)))
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(n_features=self.n_features, bandwidth=self.initial_bandwidth)
+        return data
+
+
+class MlpPolicy(NPGPolicy):
+    """
+    A neural-network Gaussian policy (the paper's NN comparison), trained by the same natural gradient.
+    Same parameters as :class:`NPGPolicy`, with ``net_arch`` defaulting to two hidden layers of 64.
+    """
+
+    def __init__(self, *args: Any, net_arch: list[int] | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, net_arch=[64, 64] if net_arch is None else net_arch, **kwargs)

@@ -1,0 +1,109 @@
+"""Fixed (never trained) feature maps used by the NPG policies and value functions."""
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import torch as th
+from torch import nn
+
+#: Observations used for the bandwidth estimate; pairwise distances grow quadratically with the count.
+MAX_BANDWIDTH_SAMPLES = 2000
+
+
+def mean_pairwise_distance(observations: th.Tensor, max_samples: int = MAX_BANDWIDTH_SAMPLES) -> float:
+    """
+    Mean Euclidean distance over all distinct pairs of observation vectors.
+
+    :param observations: a batch of observations, shape (n, obs_dim), with n >= 2
+    :param max_samples: if there are more observations, an evenly spaced subset of this size is used
+    :return: the mean pairwise distance
+    """
+    observations = observations.reshape(observations.shape[0], -1).to(th.float64)
+    if observations.shape[0] < 2:
+        raise ValueError(f"Need at least 2 observations to estimate a bandwidth, got {observations.shape[0]}")
+    if observations.shape[0] > max_samples:
+        index = th.linspace(0, observations.shape[0] - 1, max_samples).long()
+        observations = observations[index]
+    return float(th.pdist(observations).mean())
+
+
+class RandomFourierFeatures(nn.Module):
+    """
+    Random Fourier features of the paper's "RBF" policy (Rajeswaran et al. 2017, eq. 6):
+    ``y = sin(P s / nu + phi)`` with ``P ~ N(0, 1)`` of shape (n_features, obs_dim) and ``phi ~ U[-pi, pi)``.
+
+    ``P``, ``phi`` and the bandwidth ``nu`` are buffers: saved with the model, never trained.
+
+    :param obs_dim: size of the (flattened) observation
+    :param n_features: number of random features (the paper uses up to 500)
+    :param bandwidth: the bandwidth ``nu``; ``None`` to estimate it with :meth:`fit_bandwidth`
+        (the mean pairwise distance between observations) from the first data the policy sees
+    """
+
+    def __init__(self, obs_dim: int, n_features: int = 500, bandwidth: float | None = None) -> None:
+        super().__init__()
+        if n_features < 1:
+            raise ValueError(f"n_features must be a positive integer, got {n_features}")
+        if bandwidth is not None and not (math.isfinite(bandwidth) and bandwidth > 0):
+            raise ValueError(f"bandwidth must be a positive finite number or None, got {bandwidth}")
+        self.obs_dim = obs_dim
+        self.n_features = n_features
+        self.register_buffer("projection", th.randn(n_features, obs_dim))
+        self.register_buffer("phase", (th.rand(n_features) * 2.0 - 1.0) * math.pi)
+        self.register_buffer("bandwidth", th.tensor(math.nan if bandwidth is None else float(bandwidth)))
+
+    @property
+    def bandwidth_is_set(self) -> bool:
+        """Whether the bandwidth ``nu`` is known (given or estimated)."""
+        return bool(th.isfinite(self.bandwidth))
+
+    def fit_bandwidth(self, observations: th.Tensor) -> float:
+        """
+        Set the bandwidth to the mean pairwise distance between ``observations``.
+
+        :param observations: batch of observations, shape (n, obs_dim)
+        :return: the new bandwidth
+        """
+        nu = mean_pairwise_distance(observations)
+        if not (math.isfinite(nu) and nu > 0):
+            raise ValueError(
+                f"Cannot estimate the RFF bandwidth: all observations are identical (distance {nu})"
+            )
+        self.bandwidth.fill_(nu)
+        return nu
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        if not self.bandwidth_is_set:
+            raise RuntimeError(
+                "RandomFourierFeatures bandwidth is not set: pass `bandwidth=` in policy_kwargs, "
+                "call `fit_bandwidth(observations)`, or train the model (it is estimated from the first rollout)"
+            )
+        return th.sin(observations @ self.projection.T / self.bandwidth + self.phase)
+
+    def numpy_forward(self) -> Callable[[np.ndarray], np.ndarray]:
+        """
+        :return: a NumPy version of :meth:`forward` for fast per-step rollouts (same float32 math)
+        """
+        projection_t = (self.projection.T / self.bandwidth).detach().cpu().numpy()
+        phase = self.phase.detach().cpu().numpy()
+        return lambda observations: np.sin(observations @ projection_t + phase)
+
+
+class QuadraticFeatures(nn.Module):
+    """
+    Quadratic features ``[s, s * s]`` of clipped observations, for the paper's least-squares value baseline.
+
+    :param obs_dim: size of the (flattened) observation
+    :param clip: observations are clipped to ``[-clip, clip]`` before squaring, so outliers cannot dominate
+    """
+
+    def __init__(self, obs_dim: int, clip: float = 10.0) -> None:
+        super().__init__()
+        self.obs_dim = obs_dim
+        self.clip = clip
+        self.features_dim = 2 * obs_dim
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        clipped = observations.clamp(-self.clip, self.clip)
+        return th.cat([clipped, clipped * clipped], dim=-1)

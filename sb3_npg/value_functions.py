@@ -1,0 +1,62 @@
+"""Fitting the value function baseline: regression for an MLP, closed-form least squares for linear features."""
+
+import torch as th
+from torch import nn
+
+
+def fit_least_squares(linear: nn.Linear, features: th.Tensor, targets: th.Tensor, ridge: float) -> float:
+    """
+    Fit ``linear`` (weight and bias) to ``targets`` by ridge regression, in closed form.
+
+    The normal equations are solved in float64 with ``ridge * trace/dim`` added to the diagonal, scaled so the
+    regularisation is independent of the features' magnitude.
+
+    :param linear: a ``Linear(features_dim, 1)`` layer, overwritten in place
+    :param features: inputs, shape (N, features_dim)
+    :param targets: regression targets, shape (N,)
+    :param ridge: relative ridge coefficient
+    :return: the mean squared error after the fit
+    """
+    design = th.cat([features, th.ones_like(features[:, :1])], dim=1).to(th.float64)
+    gram = design.T @ design / design.shape[0]
+    gram += ridge * (gram.diagonal().mean() + 1e-12) * th.eye(gram.shape[0], dtype=th.float64)
+    solution = th.linalg.solve(gram, design.T @ targets.to(th.float64) / design.shape[0])
+    if not bool(th.isfinite(solution).all()):
+        raise FloatingPointError("least-squares value fit produced non-finite weights")
+    with th.no_grad():
+        linear.weight.copy_(solution[:-1].reshape(1, -1).to(linear.weight.dtype))
+        linear.bias.copy_(solution[-1:].to(linear.bias.dtype))
+    residual = design @ solution - targets.to(th.float64)
+    return float((residual * residual).mean())
+
+
+def fit_regression(
+    net: nn.Module,
+    optimizer: th.optim.Optimizer,
+    inputs: th.Tensor,
+    targets: th.Tensor,
+    n_epochs: int,
+    batch_size: int,
+) -> float:
+    """
+    Fit ``net`` to ``targets`` by minibatch gradient descent on the mean squared error.
+
+    :param net: maps inputs (N, d) to predictions (N, 1)
+    :param optimizer: optimizer over ``net``'s parameters
+    :param inputs: inputs, shape (N, d)
+    :param targets: targets, shape (N,)
+    :param n_epochs: passes over the data
+    :param batch_size: minibatch size
+    :return: the mean minibatch loss of the last epoch (0 when ``n_epochs`` is 0)
+    """
+    n_samples = inputs.shape[0]
+    losses: list[float] = []
+    for _ in range(n_epochs):
+        losses = []
+        for index in th.randperm(n_samples).split(batch_size):
+            loss = nn.functional.mse_loss(net(inputs[index]).flatten(), targets[index])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.item())
+    return sum(losses) / len(losses) if losses else 0.0
