@@ -100,9 +100,7 @@ def natural_gradient_step(
     :param fixed_step_size: if given, the fixed step ``alpha`` instead of the normalized step
     :return: the step to apply
     """
-    direction = (
-        gradient.clone() if cg_max_steps == 0 else conjugate_gradient_solver(fisher, gradient, cg_max_steps)
-    )
+    direction = gradient.clone() if cg_max_steps == 0 else conjugate_gradient_solver(fisher, gradient, cg_max_steps)
     gradient_dot_direction = float(gradient @ direction)
     quadratic = float(direction @ fisher(direction))
     for name, value in (("g^T F^-1 g", gradient_dot_direction), ("x^T F x", quadratic)):

@@ -160,9 +160,7 @@ class NPG(OnPolicyAlgorithm):
     def _setup_model(self) -> None:
         super()._setup_model()
         if not isinstance(self.policy, NPGPolicy):
-            raise ValueError(
-                f"NPG needs an NPGPolicy (LinearPolicy, RFFPolicy, MlpPolicy), got {type(self.policy)}"
-            )
+            raise ValueError(f"NPG needs an NPGPolicy (LinearPolicy, RFFPolicy, MlpPolicy), got {type(self.policy)}")
 
     # -- rollouts ---------------------------------------------------------------------------------------------
 

@@ -26,9 +26,7 @@ def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -
     return (-0.5 * z * z - log_std - 0.5 * LOG_2PI).sum(dim=-1)
 
 
-def gaussian_kl(
-    mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Tensor, log_std_q: th.Tensor
-) -> th.Tensor:
+def gaussian_kl(mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Tensor, log_std_q: th.Tensor) -> th.Tensor:
     """:return: per-sample ``KL(p || q)`` between diagonal Gaussians, shape (N,)."""
     var_ratio = th.exp(2.0 * (log_std_p - log_std_q))
     mean_term = ((mean_p - mean_q) * th.exp(-log_std_q)) ** 2
@@ -110,9 +108,7 @@ class NPGPolicy(BasePolicy):
         if not isinstance(action_space, spaces.Box):
             raise ValueError(f"{type(self).__name__} supports only Box action spaces, got {action_space}")
         if not isinstance(observation_space, spaces.Box):
-            raise ValueError(
-                f"{type(self).__name__} supports only Box observation spaces, got {observation_space}"
-            )
+            raise ValueError(f"{type(self).__name__} supports only Box observation spaces, got {observation_space}")
         if use_sde:
             raise ValueError("NPG policies do not support gSDE (use_sde=True)")
         if value_function not in VALUE_FUNCTIONS:
@@ -135,9 +131,7 @@ class NPGPolicy(BasePolicy):
         action_dim = int(np.prod(action_space.shape))
 
         self.actor_features = self.make_actor_features(obs_dim)
-        self.actor = GaussianActor(
-            self.actor_features_dim, action_dim, self.net_arch, activation_fn, log_std_init
-        )
+        self.actor = GaussianActor(self.actor_features_dim, action_dim, self.net_arch, activation_fn, log_std_init)
         self.action_dist = DiagGaussianDistribution(action_dim)
         if value_function == "quadratic":
             self.value_features: nn.Module = QuadraticFeatures(obs_dim)
@@ -148,9 +142,7 @@ class NPGPolicy(BasePolicy):
             self.value_features = nn.Identity()
             self.value_net = nn.Sequential(*create_mlp(obs_dim, 1, self.value_net_arch, activation_fn))
         # Only the value function is trained by gradient descent; the actor moves by natural-gradient steps.
-        self.optimizer = self.optimizer_class(
-            self.value_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
-        )
+        self.optimizer = self.optimizer_class(self.value_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
 
     # -- pieces a subclass may change ---------------------------------------------------------------------
 
@@ -244,9 +236,7 @@ class RFFPolicy(NPGPolicy):
     :param kwargs: the other parameters of :class:`NPGPolicy` (``net_arch`` must stay empty)
     """
 
-    def __init__(
-        self, *args: Any, n_features: int = 500, bandwidth: float | None = None, **kwargs: Any
-    ) -> None:
+    def __init__(self, *args: Any, n_features: int = 500, bandwidth: float | None = None, **kwargs: Any) -> None:
         if kwargs.get("net_arch"):
             raise ValueError("RFFPolicy has no hidden layers; use MlpPolicy for net_arch")
         self.n_features = n_features
@@ -269,9 +259,7 @@ class RFFPolicy(NPGPolicy):
         flat = self.flat_observations(obs)
         if self.needs_bandwidth:
             if not self._mean_ignores_features():
-                raise RuntimeError(
-                    "RFFPolicy has trained weights but no bandwidth: set it with fit_bandwidth()"
-                )
+                raise RuntimeError("RFFPolicy has trained weights but no bandwidth: set it with fit_bandwidth()")
             # Before the bandwidth is estimated W = 0, so the mean W y + b = b does not depend on y.
             return th.zeros(flat.shape[0], self.n_features, dtype=flat.dtype, device=flat.device)
         return self.actor_features(flat)
@@ -289,9 +277,7 @@ class RFFPolicy(NPGPolicy):
         linear_head = super().numpy_mean_action()
         if self.needs_bandwidth:
             if not self._mean_ignores_features():
-                raise RuntimeError(
-                    "RFFPolicy has trained weights but no bandwidth: set it with fit_bandwidth()"
-                )
+                raise RuntimeError("RFFPolicy has trained weights but no bandwidth: set it with fit_bandwidth()")
             bias = self.actor.action_net.bias.detach().cpu().numpy().copy()
             return lambda observations: np.broadcast_to(bias, (len(observations), bias.shape[0])).copy()
         features = self.actor_features.numpy_forward()

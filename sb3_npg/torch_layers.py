@@ -67,9 +67,7 @@ class RandomFourierFeatures(nn.Module):
         """
         nu = mean_pairwise_distance(observations)
         if not (math.isfinite(nu) and nu > 0):
-            raise ValueError(
-                f"Cannot estimate the RFF bandwidth: all observations are identical (distance {nu})"
-            )
+            raise ValueError(f"Cannot estimate the RFF bandwidth: all observations are identical (distance {nu})")
         self.bandwidth.fill_(nu)
         return nu
 
