@@ -133,17 +133,6 @@ class NPG(OnPolicyAlgorithm):
             # Checked below with a ValueError instead of SB3's assertion.
             supported_action_spaces=None,
         )
-        if not isinstance(self.action_space, spaces.Box):
-            raise ValueError(
-                f"NPG supports only continuous (gymnasium.spaces.Box) action spaces, got {self.action_space}"
-            )
-        if not isinstance(self.observation_space, spaces.Box):
-            raise ValueError(f"NPG supports only Box observation spaces, got {self.observation_space}")
-        if self.env is not None and self.n_steps * self.env.num_envs < 2:
-            raise ValueError(
-                f"n_steps * n_envs = {self.n_steps} * {self.env.num_envs} gives fewer than 2 samples per "
-                "iteration: advantages cannot be normalized nor a value function fitted"
-            )
         self.delta = delta
         self.cg_max_steps = cg_max_steps
         self.cg_damping = cg_damping
@@ -158,6 +147,17 @@ class NPG(OnPolicyAlgorithm):
             self._setup_model()
 
     def _setup_model(self) -> None:
+        if not isinstance(self.action_space, spaces.Box):
+            raise ValueError(
+                f"NPG supports only continuous (gymnasium.spaces.Box) action spaces, got {self.action_space}"
+            )
+        if not isinstance(self.observation_space, spaces.Box):
+            raise ValueError(f"NPG supports only Box observation spaces, got {self.observation_space}")
+        if self.env is not None and self.n_steps * self.env.num_envs < 2:
+            raise ValueError(
+                f"n_steps * n_envs = {self.n_steps} * {self.env.num_envs} gives fewer than 2 samples per "
+                "iteration: advantages cannot be normalized nor a value function fitted"
+            )
         super()._setup_model()
         if not isinstance(self.policy, NPGPolicy):
             raise ValueError(f"NPG needs an NPGPolicy (LinearPolicy, RFFPolicy, MlpPolicy), got {type(self.policy)}")

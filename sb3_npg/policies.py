@@ -202,12 +202,15 @@ class NPGPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
+        data.pop("normalize_images")  # Box observations only: there are no images to normalize
         data.update(
             net_arch=self.net_arch,
             activation_fn=self.activation_fn,
             log_std_init=self.log_std_init,
             value_function=self.value_function,
             value_net_arch=self.value_net_arch,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
             lr_schedule=self._dummy_schedule,
         )
         return data

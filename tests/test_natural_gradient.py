@@ -1,0 +1,117 @@
+"""Tests of sb3_npg.natural_gradient: Fisher-vector products, CG solve and the normalized step."""
+
+import math
+
+import pytest
+import torch as th
+from torch.func import functional_call, jacrev
+
+from sb3_npg.natural_gradient import EmpiricalFisher, flatten, natural_gradient_step, unflatten
+from sb3_npg.policies import GaussianActor, gaussian_log_prob
+
+
+def small_problem(net_arch: list[int], seed: int = 0):
+    """A random Gaussian actor with random data: (log_likelihood, params, advantages)."""
+    th.manual_seed(seed)
+    actor = GaussianActor(features_dim=4, action_dim=2, net_arch=net_arch, activation_fn=th.nn.Tanh, log_std_init=-0.3)
+    with th.no_grad():
+        for param in actor.parameters():
+            param.add_(0.3 * th.randn_like(param))
+    features, actions, advantages = th.randn(64, 4), th.randn(64, 2), th.randn(64)
+    params = {name: param.detach().clone() for name, param in actor.named_parameters()}
+
+    def log_likelihood(p):
+        mean, log_std = functional_call(actor, p, (features,))
+        return gaussian_log_prob(actions, mean, log_std)
+
+    return log_likelihood, params, advantages
+
+
+def explicit_fisher(log_likelihood, params, damping: float) -> th.Tensor:
+    """The empirical Fisher built from the full N x P score matrix (what the product must never build)."""
+    jacobian = jacrev(log_likelihood)(params)
+    scores = th.cat([jacobian[name].reshape(jacobian[name].shape[0], -1) for name in params], dim=1)
+    return scores.T @ scores / scores.shape[0] + damping * th.eye(scores.shape[1])
+
+
+@pytest.mark.parametrize("net_arch", [[], [8]])
+def test_fisher_vector_product_matches_explicit_fisher(net_arch):
+    log_likelihood, params, _ = small_problem(net_arch)
+    fisher = EmpiricalFisher(log_likelihood, params, damping=1e-3)
+    matrix = explicit_fisher(log_likelihood, params, damping=1e-3)
+    for _ in range(3):
+        vector = th.randn(matrix.shape[0])
+        th.testing.assert_close(fisher(vector), matrix @ vector, rtol=1e-4, atol=1e-5)
+
+
+def test_transpose_product_is_the_policy_gradient():
+    log_likelihood, params, advantages = small_problem([])
+    fisher = EmpiricalFisher(log_likelihood, params, damping=0.0)
+    expected = th.autograd.functional.jacobian(
+        lambda v: (log_likelihood(unflatten(v, params)) * advantages).mean(), flatten(params)
+    )
+    th.testing.assert_close(fisher.transpose_product(advantages / 64), expected, rtol=1e-4, atol=1e-6)
+
+
+def test_normalized_step_satisfies_the_trust_region():
+    log_likelihood, params, advantages = small_problem([])
+    fisher = EmpiricalFisher(log_likelihood, params, damping=1e-4)
+    matrix = explicit_fisher(log_likelihood, params, damping=1e-4)
+    gradient = fisher.transpose_product(advantages / 64)
+    for cg_steps in (0, 3, 10):
+        step = natural_gradient_step(fisher, gradient, delta=0.05, cg_max_steps=cg_steps)
+        assert not step.skipped
+        assert float(step.update @ matrix @ step.update) == pytest.approx(0.05, rel=1e-4)
+
+
+def test_cg_with_enough_steps_matches_a_direct_solve():
+    log_likelihood, params, advantages = small_problem([])
+    fisher = EmpiricalFisher(log_likelihood, params, damping=1e-3)
+    matrix = explicit_fisher(log_likelihood, params, damping=1e-3).double()
+    gradient = fisher.transpose_product(advantages / 64)
+    step = natural_gradient_step(fisher, gradient, delta=0.05, cg_max_steps=4 * matrix.shape[0])
+    direct = th.linalg.solve(matrix, gradient.double()).float()
+    th.testing.assert_close(step.direction, direct, rtol=2e-3, atol=1e-4)
+    # and the paper's normalizer g^T F^-1 g equals the one measured with F
+    assert float(gradient @ step.direction) == pytest.approx(float(step.direction @ fisher(step.direction)), rel=1e-3)
+
+
+def test_zero_cg_steps_is_the_normalized_vanilla_gradient():
+    log_likelihood, params, advantages = small_problem([])
+    fisher = EmpiricalFisher(log_likelihood, params, damping=1e-4)
+    gradient = fisher.transpose_product(advantages / 64)
+    step = natural_gradient_step(fisher, gradient, delta=0.05, cg_max_steps=0)
+    cosine = float(step.update @ gradient / (step.update.norm() * gradient.norm()))
+    assert cosine == pytest.approx(1.0, abs=1e-6)
+
+
+def test_fixed_step_size_scales_the_natural_gradient():
+    log_likelihood, params, advantages = small_problem([])
+    fisher = EmpiricalFisher(log_likelihood, params, damping=1e-4)
+    gradient = fisher.transpose_product(advantages / 64)
+    step = natural_gradient_step(fisher, gradient, delta=0.05, cg_max_steps=10, fixed_step_size=0.01)
+    th.testing.assert_close(step.update, 0.01 * step.direction)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_non_finite_gradient_skips_the_step(bad):
+    log_likelihood, params, advantages = small_problem([])
+    fisher = EmpiricalFisher(log_likelihood, params, damping=1e-4)
+    gradient = fisher.transpose_product(advantages / 64)
+    gradient[0] = bad
+    step = natural_gradient_step(fisher, gradient, delta=0.05, cg_max_steps=10)
+    assert step.skipped
+    assert th.equal(step.update, th.zeros_like(gradient))
+
+
+def test_zero_gradient_skips_the_step():
+    log_likelihood, params, _ = small_problem([])
+    fisher = EmpiricalFisher(log_likelihood, params, damping=0.0)
+    step = natural_gradient_step(fisher, th.zeros(len(flatten(params))), delta=0.05, cg_max_steps=0)
+    assert step.skipped and "g^T F^-1 g" in step.reason
+
+
+def test_flatten_unflatten_round_trip():
+    params = {"a": th.randn(2, 3), "b": th.randn(4)}
+    back = unflatten(flatten(params), params)
+    assert all(th.equal(back[name], params[name]) for name in params)

@@ -1,0 +1,252 @@
+"""Tests of sb3_npg.npg: the NPG algorithm inside SB3 (update, logging, save/load, seeding, errors, learning)."""
+
+import glob
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback, StopTrainingOnMaxEpisodes
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import VecNormalize
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+from torch.nn.utils import parameters_to_vector
+
+from sb3_npg import NPG, LinearPolicy, RFFPolicy
+
+PENDULUM = "Pendulum-v1"  # 200-step episodes ended by truncation only: exercises the timeout bootstrap
+
+
+def actor_vector(model: NPG) -> th.Tensor:
+    return parameters_to_vector(model.policy.actor.parameters()).detach().clone()
+
+
+@pytest.mark.parametrize("policy", ["LinearPolicy", "RFFPolicy", "MlpPolicy"])
+def test_learn_updates_the_policy_and_logs_every_key(policy, tmp_path):
+    model = NPG(policy, PENDULUM, n_steps=256, seed=0, tensorboard_log=str(tmp_path), policy_kwargs={})
+    before = actor_vector(model)
+    model.learn(256 * 4, tb_log_name="run")
+    assert not th.equal(before, actor_vector(model))
+    assert model.n_episodes == 5
+    events = EventAccumulator(glob.glob(str(tmp_path / "run_1" / "events.*"))[0])
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    expected = {
+        "train/kl",
+        "train/step_size",
+        "train/grad_norm",
+        "train/natural_grad_norm",
+        "train/std",
+        "train/value_loss",
+        "train/explained_variance",
+        "train/skipped_steps",
+        "time/episodes",
+        "rollout/ep_rew_mean",
+    }
+    assert expected <= tags
+    assert [e.value for e in events.Scalars("time/episodes")] == [1, 2, 3, 5]
+    kls = [e.value for e in events.Scalars("train/kl")]
+    assert all(0 < kl < 0.2 for kl in kls)  # a step of Fisher norm delta = 0.05 moves the policy by ~delta / 2
+
+
+def test_step_has_fisher_norm_delta_on_a_real_batch():
+    model = NPG("LinearPolicy", PENDULUM, n_steps=512, seed=1, cg_damping=0.0, cg_max_steps=50)
+    model.learn(512)  # one rollout and one update
+    assert model.logger.name_to_value["train/kl"] == pytest.approx(model.delta / 2, rel=0.25)
+
+
+def collect_one_rollout(model: NPG) -> None:
+    model._setup_learn(model.n_steps * model.n_envs, callback=None)
+    model.collect_rollouts(model.env, model._init_callback(None), model.rollout_buffer, model.n_steps)
+
+
+def test_fast_rollout_samples_from_the_policy_and_stores_its_values():
+    model = NPG("RFFPolicy", PENDULUM, n_steps=2000, seed=0, policy_kwargs={"n_features": 16, "bandwidth": 2.0})
+    with th.no_grad():
+        model.policy.actor.action_net.weight.normal_(std=0.5)
+        model.policy.actor.log_std.fill_(-1.0)
+    collect_one_rollout(model)
+    buffer = model.rollout_buffer
+    observations = th.as_tensor(buffer.observations.reshape(-1, 3))
+    actions = th.as_tensor(buffer.actions.reshape(-1, 1))
+    with th.no_grad():
+        values, log_probs, _ = model.policy.evaluate_actions(observations, actions)
+        mean, log_std = model.policy.mean_and_log_std(observations)
+    np.testing.assert_allclose(buffer.log_probs.flatten(), log_probs.numpy(), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(buffer.values.flatten(), values.flatten().numpy(), rtol=1e-5, atol=1e-6)
+    # each stored action is mean(s) + sigma * N(0, 1) for the observation stored beside it
+    residuals = ((actions - mean) / th.exp(log_std)).flatten()
+    residuals = residuals.detach()
+    assert abs(float(residuals.mean())) < 0.1 and abs(float(residuals.std()) - 1.0) < 0.05
+
+
+def test_rff_bandwidth_is_estimated_from_the_first_rollout():
+    model = NPG("RFFPolicy", PENDULUM, n_steps=300, seed=0, policy_kwargs={"n_features": 16})
+    assert model.policy.needs_bandwidth
+    collect_one_rollout(model)
+    observations = th.as_tensor(model.rollout_buffer.observations.reshape(-1, 3))
+    assert float(model.policy.actor_features.bandwidth) == pytest.approx(float(th.pdist(observations.double()).mean()))
+
+
+def test_timeouts_are_bootstrapped_with_the_value_of_the_terminal_observation():
+    def rollout_rewards(bias: float) -> np.ndarray:
+        model = NPG("LinearPolicy", PENDULUM, n_steps=450, seed=3, policy_kwargs={"value_function": "quadratic"})
+        with th.no_grad():
+            model.policy.value_net.bias.fill_(bias)  # V(s) = bias everywhere
+        collect_one_rollout(model)
+        return model.rollout_buffer.rewards.copy()
+
+    difference = rollout_rewards(7.0) - rollout_rewards(0.0)
+    expected = np.zeros_like(difference)
+    expected[[199, 399], 0] = 0.995 * 7.0  # Pendulum truncates after 200 steps
+    np.testing.assert_allclose(difference, expected, atol=1e-5)
+
+
+def test_same_seed_gives_identical_runs():
+    def run() -> th.Tensor:
+        model = NPG("RFFPolicy", PENDULUM, n_steps=200, seed=42, policy_kwargs={"n_features": 32})
+        model.learn(600)
+        return th.cat([actor_vector(model), parameters_to_vector(model.policy.value_net.parameters()).detach()])
+
+    assert th.equal(run(), run())
+
+
+@pytest.mark.parametrize("policy", ["LinearPolicy", "RFFPolicy"])
+def test_save_load_round_trip(policy, tmp_path):
+    model = NPG(policy, PENDULUM, n_steps=200, seed=0, policy_kwargs={"log_std_init": -0.5})
+    model.learn(400)
+    model.save(tmp_path / "model.zip")
+    loaded = NPG.load(tmp_path / "model.zip")
+    for name, tensor in model.policy.state_dict().items():
+        assert th.equal(tensor, loaded.policy.state_dict()[name]), name
+    observations = np.random.default_rng(0).normal(size=(20, 3)).astype(np.float32)
+    for deterministic in (True, False):
+        th.manual_seed(0)
+        expected, _ = model.predict(observations, deterministic=deterministic)
+        th.manual_seed(0)
+        actual, _ = loaded.predict(observations, deterministic=deterministic)
+        np.testing.assert_array_equal(expected, actual)
+    assert loaded.delta == model.delta and loaded.n_episodes == model.n_episodes
+    loaded.set_env(make_vec_env(PENDULUM, n_envs=1, seed=1))
+    loaded.learn(200, reset_num_timesteps=False)  # training resumes
+
+
+def test_set_parameters_copies_a_policy(tmp_path):
+    source = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=0)
+    source.learn(400)
+    target = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=5)
+    target.set_parameters(source.get_parameters())
+    assert th.equal(actor_vector(source), actor_vector(target))
+
+
+def test_predict_deterministic_is_the_mean_action():
+    model = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=0)
+    model.learn(400)
+    observations = np.random.default_rng(1).normal(size=(8, 3)).astype(np.float32)
+    mean, _ = model.policy.mean_and_log_std(th.as_tensor(observations))
+    low, high = model.action_space.low, model.action_space.high
+    np.testing.assert_allclose(model.predict(observations, deterministic=True)[0], np.clip(mean.detach(), low, high))
+
+
+def test_non_finite_advantages_skip_the_step_and_keep_the_parameters():
+    model = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=0)
+    collect_one_rollout(model)
+    before = actor_vector(model)
+    model.rollout_buffer.advantages[5, 0] = np.nan
+    model.train()
+    assert th.equal(before, actor_vector(model))
+    assert model.n_skipped_steps == 1
+    assert model.logger.name_to_value["train/skipped_steps"] == 1
+    assert model.logger.name_to_value["train/step_size"] == 0.0
+
+
+def test_zero_cg_steps_and_fixed_step_mode_train():
+    for kwargs in ({"cg_max_steps": 0}, {"fixed_step_size": 0.01}):
+        model = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=0, **kwargs)
+        before = actor_vector(model)
+        model.learn(400)
+        assert not th.equal(before, actor_vector(model))
+        assert th.isfinite(actor_vector(model)).all()
+
+
+def test_callbacks_progress_bar_and_early_stop():
+    class CountSteps(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.steps = self.rollouts = 0
+
+        def _on_step(self) -> bool:
+            self.steps += 1
+            return True
+
+        def _on_rollout_end(self) -> None:
+            self.rollouts += 1
+
+    counter = CountSteps()
+    model = NPG("LinearPolicy", make_vec_env(PENDULUM, n_envs=2, seed=0), n_steps=100, seed=0)
+    model.learn(400, callback=counter, progress_bar=True)
+    assert (counter.steps, counter.rollouts) == (200, 2)
+    stopper = StopTrainingOnMaxEpisodes(max_episodes=1)
+    model = NPG("LinearPolicy", PENDULUM, n_steps=100, seed=0)
+    model.learn(10_000, callback=stopper)
+    assert model.num_timesteps == 200
+
+
+def test_vec_normalize_and_several_envs():
+    env = VecNormalize(make_vec_env(PENDULUM, n_envs=4, seed=0), norm_reward=True)
+    model = NPG("RFFPolicy", env, n_steps=100, seed=0, policy_kwargs={"n_features": 16})
+    model.learn(800)
+    assert env.obs_rms.count > 800
+    assert model.n_episodes == 4
+
+
+def test_linear_npg_solves_inverted_pendulum():
+    env = make_vec_env("InvertedPendulum-v5", n_envs=1, seed=0)
+    model = NPG("LinearPolicy", env, n_steps=1024, seed=0)
+    model.learn(20_000)
+    mean_return, _ = evaluate_policy(model, env, n_eval_episodes=5, deterministic=True)
+    assert mean_return >= 950
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"delta": 0.0}, "delta"),
+        ({"delta": -1.0}, "delta"),
+        ({"cg_max_steps": -1}, "cg_max_steps"),
+        ({"cg_max_steps": 2.5}, "cg_max_steps"),
+        ({"cg_damping": -1e-3}, "cg_damping"),
+        ({"fixed_step_size": 0.0}, "fixed_step_size"),
+        ({"gamma": 1.5}, "gamma"),
+        ({"gae_lambda": -0.1}, "gae_lambda"),
+        ({"n_steps": 0}, "n_steps"),
+        ({"n_steps": 1}, "fewer than 2 samples"),
+        ({"batch_size": 0}, "batch_size"),
+        ({"n_critic_updates": -1}, "n_critic_updates"),
+        ({"vf_ridge": float("nan")}, "vf_ridge"),
+        ({"policy_kwargs": {"value_function": "cubic"}}, "value_function"),
+        ({"policy_kwargs": {"n_features": 0}}, "n_features"),
+    ],
+)
+def test_constructor_errors_name_the_problem(kwargs, match):
+    policy = "RFFPolicy" if "n_features" in kwargs.get("policy_kwargs", {}) else "LinearPolicy"
+    with pytest.raises(ValueError, match=match):
+        NPG(policy, PENDULUM, **kwargs)
+
+
+def test_discrete_action_space_is_rejected_with_what_is_supported():
+    with pytest.raises(ValueError, match=r"continuous \(gymnasium.spaces.Box\) action spaces"):
+        NPG("LinearPolicy", "CartPole-v1")
+
+
+def test_unknown_policy_name_is_rejected():
+    with pytest.raises(ValueError, match="Policy"):
+        NPG("CnnPolicy", PENDULUM)
+
+
+def test_policy_classes_are_registered():
+    assert NPG.policy_aliases["LinearPolicy"] is LinearPolicy
+    assert NPG.policy_aliases["RFFPolicy"] is RFFPolicy
+    model = NPG(RFFPolicy, gym.make(PENDULUM), policy_kwargs={"n_features": 10, "bandwidth": 1.0})
+    assert model.policy.actor_features.n_features == 10

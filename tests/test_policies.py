@@ -1,0 +1,117 @@
+"""Tests of sb3_npg.policies: the Gaussian policies' math and SB3 interface."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+
+from sb3_npg.policies import LinearPolicy, MlpPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
+
+OBS = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
+ACT = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+
+def constant(_):
+    return 1e-3
+
+
+def test_log_prob_matches_torch_normal():
+    mean, log_std, actions = th.randn(5, 2), th.randn(2) * 0.3, th.randn(5, 2)
+    expected = th.distributions.Normal(mean, th.exp(log_std)).log_prob(actions).sum(-1)
+    th.testing.assert_close(gaussian_log_prob(actions, mean, log_std), expected)
+
+
+def test_kl_matches_torch():
+    p_mean, q_mean, p_ls, q_ls = th.randn(4, 2), th.randn(4, 2), th.randn(2) * 0.2, th.randn(2) * 0.2
+    p = th.distributions.Normal(p_mean, th.exp(p_ls))
+    q = th.distributions.Normal(q_mean, th.exp(q_ls))
+    th.testing.assert_close(gaussian_kl(p_mean, p_ls, q_mean, q_ls), th.distributions.kl_divergence(p, q).sum(-1))
+
+
+def test_linear_policy_mean_is_ws_plus_b_and_log_std_is_configurable():
+    policy = LinearPolicy(OBS, ACT, constant, log_std_init=-0.5)
+    with th.no_grad():
+        policy.actor.action_net.weight.copy_(th.arange(6.0).reshape(2, 3))
+        policy.actor.action_net.bias.copy_(th.tensor([0.1, -0.1]))
+    obs = th.tensor([[1.0, 2.0, 3.0]])
+    mean, log_std = policy.mean_and_log_std(obs)
+    th.testing.assert_close(mean, th.tensor([[8.1, 25.9]]))
+    th.testing.assert_close(log_std, th.tensor([-0.5, -0.5]))
+    assert policy.numpy_mean_action()(obs.numpy()) == pytest.approx(mean.detach().numpy())
+
+
+def test_deterministic_predict_is_the_gaussian_mean():
+    policy = LinearPolicy(OBS, ACT, constant)
+    with th.no_grad():
+        policy.actor.action_net.weight.fill_(0.1)
+    obs = np.array([[1.0, -1.0, 2.0]], dtype=np.float32)
+    action, _ = policy.predict(obs, deterministic=True)
+    mean, _ = policy.mean_and_log_std(th.as_tensor(obs))
+    np.testing.assert_allclose(action, np.clip(mean.detach().numpy(), -1, 1), rtol=1e-6)
+
+
+def test_rff_policy_uses_the_fourier_features():
+    policy = RFFPolicy(OBS, ACT, constant, n_features=8, bandwidth=2.0)
+    obs = th.randn(4, 3)
+    expected = th.sin(obs @ policy.actor_features.projection.T / 2.0 + policy.actor_features.phase)
+    th.testing.assert_close(policy.actor_inputs(obs), expected)
+    assert policy.actor.action_net.in_features == 8
+    trainable = {name for name, _ in policy.actor.named_parameters()}
+    assert trainable == {"action_net.weight", "action_net.bias", "log_std"}
+
+
+def test_rff_policy_without_bandwidth_refuses_trained_weights():
+    policy = RFFPolicy(OBS, ACT, constant, n_features=8)
+    assert policy.needs_bandwidth
+    mean, _ = policy.mean_and_log_std(th.randn(2, 3))  # W = 0: the mean is b, whatever the features
+    assert th.equal(mean, th.zeros(2, 2))
+    with th.no_grad():
+        policy.actor.action_net.weight.fill_(1.0)
+    with pytest.raises(RuntimeError, match="no bandwidth"):
+        policy.mean_and_log_std(th.randn(2, 3))
+
+
+def test_value_function_choices():
+    quadratic = LinearPolicy(OBS, ACT, constant, value_function="quadratic")
+    assert isinstance(quadratic.value_net, th.nn.Linear) and quadratic.value_net.in_features == 6
+    mlp = LinearPolicy(OBS, ACT, constant, value_function="mlp", value_net_arch=[16])
+    assert mlp.predict_values(th.zeros(3, 3)).shape == (3, 1)
+    with pytest.raises(ValueError, match="value_function"):
+        LinearPolicy(OBS, ACT, constant, value_function="cubic")
+
+
+def test_mlp_policy_has_hidden_layers_and_no_numpy_path():
+    policy = MlpPolicy(OBS, ACT, constant)
+    assert not policy.actor.is_linear
+    assert policy.numpy_mean_action() is None
+
+
+@pytest.mark.parametrize(
+    ("policy_class", "kwargs", "match"),
+    [
+        (LinearPolicy, {"net_arch": [8]}, "no hidden layers"),
+        (RFFPolicy, {"net_arch": [8]}, "no hidden layers"),
+        (LinearPolicy, {"use_sde": True}, "gSDE"),
+        (LinearPolicy, {"log_std_init": float("nan")}, "log_std_init"),
+    ],
+)
+def test_policy_rejects_bad_arguments(policy_class, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        policy_class(OBS, ACT, constant, **kwargs)
+
+
+def test_policy_rejects_discrete_actions():
+    with pytest.raises(ValueError, match="Box action spaces"):
+        LinearPolicy(OBS, gym.spaces.Discrete(3), constant)
+
+
+def test_policy_save_load_round_trip(tmp_path):
+    policy = RFFPolicy(OBS, ACT, constant, n_features=8, bandwidth=1.5)
+    with th.no_grad():
+        policy.actor.action_net.weight.normal_()
+    policy.save(tmp_path / "policy.pth")
+    loaded = RFFPolicy.load(tmp_path / "policy.pth")
+    obs = np.random.default_rng(0).normal(size=(5, 3)).astype(np.float32)
+    np.testing.assert_array_equal(
+        policy.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
+    )
