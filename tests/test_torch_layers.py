@@ -57,7 +57,7 @@ def test_identical_observations_cannot_give_a_bandwidth():
 
 @pytest.mark.parametrize("kwargs", [{"n_features": 0}, {"bandwidth": -1.0}, {"bandwidth": math.nan}])
 def test_rff_rejects_bad_parameters(kwargs):
-    with pytest.raises(ValueError, match="n_features|bandwidth"):
+    with pytest.raises(ValueError, match=r"n_features|bandwidth"):
         RandomFourierFeatures(obs_dim=2, **kwargs)
 
 
