@@ -206,7 +206,7 @@ class NPG(OnPolicyAlgorithm):
 
         for n_steps in range(n_rollout_steps):
             actions = (mean_action(self._last_obs) + noise[n_steps]).astype(np.float32)
-            clipped_actions = np.clip(actions, low, high)
+            clipped_actions = np.minimum(np.maximum(actions, low), high)  # np.clip costs more per call
             new_obs, rewards, dones, infos = env.step(clipped_actions)
             self.num_timesteps += n_envs
 

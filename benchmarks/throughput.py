@@ -1,0 +1,118 @@
+"""
+Training throughput of NPG against the simulator's own speed and against sb3-contrib TRPO.
+
+For each task and VecEnv set-up, with the same number of env steps, measures in one run:
+(a) a bare loop of ``vec_env.step`` with random actions, (b) ``NPG("LinearPolicy").learn``,
+(c) ``NPG("RFFPolicy").learn``, (d) sb3-contrib ``TRPO("MlpPolicy").learn``; prints env steps per second
+and each ratio to (a). Then measures the share of an iteration that the NPG update itself takes
+(Fisher products, CG, value fit) on Humanoid-v5 with a linear policy and 20k samples per iteration.
+
+    python benchmarks/throughput.py                       # full run, about 10 minutes on 2 cores
+    python benchmarks/throughput.py --steps 4000 --envs Hopper-v5 --setups dummy:1   # quick look
+
+Absolute numbers drift on shared machines; compare the ratios, which are measured side by side.
+"""
+
+import argparse
+import time
+
+import numpy as np
+import torch as th
+from sb3_contrib import TRPO
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+
+from sb3_npg import NPG
+
+BATCH = 4096  # samples per iteration for every algorithm
+CANDIDATES = [
+    ("(b) NPG linear", NPG, "LinearPolicy"),
+    ("(c) NPG RFF", NPG, "RFFPolicy"),
+    ("(d) TRPO MLP", TRPO, "MlpPolicy"),
+]
+
+
+def make_env(env_id: str, setup: str) -> VecEnv:
+    """:param setup: ``dummy:N`` or ``subproc:N``."""
+    kind, n_envs = setup.split(":")
+    vec_env_cls = SubprocVecEnv if kind == "subproc" else DummyVecEnv
+    return make_vec_env(env_id, n_envs=int(n_envs), seed=0, vec_env_cls=vec_env_cls)
+
+
+def bare_loop(env: VecEnv, steps: int) -> float:
+    """:return: env steps per second of ``vec_env.step`` with random actions."""
+    env.reset()
+    n_iterations = max(steps // env.num_envs, 1)
+    start = time.perf_counter()
+    for _ in range(n_iterations):
+        env.step(np.stack([env.action_space.sample() for _ in range(env.num_envs)]))
+    return n_iterations * env.num_envs / (time.perf_counter() - start)
+
+
+def learn_rate(algo: type[OnPolicyAlgorithm], policy: str, env: VecEnv, n_steps: int, steps: int) -> float:
+    """:return: env steps per second of the whole ``learn()``."""
+    model = algo(policy, env, n_steps=n_steps, seed=0)
+    start = time.perf_counter()
+    model.learn(steps)
+    rate = model.num_timesteps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def update_share(env_id: str, samples_per_iteration: int, iterations: int) -> tuple[float, float]:
+    """:return: (seconds per NPG update, share of the whole iteration) for NPG-linear."""
+    model = NPG("LinearPolicy", make_vec_env(env_id, n_envs=1, seed=0), n_steps=samples_per_iteration, seed=0)
+    update_seconds = []
+    train = model.train
+
+    def timed_train() -> None:
+        start = time.perf_counter()
+        train()
+        update_seconds.append(time.perf_counter() - start)
+
+    model.train = timed_train
+    start = time.perf_counter()
+    model.learn(samples_per_iteration * iterations)
+    total = time.perf_counter() - start
+    return float(np.mean(update_seconds)), sum(update_seconds) / total
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="+", default=["Hopper-v5", "Humanoid-v5"])
+    parser.add_argument("--setups", nargs="+", default=["dummy:1", "dummy:8", "subproc:2", "subproc:8"])
+    parser.add_argument("--steps", type=int, default=16384, help="env steps per measurement")
+    parser.add_argument("--update-samples", type=int, default=20_000, help="samples per iteration, update share")
+    parser.add_argument("--update-iterations", type=int, default=3)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+
+    print(f"{'env':12s} {'setup':10s} {'what':14s} {'steps/s':>9s} {'ratio to (a)':>12s}")
+    for env_id in args.envs:
+        for setup in args.setups:
+            n_envs = int(setup.split(":")[1])
+            n_steps = max(BATCH // n_envs, 1)
+            env = make_env(env_id, setup)
+            bare = bare_loop(env, args.steps)
+            env.close()
+            rates = {"(a) bare step": bare}
+            for name, algo, policy in CANDIDATES:
+                rates[name] = learn_rate(algo, policy, make_env(env_id, setup), n_steps, args.steps)
+            for name, rate in rates.items():
+                print(f"{env_id:12s} {setup:10s} {name:14s} {rate:9.0f} {rate / bare:12.2f}", flush=True)
+            print(
+                f"{env_id:12s} {setup:10s} {'NPG/TRPO':14s} {'':9s} "
+                f"{rates['(b) NPG linear'] / rates['(d) TRPO MLP']:12.2f}  (linear NPG speed-up over TRPO)",
+                flush=True,
+            )
+
+    seconds, share = update_share("Humanoid-v5", args.update_samples, args.update_iterations)
+    print(
+        f"Humanoid-v5 NPG-linear update with {args.update_samples} samples: {seconds:.3f} s per update, "
+        f"{100 * share:.1f}% of the iteration"
+    )
+
+
+if __name__ == "__main__":
+    main()
