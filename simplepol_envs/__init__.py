@@ -1,0 +1,122 @@
+"""
+The modified MuJoCo tasks of Rajeswaran et al. (2017), Section 4, with perturbation wrappers and a
+robustness evaluation. Importing the package registers the gymnasium ids below, so both
+``gym.make("SimpleHopperDiverse-v0")`` (after ``import simplepol_envs``) and
+``gym.make("simplepol_envs:SimpleHopperDiverse-v0")`` work.
+
+For each task the configurations differ only in the starting state and termination (same physics,
+reward and observation): ``Diverse`` (wide starting states, no termination), ``Peaked`` (the stock
+narrow starting states, no termination) and ``Terminate`` (narrow starting states and the stock
+healthy-termination rule; not for the Swimmer, which has none).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from simplepol_envs.ant import SimpleAntEnv
+from simplepol_envs.hopper import SimpleHopperEnv
+from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation
+from simplepol_envs.swimmer import SimpleSwimmerEnv
+from simplepol_envs.walker import SimpleWalker2dEnv
+
+MAX_EPISODE_STEPS = 1000
+
+# task name -> (class path, {configuration name -> constructor kwargs})
+_NARROW_HEADING = {"init_heading_range": (0.0, 0.0)}
+TASKS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
+    "Swimmer": (
+        "simplepol_envs.swimmer:SimpleSwimmerEnv",
+        {"Diverse": {}, "Peaked": _NARROW_HEADING},
+    ),
+    "Hopper": (
+        "simplepol_envs.hopper:SimpleHopperEnv",
+        {
+            "Diverse": {},
+            "Peaked": {"prone_fraction": 0.0},
+            "Terminate": {"prone_fraction": 0.0, "terminate_when_unhealthy": True},
+        },
+    ),
+    "Walker": (
+        "simplepol_envs.walker:SimpleWalker2dEnv",
+        {
+            "Diverse": {},
+            "Peaked": {"prone_fraction": 0.0},
+            "Terminate": {"prone_fraction": 0.0, "terminate_when_unhealthy": True},
+        },
+    ),
+    "Ant": (
+        "simplepol_envs.ant:SimpleAntEnv",
+        {
+            "Diverse": {},
+            "Peaked": _NARROW_HEADING,
+            "Terminate": {**_NARROW_HEADING, "terminate_when_unhealthy": True},
+        },
+    ),
+}
+
+
+def env_id(task: str, configuration: str = "Diverse") -> str:
+    """
+    The registered id of a task configuration, e.g. ``env_id("hopper", "peaked")`` is
+    ``"SimpleHopperPeaked-v0"``.
+
+    :param task: ``"Swimmer"``, ``"Hopper"``, ``"Walker"`` or ``"Ant"`` (any case)
+    :param configuration: ``"Diverse"``, ``"Peaked"`` or ``"Terminate"`` (any case)
+    :return: the gymnasium id
+    """
+    names = {name.lower(): name for name in TASKS}
+    if task.lower() not in names:
+        raise ValueError(f"Unknown task {task!r}: expected one of {sorted(TASKS)}")
+    task = names[task.lower()]
+    configurations = {name.lower(): name for name in TASKS[task][1]}
+    if configuration.lower() not in configurations:
+        raise ValueError(
+            f"Task {task} has no configuration {configuration!r}: expected one of {sorted(TASKS[task][1])}"
+        )
+    return f"Simple{task}{configurations[configuration.lower()]}-v0"
+
+
+ENV_IDS: tuple[str, ...] = tuple(env_id(task, config) for task in TASKS for config in TASKS[task][1])
+
+
+def _register() -> None:
+    for task, (entry_point, configurations) in TASKS.items():
+        for configuration, kwargs in configurations.items():
+            name = env_id(task, configuration)
+            if name not in gym.registry:
+                gym.register(name, entry_point=entry_point, max_episode_steps=MAX_EPISODE_STEPS, kwargs=dict(kwargs))
+
+
+def make(env_name: str, **kwargs: Any) -> gym.Env:
+    """
+    ``gym.make`` with a clear error for an unknown id.
+
+    :param env_name: a gymnasium id (``"SimpleHopperDiverse-v0"``, ``"Hopper-v5"``, ...)
+    :param kwargs: passed to ``gym.make``
+    :return: the environment
+    """
+    try:
+        return gym.make(env_name, **kwargs)
+    except (gym.error.NameNotFound, gym.error.NamespaceNotFound, gym.error.VersionNotFound) as error:
+        raise ValueError(
+            f"Unknown environment {env_name!r} ({error}); simplepol_envs registers {', '.join(ENV_IDS)}"
+        ) from error
+
+
+_register()
+
+__all__ = [
+    "ENV_IDS",
+    "TASKS",
+    "PushPerturbation",
+    "SimpleAntEnv",
+    "SimpleHopperEnv",
+    "SimpleSwimmerEnv",
+    "SimpleWalker2dEnv",
+    "TurnPerturbation",
+    "env_id",
+    "make",
+]

@@ -1,0 +1,173 @@
+"""Small helpers shared by the tasks, the perturbation wrappers and the evaluation scripts.
+
+They work on any gymnasium MuJoCo env (``env.unwrapped.model`` / ``env.unwrapped.data``), so the
+perturbations and the robustness evaluation also run on the stock v5 envs.
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+
+ASSETS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "assets")
+
+
+def asset_path(xml_file: str) -> str:
+    """
+    Resolve a model file name: a bare name shipped in ``simplepol_envs/assets`` becomes its absolute
+    path; anything else is returned unchanged (gymnasium then looks in its own assets folder, so
+    ``"hopper.xml"`` selects the stock model).
+
+    :param xml_file: file name or path of a MuJoCo XML model
+    :return: the path to hand to ``MujocoEnv``
+    """
+    candidate = os.path.join(ASSETS_DIR, xml_file)
+    if os.path.basename(xml_file) == xml_file and os.path.exists(candidate):
+        return candidate
+    return xml_file
+
+
+def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
+    """
+    Wrap an angle to [-pi, pi).
+
+    :param angle: angle in radians
+    :return: the same angle in [-pi, pi)
+    """
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def torso_id(model: mujoco.MjModel, body_name: str | None = None) -> int:
+    """
+    Index of the body that perturbations act on and whose position measures progress.
+
+    :param model: the MuJoCo model
+    :param body_name: a body name; ``None`` picks ``"torso"`` when the model has one, else body 1
+    :return: the body index
+    """
+    if body_name is None:
+        body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        return body_id if body_id >= 0 else 1
+    body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body_name)
+    if body_id < 0:
+        raise ValueError(f"The model has no body named {body_name!r}")
+    return body_id
+
+
+def heading(model: mujoco.MjModel, data: mujoco.MjData, body_id: int | None = None) -> float:
+    """
+    Heading of a body: the angle of its local x axis projected on the ground plane.
+
+    For the Swimmer this is the angle of the front link, for the Ant the yaw of the torso.
+
+    :param model: the MuJoCo model
+    :param data: the MuJoCo data (``mj_forward`` or a step must have run)
+    :param body_id: the body; ``None`` means the torso
+    :return: heading in [-pi, pi)
+    """
+    body_id = torso_id(model) if body_id is None else body_id
+    xmat = data.xmat[body_id].reshape(3, 3)
+    return float(np.arctan2(xmat[1, 0], xmat[0, 0]))
+
+
+def lowest_point(model: mujoco.MjModel, data: mujoco.MjData) -> float:
+    """
+    Height of the lowest point of the robot's geoms (all geoms not attached to the world body).
+
+    Capsules and spheres are exact; other geom types use their bounding sphere (conservative).
+
+    :param model: the MuJoCo model
+    :param data: the MuJoCo data, after ``mj_forward`` (or ``mj_kinematics``)
+    :return: the lowest z coordinate
+    """
+    lowest = np.inf
+    for geom in range(model.ngeom):
+        if model.geom_bodyid[geom] == 0:
+            continue
+        center_z = data.geom_xpos[geom, 2]
+        radius = model.geom_size[geom, 0]
+        if model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            axis_z = data.geom_xmat[geom].reshape(3, 3)[2, 2]
+            bottom = center_z - abs(axis_z) * model.geom_size[geom, 1] - radius
+        elif model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_SPHERE:
+            bottom = center_z - radius
+        else:
+            bottom = center_z - model.geom_rbound[geom]
+        lowest = min(lowest, bottom)
+    return float(lowest)
+
+
+def quat_yaw_rotation(angle: float) -> np.ndarray:
+    """
+    Unit quaternion (w, x, y, z) of a rotation by ``angle`` about the world z axis.
+
+    :param angle: rotation angle in radians
+    :return: the quaternion
+    """
+    return np.array([np.cos(angle / 2.0), 0.0, 0.0, np.sin(angle / 2.0)])
+
+
+def yaw_matrix(angle: float) -> np.ndarray:
+    """
+    3x3 rotation matrix about the world z axis.
+
+    :param angle: rotation angle in radians
+    :return: the rotation matrix
+    """
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def forward_direction(env) -> np.ndarray:
+    """
+    Unit vector (x, y) of the direction in which a task rewards progress: the env's
+    ``desired_direction`` when it has one (Simple Swimmer and Ant), else world +x.
+
+    :param env: a gymnasium MuJoCo env (wrapped or not)
+    :return: a unit 2-vector
+    """
+    direction = getattr(env.unwrapped, "desired_direction", None)
+    if direction is None:
+        return np.array([1.0, 0.0])
+    return np.asarray(direction, dtype=np.float64)
+
+
+def prone_qpos(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    qpos: np.ndarray,
+    rng: np.random.Generator,
+    pitch_range: tuple[float, float],
+    joint_noise: float,
+    clearance: float,
+) -> np.ndarray:
+    """
+    A lying-on-the-ground pose for a planar walker (Hopper, Walker2d: ``qpos = [rootx, rootz, rooty,
+    joints...]``): the torso pitched by ``U(pitch_range)`` forwards or backwards (random sign), the
+    joints perturbed by ``U(-joint_noise, joint_noise)`` inside their limits, and the body lowered
+    (or raised) until its lowest point is ``clearance`` above the floor.
+
+    :param model: the MuJoCo model
+    :param data: scratch MuJoCo data (its state is overwritten)
+    :param qpos: a standing pose to start from (not modified)
+    :param rng: the env's random generator
+    :param pitch_range: range of the absolute torso pitch in radians
+    :param joint_noise: half-width of the uniform noise added to the joint angles (radians)
+    :param clearance: height of the lowest point above the floor (m)
+    :return: the lying pose
+    """
+    qpos = qpos.copy()
+    qpos[2] = rng.uniform(*pitch_range) * rng.choice((-1.0, 1.0))
+    for joint in range(model.njnt):
+        address = model.jnt_qposadr[joint]
+        if address < 3 or model.jnt_type[joint] != mujoco.mjtJoint.mjJNT_HINGE:
+            continue
+        qpos[address] += rng.uniform(-joint_noise, joint_noise)
+        if model.jnt_limited[joint]:
+            qpos[address] = np.clip(qpos[address], *model.jnt_range[joint])
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    qpos[1] += clearance - lowest_point(model, data)
+    return qpos

@@ -1,0 +1,221 @@
+"""
+Watch a trained policy (the paper's interactive tests).
+
+Interactive, in the MuJoCo viewer (``mujoco.viewer``): push the body with Ctrl + right-drag on it,
+twist it with Ctrl + left-drag; scripted ``--push`` / ``--turn`` perturbations apply as well::
+
+    python -m simplepol_envs.play --model hopper.zip --env SimpleHopperDiverse-v0
+
+Headless (``MUJOCO_GL=egl``), record an mp4 with scripted perturbations (default: a 100 N push at
+2 s, or a pi/2 turn at 2 s for a body that can turn)::
+
+    MUJOCO_GL=egl python -m simplepol_envs.play --model hopper.zip --env SimpleHopperDiverse-v0 \\
+        --record hopper.mp4 --push 150@2 --push -150@5
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import simplepol_envs
+from simplepol_envs.loading import check_spaces, find_vecnormalize, load_model, load_vecnormalize, policy_fn
+from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
+
+
+def parse_event(text: str) -> tuple[float, float]:
+    """
+    Parse a scripted perturbation ``MAGNITUDE@TIME`` (e.g. ``150@2.0``, ``-1.57@3``).
+
+    :param text: the argument
+    :return: ``(magnitude, time)``
+    """
+    try:
+        magnitude, when = (float(part) for part in text.split("@"))
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"expected MAGNITUDE@TIME such as 100@2.0, got {text!r}") from error
+    return magnitude, when
+
+
+def scripted_env(
+    env: gym.Env,
+    pushes: Sequence[tuple[float, float]] = (),
+    turns: Sequence[tuple[float, float]] = (),
+    push_duration: float = 0.5,
+) -> gym.Env:
+    """
+    Wrap an env with a script of perturbations.
+
+    :param env: the env
+    :param pushes: ``(force N, start time s)`` pairs
+    :param turns: ``(angle rad, time s)`` pairs
+    :param push_duration: duration of each push (s)
+    :return: the wrapped env
+    """
+    for magnitude, when in pushes:
+        env = PushPerturbation(env, magnitude, start_time=when, duration=push_duration)
+    for angle, when in turns:
+        env = TurnPerturbation(env, angle, time=when)
+    return env
+
+
+def record(
+    env: gym.Env,
+    act: Callable[[Any], Any],
+    path: str,
+    n_steps: int | None = None,
+    n_episodes: int = 1,
+    seed: int = 0,
+    target_fps: float = 30.0,
+) -> int:
+    """
+    Run a policy and write an mp4 of it (the env must have ``render_mode="rgb_array"``).
+
+    :param env: the (perturbed) env
+    :param act: ``obs -> action``
+    :param path: the video file
+    :param n_steps: steps per episode at most (``None``: until the episode ends)
+    :param n_episodes: number of episodes
+    :param seed: seed of the first episode
+    :param target_fps: frames are dropped to approach this rate while keeping real time
+    :return: the number of frames written
+    """
+    import imageio
+
+    render_fps = float(env.metadata.get("render_fps") or 1.0 / env.unwrapped.dt)
+    every = max(1, round(render_fps / target_fps))
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    frames = 0
+    with imageio.get_writer(path, fps=render_fps / every, macro_block_size=1) as writer:
+        for episode in range(n_episodes):
+            obs, _ = env.reset(seed=seed + episode)
+            writer.append_data(env.render())
+            frames += 1
+            step, done = 0, False
+            while not done and (n_steps is None or step < n_steps):
+                obs, _, terminated, truncated, _ = env.step(act(obs))
+                done = terminated or truncated
+                step += 1
+                if step % every == 0:
+                    writer.append_data(env.render())
+                    frames += 1
+    return frames
+
+
+def view(env: gym.Env, act: Callable[[Any], Any], seed: int = 0, n_steps: int | None = None) -> None:
+    """
+    Run a policy in real time in the interactive MuJoCo viewer until its window is closed; an episode
+    that ends starts again.
+
+    :param env: the (perturbed) env, without render mode
+    :param act: ``obs -> action``
+    :param seed: seed of the first episode
+    :param n_steps: steps per episode at most (``None``: until the episode ends)
+    """
+    import mujoco.viewer
+
+    unwrapped = env.unwrapped
+    obs, _ = env.reset(seed=seed)
+    try:
+        viewer = mujoco.viewer.launch_passive(unwrapped.model, unwrapped.data)
+    except Exception as error:  # no display, or no GL
+        raise RuntimeError(f"Cannot open the MuJoCo viewer ({error}); use --record out.mp4 headless") from error
+    episode, step = 0, 0
+    with viewer:
+        while viewer.is_running():
+            started = time.perf_counter()
+            obs, _, terminated, truncated, _ = env.step(act(obs))
+            step += 1
+            if terminated or truncated or (n_steps is not None and step >= n_steps):
+                episode, step = episode + 1, 0
+                obs, _ = env.reset(seed=seed + episode)
+            viewer.sync()
+            time.sleep(max(0.0, unwrapped.dt - (time.perf_counter() - started)))
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    Command-line arguments of ``python -m simplepol_envs.play``.
+
+    :param argv: arguments (``None``: ``sys.argv``)
+    :return: the parsed arguments
+    """
+    parser = argparse.ArgumentParser(
+        prog="python -m simplepol_envs.play",
+        description="Watch a trained policy in the MuJoCo viewer, or record it headless with --record.",
+    )
+    parser.add_argument("--model", required=True, help="saved SB3 model, .zip")
+    parser.add_argument("--env", required=True, help="gymnasium id")
+    parser.add_argument("--algo", help="ppo, sac, ... or module:Class such as sb3_npg:NPG (default: detected)")
+    parser.add_argument("--vecnormalize", help="VecNormalize .pkl (default: found beside the model)")
+    parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
+    parser.add_argument("--record", metavar="OUT.mp4", help="record a video headless instead of viewing")
+    parser.add_argument("--push", type=parse_event, action="append", default=[], metavar="FORCE@TIME")
+    parser.add_argument("--turn", type=parse_event, action="append", default=[], metavar="ANGLE@TIME")
+    parser.add_argument("--push-duration", type=float, default=0.5, help="duration of each push (s)")
+    parser.add_argument("--no-perturbation", action="store_true", help="record without the default script")
+    parser.add_argument("--episodes", type=int, default=1, help="episodes to record")
+    parser.add_argument("--steps", type=int, help="steps per episode at most")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
+    parser.add_argument("--width", type=int, default=480)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--fps", type=float, default=30.0, help="approximate video frame rate")
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """
+    Entry point of ``python -m simplepol_envs.play`` and ``simplepol-play``.
+
+    :param argv: command-line arguments (``None``: ``sys.argv``)
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    args = parse_args(argv)
+    if args.push_duration < 0:
+        raise ValueError(f"--push-duration must be non-negative, got {args.push_duration}")
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
+    for _, when in args.push + args.turn:
+        if when < 0:
+            raise ValueError(f"Perturbation times must be non-negative, got {when}")
+    for angle, _ in args.turn:
+        if not -np.pi / 2 <= angle <= np.pi / 2:
+            raise ValueError(f"Turn angle must be in [-pi/2, pi/2], got {angle}")
+
+    model = load_model(args.model, args.algo)
+    render_kwargs: dict[str, Any] = {}
+    if args.record:
+        render_kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}
+    env = simplepol_envs.make(args.env, **render_kwargs)
+    check_spaces(model, env, model_name=args.model, env_name=args.env)
+    vecnormalize_path = args.vecnormalize
+    if vecnormalize_path is None and not args.no_vecnormalize:
+        vecnormalize_path = find_vecnormalize(args.model, args.env)
+    vec_normalize = None
+    if vecnormalize_path is not None:
+        vec_normalize = load_vecnormalize(vecnormalize_path, lambda: simplepol_envs.make(args.env))
+    act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
+
+    pushes, turns = args.push, args.turn
+    if args.record and not (pushes or turns or args.no_perturbation):
+        pushes, turns = ([], [(np.pi / 2, 2.0)]) if can_turn(env) else ([(100.0, 2.0)], [])
+    env = scripted_env(env, pushes, turns, args.push_duration)
+    if args.record:
+        frames = record(env, act, args.record, args.steps, args.episodes, args.seed, args.fps)
+        print(f"wrote {args.record} ({frames} frames; pushes {pushes}, turns {turns})")
+    else:
+        view(env, act, args.seed, args.steps)
+    env.close()
+
+
+if __name__ == "__main__":
+    main()

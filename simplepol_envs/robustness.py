@@ -1,0 +1,302 @@
+"""
+Robustness evaluation (paper Section 4, Figure 5): distance travelled by a trained policy under a
+sweep of perturbation magnitudes, several episodes each, as CSV tables and a plot.
+
+Example::
+
+    python -m simplepol_envs.robustness --env SimpleHopperPeaked-v0 \\
+        --model diverse.zip peaked.zip terminate.zip --label Diverse Peaked Terminate \\
+        --magnitudes -150 -100 -50 0 50 100 150 --episodes 5 --out-dir results/robustness
+
+Evaluating all training configurations on the same env id with the same seeds starts every policy
+from the same positions and velocities, as in Figure 5.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import matplotlib
+import numpy as np
+import pandas as pd
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecNormalize
+
+import simplepol_envs
+from simplepol_envs._utils import forward_direction, torso_id
+from simplepol_envs.loading import (
+    check_spaces,
+    find_vecnormalize,
+    load_model,
+    load_vecnormalize,
+    policy_fn,
+)
+from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+DEFAULT_PUSHES = (-150.0, -100.0, -50.0, 0.0, 50.0, 100.0, 150.0)
+DEFAULT_TURNS = tuple(np.round(np.linspace(-np.pi / 2, np.pi / 2, 7), 6))
+
+
+def _torso_xy(env: gym.Env) -> np.ndarray:
+    unwrapped = env.unwrapped
+    return unwrapped.data.xpos[torso_id(unwrapped.model), :2].copy()
+
+
+def evaluate_robustness(
+    model: BaseAlgorithm,
+    env_id: str,
+    magnitudes: Sequence[float] | None = None,
+    perturbation: str = "auto",
+    n_episodes: int = 5,
+    perturb_time: float = 2.0,
+    duration: float = 0.5,
+    seed: int = 0,
+    vec_normalize: VecNormalize | None = None,
+    deterministic: bool = True,
+    env_kwargs: dict[str, Any] | None = None,
+    max_steps: int | None = None,
+) -> pd.DataFrame:
+    """
+    Run ``model`` under each perturbation magnitude for ``n_episodes`` episodes (episode ``i`` is
+    reset with seed ``seed + i`` for every magnitude, so all runs start alike).
+
+    The distance travelled is the torso's displacement along the task's direction of movement
+    (``desired_direction``, +x for Hopper and Walker) from reset to the episode's end.
+
+    :param model: any SB3 model (only ``predict`` is used)
+    :param env_id: gymnasium id of the evaluation env
+    :param magnitudes: push forces (N) or turn angles (rad, in [-pi/2, pi/2]); ``None`` uses
+        :data:`DEFAULT_PUSHES` or :data:`DEFAULT_TURNS`
+    :param perturbation: ``"push"``, ``"turn"`` or ``"auto"`` (turn when the body can turn)
+    :param n_episodes: episodes per magnitude
+    :param perturb_time: when the perturbation starts (s of simulated time)
+    :param duration: length of a push (s)
+    :param seed: seed of the first episode
+    :param vec_normalize: observation statistics the model was trained with, or ``None``
+    :param deterministic: use the policy's mean action
+    :param env_kwargs: extra ``gym.make`` arguments
+    :param max_steps: cut episodes after this many steps (``None``: the env's time limit)
+    :return: one row per episode: ``perturbation``, ``magnitude``, ``episode``, ``seed``,
+        ``distance``, ``return``, ``length``, ``terminated``
+    """
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes must be at least 1, got {n_episodes}")
+    if duration < 0:
+        raise ValueError(f"Push duration must be non-negative, got {duration}")
+    if perturb_time < 0:
+        raise ValueError(f"Perturbation time must be non-negative, got {perturb_time}")
+    if perturbation not in ("auto", "push", "turn"):
+        raise ValueError(f"Unknown perturbation {perturbation!r}: expected 'push', 'turn' or 'auto'")
+    env = simplepol_envs.make(env_id, **(env_kwargs or {}))
+    check_spaces(model, env, env_name=env_id)
+    if perturbation == "auto":
+        perturbation = "turn" if can_turn(env) else "push"
+    if magnitudes is None:
+        magnitudes = DEFAULT_TURNS if perturbation == "turn" else DEFAULT_PUSHES
+    act = policy_fn(model, vec_normalize, deterministic)
+    direction = forward_direction(env)
+
+    rows = []
+    for magnitude in magnitudes:
+        if perturbation == "turn":
+            perturbed = TurnPerturbation(env, magnitude, time=perturb_time)
+        else:
+            perturbed = PushPerturbation(env, magnitude, start_time=perturb_time, duration=duration)
+        for episode in range(n_episodes):
+            obs, _ = perturbed.reset(seed=seed + episode)
+            start = _torso_xy(env)
+            episode_return, length, terminated, truncated = 0.0, 0, False, False
+            while not (terminated or truncated) and (max_steps is None or length < max_steps):
+                obs, reward, terminated, truncated, _ = perturbed.step(act(obs))
+                episode_return += float(reward)
+                length += 1
+            rows.append(
+                {
+                    "perturbation": perturbation,
+                    "magnitude": float(magnitude),
+                    "episode": episode,
+                    "seed": seed + episode,
+                    "distance": float((_torso_xy(env) - start) @ direction),
+                    "return": episode_return,
+                    "length": length,
+                    "terminated": bool(terminated),
+                }
+            )
+    env.close()
+    return pd.DataFrame(rows)
+
+
+def summarize(episodes: pd.DataFrame) -> pd.DataFrame:
+    """
+    Mean and spread of the distance travelled per magnitude (and per model when there is a
+    ``model`` column).
+
+    :param episodes: rows from :func:`evaluate_robustness`
+    :return: one row per (model,) perturbation and magnitude
+    """
+    keys = [key for key in ("model", "perturbation", "magnitude") if key in episodes]
+    grouped = episodes.groupby(keys, sort=False)
+    summary = grouped["distance"].agg(
+        distance_mean="mean", distance_std=lambda x: float(np.std(x)), distance_min="min", distance_max="max"
+    )
+    summary["return_mean"] = grouped["return"].mean()
+    summary["length_mean"] = grouped["length"].mean()
+    summary["terminated_share"] = grouped["terminated"].mean()
+    summary["episodes"] = grouped.size()
+    return summary.reset_index()
+
+
+def plot_robustness(summary: pd.DataFrame, path: str, title: str = "", xlabel: str | None = None) -> None:
+    """
+    Distance travelled against perturbation magnitude (mean, with a +-1 std band), one line per model.
+
+    :param summary: output of :func:`summarize`
+    :param path: PNG file to write
+    :param title: plot title
+    :param xlabel: x axis label; ``None`` names the perturbation
+    """
+    figure, axes = plt.subplots(figsize=(6, 4))
+    groups = summary.groupby("model", sort=False) if "model" in summary else [("", summary)]
+    for name, group in groups:
+        group = group.sort_values("magnitude")
+        x, mean, std = group["magnitude"], group["distance_mean"], group["distance_std"]
+        axes.plot(x, mean, marker="o", label=str(name) or None)
+        axes.fill_between(x, mean - std, mean + std, alpha=0.2)
+    if xlabel is None:
+        kind = summary["perturbation"].iloc[0] if len(summary) else "push"
+        xlabel = "turn angle (rad)" if kind == "turn" else "push force (N)"
+    axes.set_xlabel(xlabel)
+    axes.set_ylabel("distance travelled (m)")
+    axes.set_title(title)
+    axes.grid(alpha=0.3)
+    if "model" in summary:
+        axes.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def _per_model(values: Sequence[str] | None, n_models: int, flag: str) -> list[str | None]:
+    if not values:
+        return [None] * n_models
+    if len(values) == 1:
+        return list(values) * n_models
+    if len(values) != n_models:
+        raise ValueError(f"{flag} takes one value or one per model ({n_models}), got {len(values)}")
+    return list(values)
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    Command-line arguments of ``python -m simplepol_envs.robustness``.
+
+    :param argv: arguments (``None``: ``sys.argv``)
+    :return: the parsed arguments
+    """
+    parser = argparse.ArgumentParser(
+        prog="python -m simplepol_envs.robustness",
+        description="Distance travelled by trained policies under a sweep of pushes or turns (Figure 5).",
+    )
+    parser.add_argument("--model", nargs="+", required=True, help="saved SB3 model(s), .zip")
+    parser.add_argument("--env", required=True, help="gymnasium id of the evaluation env")
+    parser.add_argument("--label", nargs="+", help="name of each model in the table and plot")
+    parser.add_argument(
+        "--algo", nargs="+", help="algorithm per model (ppo, sac, ... or module:Class such as sb3_npg:NPG)"
+    )
+    parser.add_argument(
+        "--vecnormalize", nargs="+", help="VecNormalize .pkl per model (default: found beside the model)"
+    )
+    parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
+    parser.add_argument("--perturbation", choices=("auto", "push", "turn"), default="auto")
+    parser.add_argument("--magnitudes", nargs="+", type=float, help="push forces (N) or turn angles (rad)")
+    parser.add_argument("--episodes", type=int, default=5, help="episodes per magnitude")
+    parser.add_argument("--time", type=float, default=2.0, help="perturbation start (s of simulated time)")
+    parser.add_argument("--duration", type=float, default=0.5, help="push duration (s)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-steps", type=int, help="cut episodes after this many steps")
+    parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
+    parser.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON dict of gym.make arguments")
+    parser.add_argument("--out-dir", default="results/robustness", help="folder for the outputs")
+    parser.add_argument("--name", help="file name stem (default: the env id)")
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
+    """
+    Run the evaluation and write ``<name>.csv`` (summary per magnitude), ``<name>_episodes.csv``
+    and ``<name>.png`` in ``--out-dir``.
+
+    :param argv: command-line arguments (``None``: ``sys.argv``)
+    :return: the summary table
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    args = parse_args(argv)
+    if args.duration < 0:
+        raise ValueError(f"--duration must be non-negative, got {args.duration}")
+    if args.time < 0:
+        raise ValueError(f"--time must be non-negative, got {args.time}")
+    n_models = len(args.model)
+    labels = _per_model(args.label, n_models, "--label")
+    labels = [
+        label or os.path.splitext(os.path.basename(path))[0] for label, path in zip(labels, args.model, strict=True)
+    ]
+    algos = _per_model(args.algo, n_models, "--algo")
+    vecnormalize_paths = _per_model(args.vecnormalize, n_models, "--vecnormalize")
+
+    tables = []
+    for path, label, algo, vecnormalize_path in zip(args.model, labels, algos, vecnormalize_paths, strict=True):
+        model = load_model(path, algo)
+        if vecnormalize_path is None and not args.no_vecnormalize:
+            vecnormalize_path = find_vecnormalize(path, args.env)
+        vec_normalize = None
+        if vecnormalize_path is not None:
+            vec_normalize = load_vecnormalize(
+                vecnormalize_path, lambda: simplepol_envs.make(args.env, **args.env_kwargs)
+            )
+        print(f"{label}: {path} ({type(model).__name__}), VecNormalize: {vecnormalize_path}")
+        episodes = evaluate_robustness(
+            model,
+            args.env,
+            magnitudes=args.magnitudes,
+            perturbation=args.perturbation,
+            n_episodes=args.episodes,
+            perturb_time=args.time,
+            duration=args.duration,
+            seed=args.seed,
+            vec_normalize=vec_normalize,
+            deterministic=not args.stochastic,
+            env_kwargs=args.env_kwargs,
+            max_steps=args.max_steps,
+        )
+        episodes.insert(0, "model", label)
+        tables.append(episodes)
+    episodes = pd.concat(tables, ignore_index=True)
+    summary = summarize(episodes)
+
+    os.makedirs(args.out_dir, exist_ok=True)
+    name = args.name or args.env.split(":")[-1]
+    stem = os.path.join(args.out_dir, name)
+    episodes.to_csv(stem + "_episodes.csv", index=False)
+    summary.to_csv(stem + ".csv", index=False)
+    kind = summary["perturbation"].iloc[0]
+    when = f"at t={args.time:g} s" + (f" for {args.duration:g} s" if kind == "push" else "")
+    xlabel = ("turn angle (rad) " if kind == "turn" else "push force (N) ") + when
+    plot_robustness(summary, stem + ".png", title=args.env, xlabel=xlabel)
+    with pd.option_context("display.width", 120, "display.max_columns", 20):
+        print(summary.round(3).to_string(index=False))
+    print(f"wrote {stem}.csv, {stem}_episodes.csv and {stem}.png")
+    return summary
+
+
+if __name__ == "__main__":
+    main()
