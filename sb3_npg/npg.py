@@ -32,9 +32,10 @@ class NPG(OnPolicyAlgorithm):
     ``theta += sqrt(delta / g^T F^-1 g) F^-1 g`` with ``F`` the empirical Fisher (eq. 4) and ``F^-1 g`` from
     conjugate gradient; then fit the value function on this iteration's returns.
 
-    Value function default: an MLP (``value_function="mlp"`` in ``policy_kwargs``). On Hopper-v5 it reached a
-    higher return than the paper's quadratic least-squares baseline at the same budget (see
-    ``benchmarks/value_function.py``), and its cost stays small; the quadratic one is kept for comparison.
+    Value function default: an MLP (``value_function="mlp"`` in ``policy_kwargs``). On Hopper-v5 (NPG-linear,
+    400k steps, seed 0, ``python benchmarks/value_function.py --steps 400000``) its mean-action return was 1366
+    against 787 for the paper's quadratic least-squares baseline, at about the same wall-clock; the quadratic one
+    is kept (``value_function="quadratic"``) for the comparison.
 
     Linear and RFF policies roll out in NumPy (no PyTorch call per environment step); values and
     log-likelihoods are computed for the whole batch at the end of the rollout.
