@@ -171,3 +171,16 @@ def prone_qpos(
     mujoco.mj_kinematics(model, data)
     qpos[1] += clearance - lowest_point(model, data)
     return qpos
+
+
+def quat_heading(quaternion: np.ndarray) -> float:
+    """
+    Heading of a free body from its orientation quaternion (w, x, y, z): the angle of its local x
+    axis projected on the ground plane (the same as :func:`heading`, but from ``qpos``, which is
+    current after a step while ``data.xmat`` lags one substep behind).
+
+    :param quaternion: orientation, not necessarily normalized
+    :return: heading in [-pi, pi)
+    """
+    w, x, y, z = np.asarray(quaternion, dtype=np.float64) / np.linalg.norm(quaternion)
+    return float(np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z)))

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.ant_v5 import DEFAULT_CAMERA_CONFIG, AntEnv
 
-from simplepol_envs._utils import asset_path, heading, quat_yaw_rotation
+from simplepol_envs._utils import asset_path, quat_heading, quat_yaw_rotation
 
 
 class SimpleAntEnv(AntEnv):
@@ -74,7 +74,8 @@ class SimpleAntEnv(AntEnv):
     | `init_heading_range`              | tuple | `(-pi, pi)`           | range of the initial rotation (rad)   |
     | `include_cfrc_ext_in_observation` | bool  | `False`               | append `Ant-v5`'s contact forces      |
 
-    `frame_skip`, `main_body`, `contact_force_range`, `exclude_current_positions_from_observation`
+    Positions are read from the torso's free joint (``qpos``), so `main_body` has no effect on the
+    reward. `frame_skip`, `main_body`, `contact_force_range`, `exclude_current_positions_from_observation`
     and the rendering options are those of `Ant-v5`.
     """
 
@@ -142,16 +143,17 @@ class SimpleAntEnv(AntEnv):
         self.desired_direction = np.array([np.cos(desired_heading), np.sin(desired_heading)])
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        body = self.data.body(self._main_body)
-        xy_position_before = body.xpos[:2].copy()
+        # The torso's free joint: qpos[0:3] position, qpos[3:7] orientation (current after the step,
+        # unlike data.xpos, which is one substep behind).
+        xy_position_before = self.data.qpos[0:2].copy()
         self.do_simulation(action, self.frame_skip)
-        xy_position_after = body.xpos[:2].copy()
+        xy_position_after = self.data.qpos[0:2].copy()
         xy_velocity = (xy_position_after - xy_position_before) / self.dt
-        height = body.xpos[2]
+        height = self.data.qpos[2]
 
         forward_reward = self._forward_reward_weight * float(xy_velocity @ self.desired_direction)
         height_cost = self._height_cost_weight * (height - self._desired_height) ** 2
-        ctrl_cost = self.control_cost(action)
+        ctrl_cost = float(self.control_cost(action))
         reward = forward_reward - height_cost - ctrl_cost
 
         terminated = self._terminate_when_unhealthy and not self.is_healthy
@@ -162,7 +164,7 @@ class SimpleAntEnv(AntEnv):
             "distance_from_origin": np.linalg.norm(xy_position_after, ord=2),
             "x_velocity": xy_velocity[0],
             "y_velocity": xy_velocity[1],
-            "heading": heading(self.model, self.data, body.id),
+            "heading": quat_heading(self.data.qpos[3:7]),
             "reward_forward": forward_reward,
             "reward_height": -height_cost,
             "reward_ctrl": -ctrl_cost,
@@ -183,9 +185,8 @@ class SimpleAntEnv(AntEnv):
         return self._get_obs()
 
     def _get_reset_info(self) -> dict[str, float]:
-        body = self.data.body(self._main_body)
         return {
             **super()._get_reset_info(),
-            "z_position": body.xpos[2],
-            "heading": heading(self.model, self.data, body.id),
+            "z_position": self.data.qpos[2],
+            "heading": quat_heading(self.data.qpos[3:7]),
         }

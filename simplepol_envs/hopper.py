@@ -149,7 +149,7 @@ class SimpleHopperEnv(HopperEnv):
 
         forward_reward = self._forward_reward_weight * x_velocity
         height_cost = self._height_cost_weight * (height - self._desired_height) ** 2
-        ctrl_cost = self.control_cost(action)
+        ctrl_cost = float(self.control_cost(action))
         reward = forward_reward - height_cost - ctrl_cost
 
         terminated = self._terminate_when_unhealthy and not self.is_healthy

@@ -22,6 +22,7 @@ from typing import Any
 
 import gymnasium as gym
 import matplotlib
+import mujoco
 import numpy as np
 import pandas as pd
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -47,6 +48,7 @@ DEFAULT_TURNS = tuple(np.round(np.linspace(-np.pi / 2, np.pi / 2, 7), 6))
 
 def _torso_xy(env: gym.Env) -> np.ndarray:
     unwrapped = env.unwrapped
+    mujoco.mj_kinematics(unwrapped.model, unwrapped.data)  # xpos is one substep behind qpos after a step
     return unwrapped.data.xpos[torso_id(unwrapped.model), :2].copy()
 
 

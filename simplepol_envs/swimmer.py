@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv
 
-from simplepol_envs._utils import asset_path, heading, torso_id, wrap_angle
+from simplepol_envs._utils import asset_path, wrap_angle
 
 
 class SimpleSwimmerEnv(SwimmerEnv):
@@ -109,7 +109,6 @@ class SimpleSwimmerEnv(SwimmerEnv):
         self._heading_cost_weight = heading_cost_weight
         self._desired_heading = desired_heading
         self._init_heading_range = init_heading_range
-        self._torso = torso_id(self.model)
         self.desired_direction = np.array([np.cos(desired_heading), np.sin(desired_heading)])
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -117,11 +116,11 @@ class SimpleSwimmerEnv(SwimmerEnv):
         self.do_simulation(action, self.frame_skip)
         xy_position_after = self.data.qpos[0:2].copy()
         xy_velocity = (xy_position_after - xy_position_before) / self.dt
-        theta = heading(self.model, self.data, self._torso)
+        theta = float(wrap_angle(self.data.qpos[2]))  # the front link's angle (root hinge)
 
         forward_reward = self._forward_reward_weight * float(xy_velocity @ self.desired_direction)
         heading_cost = self._heading_cost_weight * abs(float(wrap_angle(theta - self._desired_heading)))
-        ctrl_cost = self.control_cost(action)
+        ctrl_cost = float(self.control_cost(action))
         reward = forward_reward - heading_cost - ctrl_cost
 
         info = {
@@ -148,4 +147,4 @@ class SimpleSwimmerEnv(SwimmerEnv):
         return self._get_obs()
 
     def _get_reset_info(self) -> dict[str, float]:
-        return {**super()._get_reset_info(), "heading": heading(self.model, self.data, self._torso)}
+        return {**super()._get_reset_info(), "heading": float(wrap_angle(self.data.qpos[2]))}

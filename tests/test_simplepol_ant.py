@@ -1,0 +1,83 @@
+"""SimpleAnt: Table 3 reward from the simulator state, termination rules, random headings."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import simplepol_envs  # noqa: F401  (registers the ids)
+from simplepol_envs.perturbations import PushPerturbation
+
+
+def _yaw(quaternion):
+    w, x, y, z = quaternion
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def test_reward_matches_table_3():
+    env = gym.make("SimpleAntDiverse-v0")
+    sim = env.unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(150):
+        action = rng.uniform(-1, 1, size=8).astype(np.float32)
+        x_before = sim.data.qpos[0]
+        _, reward, _, _, info = env.step(action)
+        v_x = (sim.data.qpos[0] - x_before) / sim.dt
+        expected = v_x - 3.0 * (sim.data.qpos[2] - 0.55) ** 2 - 0.01 * np.sum(np.square(action))
+        assert reward == pytest.approx(expected, rel=1e-9, abs=1e-9)
+        assert info["reward_forward"] + info["reward_height"] + info["reward_ctrl"] == pytest.approx(reward)
+        assert info["x_position"] == pytest.approx(sim.data.qpos[0])
+        assert info["y_position"] == pytest.approx(sim.data.qpos[1])
+
+
+def test_observation_excludes_contact_forces():
+    env = gym.make("SimpleAntDiverse-v0")
+    assert env.observation_space.shape == (27,)
+    assert gym.make("SimpleAntDiverse-v0", include_cfrc_ext_in_observation=True).observation_space.shape == (105,)
+
+
+@pytest.mark.parametrize("env_id", ["SimpleAntDiverse-v0", "SimpleAntPeaked-v0"])
+def test_no_termination_for_1000_random_steps(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for step in range(1000):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert not terminated
+        assert truncated == (step == 999)
+
+
+@pytest.mark.parametrize("env_id", ["SimpleAntDiverse-v0", "SimpleAntTerminate-v0"])
+def test_only_terminate_configuration_terminates_when_thrown_up(env_id):
+    # The stock rule ends an episode when the torso leaves [0.2, 1.0] m; throw the ant upwards.
+    env = PushPerturbation(gym.make(env_id), 100.0, start_time=0.5, duration=0.5, direction=(0, 0, 1))
+    env.reset(seed=0)
+    heights, terminated = [], False
+    for _ in range(100):
+        _, _, terminated, _, info = env.step(np.zeros(8, dtype=np.float32))
+        heights.append(info["z_position"])
+        if terminated:
+            break
+    assert max(heights) > 1.0
+    assert terminated == (env_id == "SimpleAntTerminate-v0")
+
+
+def test_diverse_headings_cover_the_circle():
+    env = gym.make("SimpleAntDiverse-v0")
+    headings = []
+    for seed in range(400):
+        _, info = env.reset(seed=seed)
+        assert info["heading"] == pytest.approx(
+            _yaw(env.unwrapped.data.qpos[3:7] / np.linalg.norm(env.unwrapped.data.qpos[3:7])), abs=0.05
+        )
+        headings.append(info["heading"])
+    counts, _ = np.histogram(headings, bins=8, range=(-np.pi, np.pi))
+    assert counts.min() > 25
+    assert abs(np.mean(np.exp(1j * np.array(headings)))) < 0.15
+
+
+def test_peaked_headings_are_narrow():
+    env = gym.make("SimpleAntPeaked-v0")
+    headings = np.array([env.reset(seed=seed)[1]["heading"] for seed in range(100)])
+    assert np.max(np.abs(headings)) < 0.35
+    assert np.std(headings) < 0.15

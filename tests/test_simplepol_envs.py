@@ -1,0 +1,127 @@
+"""Registration, API checks and rendering of every simplepol_envs task."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import simplepol_envs
+
+EXPECTED_IDS = {
+    "SimpleSwimmerDiverse-v0",
+    "SimpleSwimmerPeaked-v0",
+    "SimpleHopperDiverse-v0",
+    "SimpleHopperPeaked-v0",
+    "SimpleHopperTerminate-v0",
+    "SimpleWalkerDiverse-v0",
+    "SimpleWalkerPeaked-v0",
+    "SimpleWalkerTerminate-v0",
+    "SimpleAntDiverse-v0",
+    "SimpleAntPeaked-v0",
+    "SimpleAntTerminate-v0",
+}
+
+
+def test_registered_ids():
+    assert set(simplepol_envs.ENV_IDS) == EXPECTED_IDS
+    for env_id in EXPECTED_IDS:
+        assert env_id in gym.registry
+        assert gym.spec(env_id).max_episode_steps == 1000
+
+
+@pytest.mark.parametrize("env_id", sorted(EXPECTED_IDS))
+def test_check_env(env_id):
+    env = gym.make(env_id)
+    # The render check opens a "human" window, impossible headless; rendering is tested below.
+    gym_check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(env.unwrapped, warn=False)
+    env.close()
+
+
+def test_make_with_module_prefix_and_time_limit():
+    env = gym.make("simplepol_envs:SimpleHopperDiverse-v0")
+    assert isinstance(env.unwrapped, simplepol_envs.SimpleHopperEnv)
+    env.reset(seed=0)
+    steps, truncated = 0, False
+    while not truncated:
+        _, _, terminated, truncated, _ = env.step(np.zeros(3))
+        assert not terminated
+        steps += 1
+    assert steps == 1000
+
+
+def test_configurations_share_spaces_and_physics():
+    for task in simplepol_envs.TASKS:
+        envs = [gym.make(simplepol_envs.env_id(task, config)).unwrapped for config in simplepol_envs.TASKS[task][1]]
+        first = envs[0]
+        for env in envs[1:]:
+            assert env.observation_space == first.observation_space
+            assert env.action_space == first.action_space
+            np.testing.assert_array_equal(env.model.actuator_gear, first.model.actuator_gear)
+            np.testing.assert_array_equal(env.model.body_mass, first.model.body_mass)
+
+
+def test_env_id_and_unknown_names():
+    assert simplepol_envs.env_id("hopper", "peaked") == "SimpleHopperPeaked-v0"
+    assert simplepol_envs.env_id("Walker") == "SimpleWalkerDiverse-v0"
+    with pytest.raises(ValueError, match="Unknown task 'Cheetah'"):
+        simplepol_envs.env_id("Cheetah")
+    with pytest.raises(ValueError, match="no configuration 'terminate'"):
+        simplepol_envs.env_id("swimmer", "terminate")
+    with pytest.raises(ValueError, match="Unknown environment 'SimpleCheetahDiverse-v0'"):
+        simplepol_envs.make("SimpleCheetahDiverse-v0")
+
+
+def test_physics_changes_against_stock():
+    pairs = {
+        "SimpleHopperDiverse-v0": ("Hopper-v5", {"gear": 100.0}),
+        "SimpleWalkerDiverse-v0": ("Walker2d-v5", {"gear": 60.0, "torso": 5.0}),
+        "SimpleAntDiverse-v0": ("Ant-v5", {"gear": 50.0, "torso": 1.0}),
+        "SimpleSwimmerDiverse-v0": ("Swimmer-v5", {"gear": 150.0}),
+    }
+    for simple_id, (stock_id, changes) in pairs.items():
+        simple, stock = gym.make(simple_id).unwrapped.model, gym.make(stock_id).unwrapped.model
+        np.testing.assert_allclose(simple.actuator_gear[:, 0], changes["gear"])
+        torso = simple.body("torso").id
+        expected_mass = stock.body_mass.copy()
+        expected_mass[torso] = changes.get("torso", stock.body_mass[torso])
+        np.testing.assert_allclose(simple.body_mass, expected_mass, rtol=1e-6)
+        # Geometry (and so the observation layout) is unchanged.
+        assert (simple.nq, simple.nv, simple.nu) == (stock.nq, stock.nv, stock.nu)
+        np.testing.assert_allclose(simple.geom_size, stock.geom_size)
+
+
+def test_stock_xml_file_option():
+    env = gym.make("SimpleHopperDiverse-v0", xml_file="hopper.xml").unwrapped
+    np.testing.assert_allclose(env.model.actuator_gear[:, 0], 200.0)
+
+
+def test_pickle_keeps_arguments():
+    env = gym.make("SimpleHopperPeaked-v0", desired_height=1.1).unwrapped
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone._desired_height == 1.1
+    assert clone._prone_fraction == 0.0
+    np.testing.assert_allclose(clone.model.actuator_gear[:, 0], 100.0)
+
+
+def test_bad_prone_fraction():
+    with pytest.raises(ValueError, match="prone_fraction"):
+        gym.make("SimpleWalkerDiverse-v0", prone_fraction=1.5)
+
+
+@pytest.mark.parametrize("env_id", ["SimpleSwimmerDiverse-v0", "SimpleHopperDiverse-v0", "SimpleAntDiverse-v0"])
+def test_render_rgb_array(env_id):
+    env = gym.make(env_id, render_mode="rgb_array", width=64, height=48)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    frame = env.render()
+    assert frame.shape == (48, 64, 3)
+    assert frame.std() > 0  # not a blank image
+    env.close()
