@@ -63,7 +63,8 @@ def heading(model: mujoco.MjModel, data: mujoco.MjData, body_id: int | None = No
     For the Swimmer this is the angle of the front link, for the Ant the yaw of the torso.
 
     :param model: the MuJoCo model
-    :param data: the MuJoCo data (``mj_forward`` or a step must have run)
+    :param data: the MuJoCo data, after ``mj_forward`` or ``mj_kinematics`` (after ``mj_step``, ``xmat``
+        is one substep behind ``qpos``)
     :param body_id: the body; ``None`` means the torso
     :return: heading in [-pi, pi)
     """
