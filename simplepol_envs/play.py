@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -120,6 +121,8 @@ def view(env: gym.Env, act: Callable[[Any], Any], seed: int = 0, n_steps: int | 
     """
     import mujoco.viewer
 
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise RuntimeError("No display for the MuJoCo viewer; record a video headless with --record out.mp4")
     unwrapped = env.unwrapped
     obs, _ = env.reset(seed=seed)
     try:

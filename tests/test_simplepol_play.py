@@ -1,0 +1,82 @@
+"""Headless play: the command records a playable mp4 with scripted perturbations."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import argparse
+import subprocess
+import sys
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+
+from simplepol_envs import play
+
+
+@pytest.fixture(scope="module")
+def swimmer_model(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp("models") / "ppo_swimmer.zip")
+    model = PPO("MlpPolicy", "SimpleSwimmerPeaked-v0", n_steps=128, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(256)
+    model.save(path)
+    return path
+
+
+def test_record_command_writes_a_playable_mp4(swimmer_model, tmp_path):
+    video = tmp_path / "videos" / "swimmer.mp4"
+    command = [sys.executable, "-m", "simplepol_envs.play", "--model", swimmer_model]
+    command += ["--env", "SimpleSwimmerPeaked-v0", "--record", str(video), "--steps", "40"]
+    command += ["--width", "96", "--height", "64", "--turn", "1.5@0.4", "--push", "20@0.2"]
+    result = subprocess.run(
+        command, capture_output=True, text=True, timeout=300, env={**os.environ, "MUJOCO_GL": "egl"}
+    )
+    assert result.returncode == 0, result.stderr
+    assert "wrote" in result.stdout
+    frames = iio.imread(video)
+    assert frames.ndim == 4 and frames.shape[0] > 0 and frames.shape[1:] == (64, 96, 3)
+    assert frames.std() > 0
+
+
+def test_record_in_process_with_default_script(swimmer_model, tmp_path, capsys):
+    video = tmp_path / "default.mp4"
+    args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--record", str(video)]
+    play.main([*args, "--steps", "10", "--width", "32", "--height", "32"])
+    assert "turns [(1.5707963267948966, 2.0)]" in capsys.readouterr().out  # a body that turns gets a turn
+    assert iio.imread(video).shape[0] == 11  # first frame + 10 steps (25 fps render, no frame dropped)
+
+
+def test_record_function_drops_frames_to_the_target_rate(tmp_path):
+    import gymnasium as gym
+
+    env = gym.make("SimpleHopperPeaked-v0", render_mode="rgb_array", width=32, height=32)
+    frames = play.record(env, lambda obs: np.zeros(3, dtype=np.float32), str(tmp_path / "h.mp4"), n_steps=40)
+    assert frames == 1 + 40 // 4  # 125 fps render -> every 4th frame for about 30 fps
+    assert iio.imread(tmp_path / "h.mp4").shape[0] == frames
+
+
+def test_bad_arguments(swimmer_model, tmp_path):
+    with pytest.raises(argparse.ArgumentTypeError, match="MAGNITUDE@TIME"):
+        play.parse_event("100")
+    assert play.parse_event("-1.5@3") == (-1.5, 3.0)
+    base = ["--model", swimmer_model, "--record", str(tmp_path / "x.mp4")]
+    with pytest.raises(ValueError, match=r"angle must be in \[-pi/2, pi/2\]"):
+        play.main([*base, "--env", "SimpleSwimmerPeaked-v0", "--turn", "2@1"])
+    with pytest.raises(ValueError, match="--push-duration must be non-negative"):
+        play.main([*base, "--env", "SimpleSwimmerPeaked-v0", "--push-duration", "-0.5"])
+    with pytest.raises(ValueError, match="times must be non-negative"):
+        play.main([*base, "--env", "SimpleSwimmerPeaked-v0", "--push", "10@-1"])
+    with pytest.raises(ValueError, match="Observation space mismatch"):
+        play.main([*base, "--env", "SimpleHopperPeaked-v0"])
+    with pytest.raises(ValueError, match="Unknown environment"):
+        play.main([*base, "--env", "SimpleSwimer-v0"])
+
+
+def test_viewer_without_display_fails_clearly(swimmer_model, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    with pytest.raises(RuntimeError, match="--record"):
+        play.main(["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0"])

@@ -1,0 +1,168 @@
+"""Robustness evaluation and model loading, end to end on tiny saved models."""
+
+import json
+import os
+import shutil
+import zipfile
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import pytest
+from stable_baselines3 import A2C, PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+import simplepol_envs
+from simplepol_envs import robustness
+from simplepol_envs.loading import (
+    check_spaces,
+    detect_algo,
+    find_vecnormalize,
+    load_model,
+    load_vecnormalize,
+    resolve_algo,
+)
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _train(algo, env_id, path, **kwargs):
+    model = algo("MlpPolicy", env_id, seed=0, device="cpu", **kwargs)
+    model.learn(256)
+    model.save(path)
+    return model
+
+
+@pytest.fixture(scope="module")
+def hopper_model(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp("models") / "ppo_hopper.zip")
+    _train(PPO, "SimpleHopperPeaked-v0", path, n_steps=128, batch_size=64, n_epochs=1)
+    return path
+
+
+def test_cli_writes_csv_and_png(hopper_model, tmp_path):
+    out = tmp_path / "out"
+    args = ["--model", hopper_model, hopper_model, "--label", "first", "second", "--env", "SimpleHopperPeaked-v0"]
+    args += ["--magnitudes", "-300", "0", "300", "--episodes", "2", "--time", "0.2", "--max-steps", "150"]
+    summary = robustness.main([*args, "--out-dir", str(out), "--name", "hopper"])
+
+    table = pd.read_csv(out / "hopper.csv")
+    assert list(table["magnitude"]) == [-300.0, 0.0, 300.0] * 2
+    assert {"distance_mean", "distance_std", "return_mean", "episodes"} <= set(table.columns)
+    assert (table["episodes"] == 2).all()
+    pd.testing.assert_frame_equal(table, summary, check_dtype=False)
+    episodes = pd.read_csv(out / "hopper_episodes.csv")
+    assert len(episodes) == 2 * 3 * 2 and (episodes["length"] == 150).all()
+    assert (out / "hopper.png").read_bytes()[:8] == PNG_SIGNATURE
+
+    # Same model, same seeds: the same numbers; a forward push carries the body further than a backward one.
+    first, second = (table[table["model"] == name].reset_index(drop=True) for name in ("first", "second"))
+    np.testing.assert_allclose(first["distance_mean"], second["distance_mean"])
+    distance = dict(zip(first["magnitude"], first["distance_mean"], strict=True))
+    assert distance[-300.0] < distance[0.0] < distance[300.0]
+
+
+def test_zero_push_equals_an_unperturbed_run(hopper_model):
+    model = PPO.load(hopper_model, device="cpu")
+    episodes = robustness.evaluate_robustness(
+        model, "SimpleHopperPeaked-v0", magnitudes=[0.0], n_episodes=1, seed=7, max_steps=100
+    )
+    env = gym.make("SimpleHopperPeaked-v0")
+    obs, info = env.reset(seed=7)
+    start = info["x_position"]
+    for _ in range(100):
+        obs, *_, info = env.step(model.predict(obs, deterministic=True)[0])
+    assert episodes["distance"].iloc[0] == pytest.approx(info["x_position"] - start, abs=1e-9)
+
+
+def test_turn_sweep_on_swimmer(tmp_path):
+    path = str(tmp_path / "a2c_swimmer.zip")
+    model = _train(A2C, "SimpleSwimmerPeaked-v0", path, n_steps=8)
+    episodes = robustness.evaluate_robustness(
+        model, "SimpleSwimmerPeaked-v0", n_episodes=1, perturb_time=0.4, max_steps=30
+    )
+    assert set(episodes["perturbation"]) == {"turn"}
+    np.testing.assert_allclose(sorted(set(episodes["magnitude"])), np.linspace(-np.pi / 2, np.pi / 2, 7), atol=1e-6)
+    with pytest.raises(ValueError, match=r"angle must be in \[-pi/2, pi/2\]"):
+        robustness.evaluate_robustness(model, "SimpleSwimmerPeaked-v0", magnitudes=[2.0], max_steps=5)
+
+
+def test_bad_inputs(hopper_model, tmp_path):
+    model = PPO.load(hopper_model, device="cpu")
+    with pytest.raises(ValueError, match="Observation space mismatch"):
+        robustness.evaluate_robustness(model, "SimpleWalkerPeaked-v0", max_steps=5)
+    with pytest.raises(ValueError, match="Unknown environment 'SimpleHoper-v0'"):
+        robustness.evaluate_robustness(model, "SimpleHoper-v0", max_steps=5)
+    with pytest.raises(ValueError, match="duration must be non-negative"):
+        robustness.main(["--model", hopper_model, "--env", "SimpleHopperPeaked-v0", "--duration", "-1"])
+    with pytest.raises(ValueError, match="Unknown algorithm 'nope'"):
+        resolve_algo("nope")
+    with pytest.raises(ValueError, match="Cannot import module 'not_a_module'"):
+        resolve_algo("not_a_module:Algo")
+    with pytest.raises(ValueError, match="does not exist"):
+        load_model(str(tmp_path / "missing.zip"))
+    with pytest.raises(ValueError, match="--label takes one value or one per model"):
+        robustness.main(["--model", hopper_model, "--label", "a", "b", "--env", "SimpleHopperPeaked-v0"])
+
+
+def test_algorithm_detection(hopper_model, tmp_path):
+    assert detect_algo(hopper_model) == "ppo"
+    a2c = str(tmp_path / "a2c.zip")
+    _train(A2C, "SimpleHopperPeaked-v0", a2c, n_steps=8)
+    assert detect_algo(a2c) == "a2c"
+    assert isinstance(load_model(a2c), A2C)
+    assert isinstance(load_model(hopper_model, "stable_baselines3:PPO"), PPO)
+    assert isinstance(load_model(hopper_model[: -len(".zip")]), PPO)  # suffix optional
+
+    # A policy from an unknown package: only the folder layout of an rl-zoo run can tell.
+    unknown = tmp_path / "npg" / "SimpleHopperPeaked-v0_1" / "SimpleHopperPeaked-v0.zip"
+    unknown.parent.mkdir(parents=True)
+    with zipfile.ZipFile(hopper_model) as source, zipfile.ZipFile(unknown, "w") as target:
+        for item in source.namelist():
+            content = source.read(item)
+            if item == "data":
+                data = json.loads(content)
+                data["policy_class"]["__module__"] = "some_package.policies"
+                content = json.dumps(data).encode()
+            target.writestr(item, content)
+    assert detect_algo(str(unknown)) is None
+    with pytest.raises(ValueError, match="sb3_npg:NPG"):
+        load_model(str(unknown))
+    zoo = tmp_path / "ppo" / "run_1" / "model.zip"
+    zoo.parent.mkdir(parents=True)
+    shutil.copy(unknown, zoo)
+    assert detect_algo(str(zoo)) == "ppo"
+
+
+def test_vecnormalize_from_zoo_layout(hopper_model, tmp_path):
+    env_id = "SimpleHopperPeaked-v0"
+    run = tmp_path / "ppo" / f"{env_id}_1"
+    (run / env_id).mkdir(parents=True)
+    model_path = run / f"{env_id}.zip"
+    shutil.copy(hopper_model, model_path)
+    assert find_vecnormalize(str(model_path), env_id) is None
+
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make(env_id)]))
+    venv.reset()
+    for _ in range(50):
+        venv.step(np.array([venv.action_space.sample()]))
+    venv.save(str(run / env_id / "vecnormalize.pkl"))
+    found = find_vecnormalize(str(model_path), f"simplepol_envs:{env_id}")
+    assert found == str(run / env_id / "vecnormalize.pkl")
+
+    stats = load_vecnormalize(found, lambda: gym.make(env_id))
+    assert not stats.training and not stats.norm_reward
+    np.testing.assert_allclose(stats.obs_rms.mean, venv.obs_rms.mean)
+    with pytest.raises(ValueError, match="do not fit the environment"):
+        load_vecnormalize(found, lambda: gym.make("SimpleWalkerPeaked-v0"))
+
+    # The CLI finds and uses the statistics by itself.
+    args = ["--model", str(model_path), "--env", env_id, "--magnitudes", "0", "--episodes", "1"]
+    summary = robustness.main([*args, "--max-steps", "20", "--out-dir", str(tmp_path / "out")])
+    assert len(summary) == 1 and os.path.exists(tmp_path / "out" / f"{env_id}.png")
+
+
+def test_check_spaces_names_both_sides(hopper_model):
+    model = PPO.load(hopper_model, device="cpu")
+    with pytest.raises(ValueError, match=r"hopper\.zip expects .* but SimpleAntPeaked-v0 gives"):
+        check_spaces(model, simplepol_envs.make("SimpleAntPeaked-v0"), "hopper.zip", "SimpleAntPeaked-v0")
