@@ -25,13 +25,34 @@ def unflatten(vector: th.Tensor, like: Params) -> Params:
     return out
 
 
-class EmpiricalFisher:
+class FisherProducts:
     """
     Products with the empirical Fisher matrix of eq. 4, ``F = (1/N) sum_i s_i s_i^T`` with the per-sample
     scores ``s_i = grad log pi(a_i | s_i)``, plus damping: ``F v = (1/N) J^T (J v) + damping * v``.
 
-    ``J v`` is one forward-mode product and ``J^T u`` one backward pass of the per-sample log-likelihoods,
-    so memory stays O(N + P): the N x P score matrix ``J`` is never built.
+    Subclasses give ``J v`` and ``J^T u`` without building the N x P score matrix ``J``, so memory stays O(N + P).
+    """
+
+    damping: float
+    n_samples: int
+
+    def jacobian_product(self, vector: th.Tensor) -> th.Tensor:
+        """:return: ``J vector``, the directional derivative of every sample's log-likelihood, shape (N,)."""
+        raise NotImplementedError
+
+    def transpose_product(self, weights: th.Tensor) -> th.Tensor:
+        """:return: ``J^T weights`` as a flat vector, i.e. ``sum_i weights_i * grad log pi(a_i | s_i)``."""
+        raise NotImplementedError
+
+    def __call__(self, vector: th.Tensor) -> th.Tensor:
+        """:return: ``F vector`` (damping included)."""
+        return self.transpose_product(self.jacobian_product(vector)) / self.n_samples + self.damping * vector
+
+
+class EmpiricalFisher(FisherProducts):
+    """
+    Fisher products for any differentiable policy: ``J v`` is one forward-mode product (``torch.func.jvp``) and
+    ``J^T u`` one backward pass (``torch.func.vjp``) of the per-sample log-likelihoods.
 
     :param log_likelihood: maps a parameter dict to the per-sample log-likelihoods, shape (N,)
     :param params: the current parameters (detached tensors)
@@ -44,19 +65,57 @@ class EmpiricalFisher:
         self.damping = damping
         log_likelihoods, self._vjp = vjp(log_likelihood, params)
         self.n_samples = log_likelihoods.shape[0]
-        self.log_likelihoods = log_likelihoods.detach()
 
     def transpose_product(self, weights: th.Tensor) -> th.Tensor:
-        """:return: ``J^T weights`` as a flat vector, i.e. ``sum_i weights_i * grad log pi(a_i | s_i)``."""
         return flatten(self._vjp(weights)[0])
 
     def jacobian_product(self, vector: th.Tensor) -> th.Tensor:
-        """:return: ``J vector``, the directional derivative of every sample's log-likelihood, shape (N,)."""
         return jvp(self._log_likelihood, (self._params,), (unflatten(vector, self._params),))[1]
 
-    def __call__(self, vector: th.Tensor) -> th.Tensor:
-        """:return: ``F vector`` (damping included)."""
-        return self.transpose_product(self.jacobian_product(vector)) / self.n_samples + self.damping * vector
+
+class LinearGaussianFisher(FisherProducts):
+    """
+    Closed-form Fisher products for ``a ~ N(W y + b, diag(exp(log_std))^2)`` with fixed features ``y``.
+
+    Per sample the scores are ``d/dmu = (a - mu) / sigma^2`` (times ``y`` for ``W``) and
+    ``d/dlog_std = ((a - mu) / sigma)^2 - 1``, so ``J v`` and ``J^T u`` are one matrix product each. Written by
+    hand because PyTorch's forward-mode ``jvp`` through a linear layer costs over ten matrix products here.
+
+    :param features: the fixed features ``y``, shape (N, d)
+    :param actions: the sampled actions, shape (N, m)
+    :param params: current parameters, in the flat layout used for ``v``
+    :param names: keys of ``params`` for the roles ``"weight"`` (m x d), ``"bias"`` (m) and ``"log_std"`` (m)
+    :param damping: added to the diagonal
+    """
+
+    def __init__(
+        self, features: th.Tensor, actions: th.Tensor, params: Params, names: dict[str, str], damping: float
+    ) -> None:
+        if set(names.values()) != set(params) or set(names) != {"weight", "bias", "log_std"}:
+            raise ValueError(f"names must map weight, bias, log_std onto the keys of params {list(params)}")
+        self._params, self._names, self.damping = params, names, damping
+        self._role_of = {name: role for role, name in names.items()}
+        self._features = features
+        weight, bias, log_std = (params[names[role]] for role in ("weight", "bias", "log_std"))
+        inv_std = th.exp(-log_std)
+        standardized = (actions - features @ weight.T - bias) * inv_std
+        self._mean_scores = standardized * inv_std
+        self._log_std_scores = standardized * standardized - 1.0
+        self.n_samples = features.shape[0]
+
+    def jacobian_product(self, vector: th.Tensor) -> th.Tensor:
+        v = unflatten(vector, self._params)
+        mean_change = self._features @ v[self._names["weight"]].T + v[self._names["bias"]]
+        return (self._mean_scores * mean_change).sum(dim=1) + self._log_std_scores @ v[self._names["log_std"]]
+
+    def transpose_product(self, weights: th.Tensor) -> th.Tensor:
+        weighted = self._mean_scores * weights[:, None]
+        by_role = {
+            "weight": weighted.T @ self._features,
+            "bias": weighted.sum(dim=0),
+            "log_std": self._log_std_scores.T @ weights,
+        }
+        return flatten({name: by_role[self._role_of[name]] for name in self._params})
 
 
 @dataclass

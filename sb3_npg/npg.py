@@ -16,7 +16,12 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch.func import functional_call
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
-from sb3_npg.natural_gradient import EmpiricalFisher, natural_gradient_step
+from sb3_npg.natural_gradient import (
+    EmpiricalFisher,
+    FisherProducts,
+    LinearGaussianFisher,
+    natural_gradient_step,
+)
 from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
 from sb3_npg.value_functions import fit_least_squares, fit_regression
 
@@ -301,7 +306,12 @@ class NPG(OnPolicyAlgorithm):
             mean, log_std = functional_call(actor, params, (features,))
             return gaussian_log_prob(actions, mean, log_std)
 
-        fisher = EmpiricalFisher(log_likelihood, params, damping=self.cg_damping)
+        fisher: FisherProducts
+        if actor.is_linear:
+            names = {"weight": "action_net.weight", "bias": "action_net.bias", "log_std": "log_std"}
+            fisher = LinearGaussianFisher(features, actions, params, names, damping=self.cg_damping)
+        else:
+            fisher = EmpiricalFisher(log_likelihood, params, damping=self.cg_damping)
         gradient = fisher.transpose_product(advantages / fisher.n_samples)
         step = natural_gradient_step(fisher, gradient, self.delta, self.cg_max_steps, self.fixed_step_size)
 

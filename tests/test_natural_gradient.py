@@ -6,7 +6,7 @@ import pytest
 import torch as th
 from torch.func import functional_call, jacrev
 
-from sb3_npg.natural_gradient import EmpiricalFisher, flatten, natural_gradient_step, unflatten
+from sb3_npg.natural_gradient import EmpiricalFisher, LinearGaussianFisher, flatten, natural_gradient_step, unflatten
 from sb3_npg.policies import GaussianActor, gaussian_log_prob
 
 
@@ -24,7 +24,15 @@ def small_problem(net_arch: list[int], seed: int = 0):
         mean, log_std = functional_call(actor, p, (features,))
         return gaussian_log_prob(actions, mean, log_std)
 
+    log_likelihood.features, log_likelihood.actions = features, actions
     return log_likelihood, params, advantages
+
+
+LINEAR_NAMES = {"weight": "action_net.weight", "bias": "action_net.bias", "log_std": "log_std"}
+
+
+def closed_form(log_likelihood, params, damping):
+    return LinearGaussianFisher(log_likelihood.features, log_likelihood.actions, params, LINEAR_NAMES, damping)
 
 
 def explicit_fisher(log_likelihood, params, damping: float) -> th.Tensor:
@@ -32,6 +40,24 @@ def explicit_fisher(log_likelihood, params, damping: float) -> th.Tensor:
     jacobian = jacrev(log_likelihood)(params)
     scores = th.cat([jacobian[name].reshape(jacobian[name].shape[0], -1) for name in params], dim=1)
     return scores.T @ scores / scores.shape[0] + damping * th.eye(scores.shape[1])
+
+
+def test_closed_form_linear_fisher_matches_explicit_fisher():
+    log_likelihood, params, advantages = small_problem([])
+    fisher = closed_form(log_likelihood, params, damping=1e-3)
+    matrix = explicit_fisher(log_likelihood, params, damping=1e-3)
+    generic = EmpiricalFisher(log_likelihood, params, damping=1e-3)
+    for _ in range(3):
+        vector = th.randn(matrix.shape[0])
+        th.testing.assert_close(fisher(vector), matrix @ vector, rtol=1e-4, atol=1e-5)
+        th.testing.assert_close(fisher.jacobian_product(vector), generic.jacobian_product(vector), rtol=1e-4, atol=1e-5)
+    th.testing.assert_close(fisher.transpose_product(advantages), generic.transpose_product(advantages))
+
+
+def test_closed_form_rejects_a_wrong_layout():
+    log_likelihood, params, _ = small_problem([])
+    with pytest.raises(ValueError, match="names"):
+        LinearGaussianFisher(log_likelihood.features, log_likelihood.actions, params, {"weight": "x"}, 0.0)
 
 
 @pytest.mark.parametrize("net_arch", [[], [8]])
@@ -53,9 +79,10 @@ def test_transpose_product_is_the_policy_gradient():
     th.testing.assert_close(fisher.transpose_product(advantages / 64), expected, rtol=1e-4, atol=1e-6)
 
 
-def test_normalized_step_satisfies_the_trust_region():
+@pytest.mark.parametrize("products", [EmpiricalFisher, closed_form])
+def test_normalized_step_satisfies_the_trust_region(products):
     log_likelihood, params, advantages = small_problem([])
-    fisher = EmpiricalFisher(log_likelihood, params, damping=1e-4)
+    fisher = products(log_likelihood, params, damping=1e-4)
     matrix = explicit_fisher(log_likelihood, params, damping=1e-4)
     gradient = fisher.transpose_product(advantages / 64)
     for cg_steps in (0, 3, 10):

@@ -1,0 +1,271 @@
+"""
+rl-baselines3-zoo with NPG: ``sb3-npg-zoo <command> [zoo flags]`` or ``python -m sb3_npg.zoo <command> ...``.
+
+Each command runs rl_zoo3's own entry point, with every one of its flags, after adding the algorithm ``npg``
+to ``rl_zoo3.ALGOS`` (``trpo``, the paper's neural-network baseline, is already there), NPG's Optuna sampler
+to the zoo's ``HYPERPARAMS_SAMPLER`` and the ``Simple*-v0`` tasks of :mod:`simplepol_envs` to gymnasium's
+registry. rl_zoo3 has no plugin mechanism; extending its registries from a wrapper is its documented way.
+
+Differences from ``python -m rl_zoo3.<command>``:
+
+- ``train --algo npg`` without ``-conf`` reads ``zoo_configs/npg_linear.yml`` (rl_zoo3 has no ``npg.yml``);
+- ``enjoy``, ``record_video`` and ``record_training`` read ``logs/`` by default instead of
+  ``rl-trained-agents/``, and never download from the Hugging Face hub;
+- ``record_training`` runs this module's ``record_video`` (so that ``npg`` is known) and uses the ffmpeg of
+  ``imageio-ffmpeg`` when there is none on the ``PATH``.
+"""
+
+import os
+
+# Before huggingface_hub is imported (by rl_zoo3): the zoo's commands run offline.
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+import argparse
+import runpy
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
+from pathlib import Path
+from typing import Any
+
+import optuna
+import rl_zoo3.enjoy
+import rl_zoo3.exp_manager
+import rl_zoo3.train
+from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+from rl_zoo3.utils import ALGOS
+from stable_baselines3.common.vec_env import VecEnv
+
+import simplepol_envs  # noqa: F401  (registers the Simple*-v0 tasks)
+from sb3_npg.hyperparams_opt import convert_npg_params, current_context, sample_npg_params, search_context
+from sb3_npg.npg import NPG
+
+ALGO = "npg"
+#: The shipped configs; ``train --algo npg`` reads the linear one when no ``-conf`` is given.
+CONFIG_FOLDER = Path(__file__).resolve().parent.parent / "zoo_configs"
+DEFAULT_CONFIG = CONFIG_FOLDER / "npg_linear.yml"
+#: Where ``enjoy``/``record_video``/``record_training`` look for agents unless ``-f/--folder`` says otherwise.
+DEFAULT_FOLDER = "logs"
+
+
+def register() -> None:
+    """Add NPG to the zoo's algorithms, hyperparameter samplers and converters (idempotent)."""
+    ALGOS[ALGO] = NPG
+    HYPERPARAMS_SAMPLER[ALGO] = sample_npg_params
+    HYPERPARAMS_CONVERTER[ALGO] = convert_npg_params
+
+
+register()
+
+
+class ExperimentManager(rl_zoo3.exp_manager.ExperimentManager):
+    """
+    The zoo's experiment manager, plus what NPG's hyperparameter search needs: each trial's sampler sees the
+    config (policy, ``policy_kwargs``) and the observation normalization it samples is applied to the trial's
+    training and evaluation envs. Other algorithms, and training without ``-optimize``, are unchanged.
+    """
+
+    _normalization_lock = threading.Lock()
+
+    def objective(self, trial: optuna.Trial) -> float:
+        """
+        Train and evaluate one trial (see rl_zoo3).
+
+        :param trial: the Optuna trial
+        :return: the last mean evaluation return
+        """
+        if self.algo != ALGO:
+            return super().objective(trial)
+        with search_context(self._hyperparams):
+            return super().objective(trial)
+
+    def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
+        """
+        Create the (wrapped) vectorized env (see rl_zoo3), normalized as the current trial sampled, if any.
+
+        :param n_envs: number of envs
+        :param eval_env: an evaluation env (no reward normalization, frozen statistics)
+        :param no_log: no Monitor log files
+        :return: the env
+        """
+        context = current_context()
+        if context is None or context.env_hyperparams is None:
+            return super().create_envs(n_envs, eval_env=eval_env, no_log=no_log)
+        with self._normalization_lock:
+            saved = self.normalize, self.normalize_kwargs
+            self.normalize, self.normalize_kwargs = False, {}
+            try:
+                # The zoo's own reading of a ``normalize`` config value.
+                self._preprocess_normalization(dict(context.env_hyperparams))
+                return super().create_envs(n_envs, eval_env=eval_env, no_log=no_log)
+            finally:
+                self.normalize, self.normalize_kwargs = saved
+
+
+@contextmanager
+def _patched(owner: Any, name: str, value: Any) -> Iterator[None]:
+    """Set ``owner.name = value`` for the duration of the block."""
+    original = getattr(owner, name)
+    setattr(owner, name, value)
+    try:
+        yield
+    finally:
+        setattr(owner, name, original)
+
+
+@contextmanager
+def _argv(command: str, args: Sequence[str]) -> Iterator[None]:
+    """Run a zoo entry point (which parses ``sys.argv``) on ``args``."""
+    with _patched(sys, "argv", [f"sb3-npg-zoo {command}", *args]):
+        yield
+
+
+def _option_value(args: Sequence[str], *names: str) -> str | None:
+    """:return: the value given to option ``names`` in ``args`` (abbreviations included, as argparse reads it)."""
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument(*names, dest="value", default=None)
+    known, _ = parser.parse_known_args(list(args))
+    return known.value
+
+
+def _with_default_folder(args: Sequence[str]) -> list[str]:
+    # argparse keeps the last value of an option, so a user's -f/--folder after this one wins.
+    return ["--folder", DEFAULT_FOLDER, *args]
+
+
+def _no_download(*args: Any, **kwargs: Any) -> None:
+    raise ValueError(
+        "sb3_npg.zoo does not download pretrained agents: train one first (`sb3-npg-zoo train ...`) "
+        f"and point -f/--folder at its log folder (default: {DEFAULT_FOLDER}/)"
+    )
+
+
+def train(args: Sequence[str]) -> None:
+    """
+    ``rl_zoo3.train`` (training, ``-optimize`` hyperparameter search), with NPG's search additions.
+
+    :param args: the zoo's ``train`` flags
+    """
+    args = list(args)
+    algo = _option_value(args, "--algo")
+    if algo == ALGO and _option_value(args, "-conf", "--conf-file") is None and DEFAULT_CONFIG.is_file():
+        args = ["-conf", str(DEFAULT_CONFIG), *args]
+    with _argv("train", args), _patched(rl_zoo3.train, "ExperimentManager", ExperimentManager):
+        rl_zoo3.train.train()
+
+
+def enjoy(args: Sequence[str]) -> None:
+    """
+    ``rl_zoo3.enjoy``: run a trained agent, reading ``logs/`` by default and never downloading.
+
+    :param args: the zoo's ``enjoy`` flags
+    """
+    with _argv("enjoy", _with_default_folder(args)), _patched(rl_zoo3.enjoy, "download_from_hub", _no_download):
+        rl_zoo3.enjoy.enjoy()
+
+
+def record_video(args: Sequence[str]) -> None:
+    """
+    ``rl_zoo3.record_video``: record an mp4 of a trained agent (``logs/`` by default).
+
+    :param args: the zoo's ``record_video`` flags
+    """
+    with _argv("record_video", _with_default_folder(args)):
+        runpy.run_module("rl_zoo3.record_video", run_name="__main__")
+
+
+@contextmanager
+def _ffmpeg_on_path() -> Iterator[None]:
+    """Put imageio-ffmpeg's binary on the ``PATH`` as ``ffmpeg`` if there is no ffmpeg there."""
+    if shutil.which("ffmpeg") is not None:
+        yield
+        return
+    import imageio_ffmpeg
+
+    with tempfile.TemporaryDirectory() as folder:
+        os.symlink(imageio_ffmpeg.get_ffmpeg_exe(), os.path.join(folder, "ffmpeg"))
+        with _patched(os, "environ", os.environ.copy()):
+            os.environ["PATH"] = folder + os.pathsep + os.environ.get("PATH", "")
+            yield
+
+
+def _call_with_npg(original: Callable[..., int]) -> Callable[..., int]:
+    """Wrap ``subprocess.call`` so that ``python -m rl_zoo3.record_video`` runs this module's ``record_video``."""
+
+    def call(command: Any, *args: Any, **kwargs: Any) -> int:
+        if isinstance(command, list) and command[1:3] == ["-m", "rl_zoo3.record_video"]:
+            command = [sys.executable, "-m", "sb3_npg.zoo", "record_video", *command[3:]]
+        return original(command, *args, **kwargs)
+
+    return call
+
+
+def record_training(args: Sequence[str]) -> None:
+    """
+    ``rl_zoo3.record_training``: one video of the final, best and checkpoint models (``logs/`` by default).
+
+    :param args: the zoo's ``record_training`` flags
+    """
+    with ExitStack() as stack:
+        stack.enter_context(_argv("record_training", _with_default_folder(args)))
+        stack.enter_context(_patched(subprocess, "call", _call_with_npg(subprocess.call)))
+        stack.enter_context(_ffmpeg_on_path())
+        runpy.run_module("rl_zoo3.record_training", run_name="__main__")
+
+
+def _plot(command: str) -> Callable[[Sequence[str]], None]:
+    """A plot command of ``rl_zoo3.plots``, imported when run (it needs ``rl_zoo3[plots]``: seaborn, ...)."""
+
+    def run(args: Sequence[str]) -> None:
+        import rl_zoo3.plots
+
+        with _argv(command, args):
+            getattr(rl_zoo3.plots, command)()
+
+    run.__doc__ = f"``rl_zoo3.{command}``, unchanged.\n\n:param args: the zoo's ``{command}`` flags"
+    return run
+
+
+COMMANDS: dict[str, Callable[[Sequence[str]], None]] = {
+    "train": train,
+    "enjoy": enjoy,
+    "record_video": record_video,
+    "record_training": record_training,
+    "plot_train": _plot("plot_train"),
+    "plot_from_file": _plot("plot_from_file"),
+    "all_plots": _plot("all_plots"),
+}
+
+USAGE = f"""usage: sb3-npg-zoo {{{",".join(COMMANDS)}}} [zoo flags]
+
+rl-baselines3-zoo with the algorithm npg (and the Simple*-v0 tasks). Every command takes the flags of
+`python -m rl_zoo3.<command>`; see `sb3-npg-zoo <command> -h`.
+
+example: sb3-npg-zoo train --algo npg --env Hopper-v5 -conf zoo_configs/npg_linear.yml -tb runs
+"""
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """
+    Run a zoo command.
+
+    :param argv: ``[command, *flags]``; ``sys.argv[1:]`` by default
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(USAGE, end="", file=sys.stdout if argv else sys.stderr)
+        raise SystemExit(0 if argv else 2)
+    command, *args = argv
+    if command not in COMMANDS:
+        print(USAGE, end="", file=sys.stderr)
+        print(f"sb3-npg-zoo: error: unknown command {command!r}, expected one of {list(COMMANDS)}", file=sys.stderr)
+        raise SystemExit(2)
+    COMMANDS[command](args)
+
+
+if __name__ == "__main__":
+    main()
