@@ -1,0 +1,102 @@
+"""The shipped rl-zoo configs: every task has an entry in every file, and every entry builds and trains."""
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from rl_zoo3.exp_manager import ExperimentManager
+from sb3_contrib import TRPO
+
+import simplepol_envs
+from sb3_npg import NPG, LinearPolicy, RFFPolicy
+from sb3_npg import zoo as _zoo  # noqa: F401  (registers npg in rl_zoo3.ALGOS)
+
+CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
+FILES = {"npg_linear.yml": "npg", "npg_rff.yml": "npg", "trpo.yml": "trpo"}
+STOCK_IDS = ["Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5"]
+SIMPLE_IDS = [
+    simplepol_envs.env_id(task, configuration)
+    for task, (_, configurations) in simplepol_envs.TASKS.items()
+    for configuration in configurations
+]
+ENV_IDS = STOCK_IDS + SIMPLE_IDS
+
+
+def load(name: str) -> dict[str, Any]:
+    with open(CONFIGS / name) as f:
+        return yaml.safe_load(f)
+
+
+def test_simple_ids_are_the_registered_ones() -> None:
+    assert len(SIMPLE_IDS) == 11
+    assert "SimpleSwimmerTerminate-v0" not in SIMPLE_IDS
+
+
+@pytest.mark.parametrize("name", FILES)
+def test_every_env_has_its_own_entry(name: str) -> None:
+    """A v5 id must never fall back to a ``default`` entry: every task is listed, and there is no default."""
+    config = load(name)
+    assert "default" not in config
+    assert sorted(config) == sorted(ENV_IDS)
+
+
+@pytest.mark.parametrize("name", FILES)
+def test_files_start_with_their_provenance(name: str) -> None:
+    text = (CONFIGS / name).read_text()
+    header = text[: text.index("\n\n")]
+    assert all(line.startswith("#") for line in header.splitlines())
+    assert "come from" in header
+    assert "Expected return" in header
+
+
+@pytest.mark.parametrize("name", ["npg_linear.yml", "npg_rff.yml"])
+def test_npg_entries_use_the_papers_settings(name: str) -> None:
+    for env_id, entry in load(name).items():
+        assert entry["delta"] == 0.05, env_id
+        assert entry["gamma"] == 0.995, env_id
+        assert entry["gae_lambda"] == 0.97, env_id
+        assert entry["cg_max_steps"] == 10, env_id
+        assert eval(entry["normalize"]) == {"norm_obs": True, "norm_reward": False}, env_id
+        assert 4_000 <= entry["n_envs"] * entry["n_steps"] <= 20_000, env_id
+
+
+def make_manager(algo: str, env_id: str, config: str, log_folder: Path, **custom: Any) -> ExperimentManager:
+    """The zoo's experiment manager, as ``train`` builds it, with a tiny budget."""
+    return ExperimentManager(
+        argparse.Namespace(),
+        algo,
+        env_id,
+        str(log_folder),
+        n_timesteps=32,
+        eval_freq=-1,
+        hyperparams=custom or None,
+        verbose=0,
+        device="cpu",
+        config=str(CONFIGS / config),
+        seed=0,
+        log_interval=-1,
+    )
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("name", FILES)
+def test_every_entry_builds_and_trains(name: str, env_id: str, tmp_path: Path) -> None:
+    algo = FILES[name]
+    entry = load(name)[env_id]
+    # The entry as shipped: zoo preprocessing (normalization, policy_kwargs, ...) and the model's constructor.
+    model, _ = make_manager(algo, env_id, name, tmp_path).setup_experiment()
+    assert isinstance(model, NPG if algo == "npg" else TRPO)
+    assert model.n_steps == entry["n_steps"]
+    assert model.env.num_envs == entry["n_envs"]
+    assert model.gamma == entry["gamma"]
+    if algo == "npg":
+        assert isinstance(model.policy, RFFPolicy if entry["policy"] == "RFFPolicy" else LinearPolicy)
+        assert model.delta == entry["delta"]
+    model.env.close()
+    # The same entry with a tiny batch, trained for two iterations.
+    manager = make_manager(algo, env_id, name, tmp_path, n_envs=1, n_steps=16, batch_size=16)
+    model, _ = manager.setup_experiment()
+    manager.learn(model)
+    assert model.num_timesteps == 32

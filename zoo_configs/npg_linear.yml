@@ -1,0 +1,82 @@
+# NPG with a linear policy (Rajeswaran et al. 2017), rl-baselines3-zoo hyperparameters keyed by gymnasium v5 ids
+# and by the simplepol_envs tasks. Use: sb3-npg-zoo train --algo npg --env Hopper-v5 -conf zoo_configs/npg_linear.yml
+#
+# Where the values come from:
+# - delta 0.05, gae_lambda 0.97: the paper (same values on every task); gamma 0.995, 10 CG steps, damping 1e-4,
+#   log_std_init 0: the authors' public follow-up code (see /work/shared/ANCHORS.md). The value function is NPG's
+#   default MLP, fitted on the previous iteration's data as in the paper.
+# - normalize: observations only (VecNormalize norm_obs, no reward normalization), as rl-zoo does for MuJoCo and as
+#   ARS found essential for linear policies; the policy then sees standardized observations.
+# - n_envs * n_steps = 10k samples per iteration (10 episodes of up to 1000 steps), 20k for Walker2d, Ant and
+#   Humanoid: our choice, in the paper's setting of a handful of full-length trajectories per iteration.
+# - n_timesteps: the paper's Table 2 episodes-to-threshold for the linear policy times 1000 steps (an upper bound:
+#   Hopper, Walker2d, Ant and Humanoid episodes end early when the robot falls), rounded up. The Simple*-v0 tasks
+#   (no termination, paper Section 4) get the budget of their stock counterpart; the paper gives no numbers there.
+#
+# Expected return of the stochastic policy at the end of the budget (paper Table 1, Gym-v1, 3 seeds; v5 differs
+# slightly): Swimmer 362, Hopper 3466, HalfCheetah 3810, Walker2d 4881, Ant 3980, Humanoid 5873. Simple*-v0: the
+# paper reports curves only; no target. Measured with these files: see the sb3_npg issue note (issue 4).
+
+Swimmer-v5: &npg-defaults
+  policy: 'LinearPolicy'
+  n_timesteps: !!float 1.5e6
+  n_envs: 1
+  n_steps: 10000
+  gamma: 0.995
+  gae_lambda: 0.97
+  delta: 0.05
+  cg_max_steps: 10
+  cg_damping: !!float 1e-4
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  policy_kwargs: "dict(log_std_init=0.0)"
+
+Hopper-v5:
+  <<: *npg-defaults
+  n_timesteps: !!float 1.4e7
+
+HalfCheetah-v5:
+  <<: *npg-defaults
+  n_timesteps: !!float 1.2e7
+
+Walker2d-v5: &npg-large
+  <<: *npg-defaults
+  n_timesteps: !!float 3.7e7
+  n_steps: 20000
+
+Ant-v5:
+  <<: *npg-large
+  n_timesteps: !!float 4e7
+
+Humanoid-v5:
+  <<: *npg-large
+  n_timesteps: !!float 8e7
+
+# === simplepol_envs (paper Section 4): Diverse = wide starting states, Peaked = stock ones, no termination;
+# Terminate = stock starting states and healthy termination ===
+SimpleSwimmerDiverse-v0:
+  <<: *npg-defaults
+SimpleSwimmerPeaked-v0:
+  <<: *npg-defaults
+
+SimpleHopperDiverse-v0: &npg-simple-hopper
+  <<: *npg-defaults
+  n_timesteps: !!float 1.4e7
+SimpleHopperPeaked-v0:
+  <<: *npg-simple-hopper
+SimpleHopperTerminate-v0:
+  <<: *npg-simple-hopper
+
+SimpleWalkerDiverse-v0: &npg-simple-walker
+  <<: *npg-large
+SimpleWalkerPeaked-v0:
+  <<: *npg-simple-walker
+SimpleWalkerTerminate-v0:
+  <<: *npg-simple-walker
+
+SimpleAntDiverse-v0: &npg-simple-ant
+  <<: *npg-large
+  n_timesteps: !!float 4e7
+SimpleAntPeaked-v0:
+  <<: *npg-simple-ant
+SimpleAntTerminate-v0:
+  <<: *npg-simple-ant

@@ -1,0 +1,81 @@
+# NPG with a random-Fourier-feature (RBF) policy (Rajeswaran et al. 2017), rl-baselines3-zoo hyperparameters keyed
+# by gymnasium v5 ids and by the simplepol_envs tasks.
+# Use: sb3-npg-zoo train --algo npg --env SimpleHopperDiverse-v0 -conf zoo_configs/npg_rff.yml -tb runs
+#
+# Where the values come from:
+# - delta 0.05, gae_lambda 0.97, 500 features ("up to 500" in the paper; the bandwidth nu is estimated from the
+#   first batch of observations, as the paper's "mean pairwise distance" rule): the paper. gamma 0.995, 10 CG steps,
+#   damping 1e-4, log_std_init 0: the authors' public follow-up code (see /work/shared/ANCHORS.md).
+# - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
+#   observation dimension.
+# - n_envs * n_steps = 10k samples per iteration, 20k for Walker2d, Ant and Humanoid: our choice.
+# - n_timesteps: the paper's Table 2 episodes-to-threshold for the RBF policy times 1000 steps (an upper bound for
+#   tasks with termination), rounded up. The Simple*-v0 tasks get the budget of their stock counterpart; the paper
+#   gives no numbers there.
+#
+# Expected return of the stochastic policy at the end of the budget (paper Table 1, Gym-v1, 3 seeds; v5 differs
+# slightly): Swimmer 361, Hopper 3590, HalfCheetah 6477, Walker2d 5631, Ant 4297, Humanoid 6237. Simple*-v0: the
+# paper reports curves only; no target. Measured with these files: see the sb3_npg issue note (issue 4).
+
+Swimmer-v5: &rff-defaults
+  policy: 'RFFPolicy'
+  n_timesteps: !!float 1.6e6
+  n_envs: 1
+  n_steps: 10000
+  gamma: 0.995
+  gae_lambda: 0.97
+  delta: 0.05
+  cg_max_steps: 10
+  cg_damping: !!float 1e-4
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  policy_kwargs: "dict(n_features=500, log_std_init=0.0)"
+
+Hopper-v5:
+  <<: *rff-defaults
+  n_timesteps: !!float 9e6
+
+HalfCheetah-v5:
+  <<: *rff-defaults
+  n_timesteps: !!float 6e6
+
+Walker2d-v5: &rff-large
+  <<: *rff-defaults
+  n_timesteps: !!float 2.6e7
+  n_steps: 20000
+
+Ant-v5:
+  <<: *rff-large
+  n_timesteps: !!float 3e7
+
+Humanoid-v5:
+  <<: *rff-large
+  n_timesteps: !!float 1e8
+
+# === simplepol_envs (paper Section 4) ===
+SimpleSwimmerDiverse-v0:
+  <<: *rff-defaults
+SimpleSwimmerPeaked-v0:
+  <<: *rff-defaults
+
+SimpleHopperDiverse-v0: &rff-simple-hopper
+  <<: *rff-defaults
+  n_timesteps: !!float 9e6
+SimpleHopperPeaked-v0:
+  <<: *rff-simple-hopper
+SimpleHopperTerminate-v0:
+  <<: *rff-simple-hopper
+
+SimpleWalkerDiverse-v0: &rff-simple-walker
+  <<: *rff-large
+SimpleWalkerPeaked-v0:
+  <<: *rff-simple-walker
+SimpleWalkerTerminate-v0:
+  <<: *rff-simple-walker
+
+SimpleAntDiverse-v0: &rff-simple-ant
+  <<: *rff-large
+  n_timesteps: !!float 3e7
+SimpleAntPeaked-v0:
+  <<: *rff-simple-ant
+SimpleAntTerminate-v0:
+  <<: *rff-simple-ant

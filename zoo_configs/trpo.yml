@@ -1,0 +1,73 @@
+# sb3-contrib TRPO with an MLP policy: the paper's neural-network comparison (Rajeswaran et al. 2017, Table 1
+# "TRPO+NN"), rl-baselines3-zoo hyperparameters keyed by gymnasium v5 ids and by the simplepol_envs tasks.
+# Use: sb3-npg-zoo train --algo trpo --env Hopper-v5 -conf zoo_configs/trpo.yml
+#
+# Where the values come from: rl-baselines3-zoo 2.9.2's own hyperparams/trpo.yml, its tuned MuJoCo v4 entries
+# (`&mujoco-defaults`, themselves the tuned pybullet defaults with 1M steps; HalfCheetah target_kl 0.04, Swimmer
+# gamma 0.9999, Humanoid 2M steps) rekeyed to v5 ids, because rl-zoo's file has v4 keys only and a v5 id silently
+# falls back to its `default` entry. The Simple*-v0 tasks take the entry of their stock counterpart (Swimmer,
+# Hopper, Walker2d, Ant), untuned.
+#
+# Expected return (rl-zoo benchmark, v3 envs, 1M steps): Swimmer 366, Hopper 3618, HalfCheetah 1786, Walker2d 4933,
+# Ant 4982; Humanoid: not benchmarked by rl-zoo (the paper's TRPO+NN reached 6482 with far more samples).
+# Measured here on v5 (ANCHORS.md, seed 0): Swimmer-v5 reached 325 after 351k steps, Hopper-v5 3120 after 201k.
+
+Ant-v5: &mujoco-defaults
+  normalize: true
+  n_envs: 2
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  batch_size: 128
+  n_steps: 1024
+  gamma: 0.99
+  gae_lambda: 0.95
+  sub_sampling_factor: 1
+  cg_max_steps: 25
+  cg_damping: 0.1
+  n_critic_updates: 20
+  learning_rate: !!float 1e-3
+
+HalfCheetah-v5:
+  <<: *mujoco-defaults
+  target_kl: 0.04
+
+Hopper-v5:
+  <<: *mujoco-defaults
+
+Walker2d-v5:
+  <<: *mujoco-defaults
+
+Humanoid-v5:
+  <<: *mujoco-defaults
+  n_timesteps: !!float 2e6
+
+Swimmer-v5: &mujoco-swimmer
+  <<: *mujoco-defaults
+  gamma: 0.9999
+
+# === simplepol_envs (paper Section 4): the entry of the stock counterpart ===
+SimpleSwimmerDiverse-v0:
+  <<: *mujoco-swimmer
+SimpleSwimmerPeaked-v0:
+  <<: *mujoco-swimmer
+
+SimpleHopperDiverse-v0:
+  <<: *mujoco-defaults
+SimpleHopperPeaked-v0:
+  <<: *mujoco-defaults
+SimpleHopperTerminate-v0:
+  <<: *mujoco-defaults
+
+SimpleWalkerDiverse-v0:
+  <<: *mujoco-defaults
+SimpleWalkerPeaked-v0:
+  <<: *mujoco-defaults
+SimpleWalkerTerminate-v0:
+  <<: *mujoco-defaults
+
+SimpleAntDiverse-v0:
+  <<: *mujoco-defaults
+SimpleAntPeaked-v0:
+  <<: *mujoco-defaults
+SimpleAntTerminate-v0:
+  <<: *mujoco-defaults
