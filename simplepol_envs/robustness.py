@@ -231,7 +231,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
+def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
     """
     Run the evaluation and write ``<name>.csv`` (summary per magnitude), ``<name>_episodes.csv``
     and ``<name>.png`` in ``--out-dir``.
@@ -298,6 +298,15 @@ def main(argv: Sequence[str] | None = None) -> pd.DataFrame:
         print(summary.round(3).to_string(index=False))
     print(f"wrote {stem}.csv, {stem}_episodes.csv and {stem}.png")
     return summary
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """
+    Entry point of ``python -m simplepol_envs.robustness`` and ``simplepol-robustness`` (see :func:`run`).
+
+    :param argv: command-line arguments (``None``: ``sys.argv``)
+    """
+    run(argv)
 
 
 if __name__ == "__main__":

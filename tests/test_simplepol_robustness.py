@@ -3,6 +3,8 @@
 import json
 import os
 import shutil
+import subprocess
+import sys
 import zipfile
 
 import gymnasium as gym
@@ -44,7 +46,7 @@ def test_cli_writes_csv_and_png(hopper_model, tmp_path):
     out = tmp_path / "out"
     args = ["--model", hopper_model, hopper_model, "--label", "first", "second", "--env", "SimpleHopperPeaked-v0"]
     args += ["--magnitudes", "-300", "0", "300", "--episodes", "2", "--time", "0.2", "--max-steps", "150"]
-    summary = robustness.main([*args, "--out-dir", str(out), "--name", "hopper"])
+    summary = robustness.run([*args, "--out-dir", str(out), "--name", "hopper"])
 
     table = pd.read_csv(out / "hopper.csv")
     assert list(table["magnitude"]) == [-300.0, 0.0, 300.0] * 2
@@ -60,6 +62,14 @@ def test_cli_writes_csv_and_png(hopper_model, tmp_path):
     np.testing.assert_allclose(first["distance_mean"], second["distance_mean"])
     distance = dict(zip(first["magnitude"], first["distance_mean"], strict=True))
     assert distance[-300.0] < distance[0.0] < distance[300.0]
+
+
+def test_module_command_exits_cleanly(hopper_model, tmp_path):
+    command = [sys.executable, "-m", "simplepol_envs.robustness", "--model", hopper_model]
+    command += ["--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "50", "--episodes", "1", "--max-steps", "10"]
+    result = subprocess.run([*command, "--out-dir", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "SimpleHopperPeaked-v0.csv").exists() and (tmp_path / "SimpleHopperPeaked-v0.png").exists()
 
 
 def test_zero_push_equals_an_unperturbed_run(hopper_model):
@@ -158,7 +168,7 @@ def test_vecnormalize_from_zoo_layout(hopper_model, tmp_path):
 
     # The CLI finds and uses the statistics by itself.
     args = ["--model", str(model_path), "--env", env_id, "--magnitudes", "0", "--episodes", "1"]
-    summary = robustness.main([*args, "--max-steps", "20", "--out-dir", str(tmp_path / "out")])
+    summary = robustness.run([*args, "--max-steps", "20", "--out-dir", str(tmp_path / "out")])
     assert len(summary) == 1 and os.path.exists(tmp_path / "out" / f"{env_id}.png")
 
 
