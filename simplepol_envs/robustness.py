@@ -87,7 +87,8 @@ def evaluate_robustness(
     :param env_kwargs: extra ``gym.make`` arguments
     :param max_steps: cut episodes after this many steps (``None``: the env's time limit)
     :return: one row per episode: ``perturbation``, ``magnitude``, ``episode``, ``seed``,
-        ``distance``, ``return``, ``length``, ``terminated``
+        ``distance``, ``return``, ``length``, ``terminated`` and ``perturbed`` (whether the episode
+        lasted past the perturbation time)
     """
     if n_episodes < 1:
         raise ValueError(f"n_episodes must be at least 1, got {n_episodes}")
@@ -130,6 +131,7 @@ def evaluate_robustness(
                     "return": episode_return,
                     "length": length,
                     "terminated": bool(terminated),
+                    "perturbed": bool(env.unwrapped.data.time > perturb_time + 1e-9),
                 }
             )
     env.close()
@@ -152,6 +154,7 @@ def summarize(episodes: pd.DataFrame) -> pd.DataFrame:
     summary["return_mean"] = grouped["return"].mean()
     summary["length_mean"] = grouped["length"].mean()
     summary["terminated_share"] = grouped["terminated"].mean()
+    summary["perturbed_share"] = grouped["perturbed"].mean()
     summary["episodes"] = grouped.size()
     return summary.reset_index()
 
@@ -284,6 +287,8 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
         tables.append(episodes)
     episodes = pd.concat(tables, ignore_index=True)
     summary = summarize(episodes)
+    if not episodes["perturbed"].all():
+        print(f"warning: {int((~episodes['perturbed']).sum())} episode(s) ended before the perturbation at --time")
 
     os.makedirs(args.out_dir, exist_ok=True)
     name = args.name or args.env.split(":")[-1]

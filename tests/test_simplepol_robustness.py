@@ -54,7 +54,7 @@ def test_cli_writes_csv_and_png(hopper_model, tmp_path):
     assert (table["episodes"] == 2).all()
     pd.testing.assert_frame_equal(table, summary, check_dtype=False)
     episodes = pd.read_csv(out / "hopper_episodes.csv")
-    assert len(episodes) == 2 * 3 * 2 and (episodes["length"] == 150).all()
+    assert len(episodes) == 2 * 3 * 2 and (episodes["length"] == 150).all() and episodes["perturbed"].all()
     assert (out / "hopper.png").read_bytes()[:8] == PNG_SIGNATURE
 
     # Same model, same seeds: the same numbers; a forward push carries the body further than a backward one.
@@ -91,7 +91,7 @@ def test_turn_sweep_on_swimmer(tmp_path):
     episodes = robustness.evaluate_robustness(
         model, "SimpleSwimmerPeaked-v0", n_episodes=1, perturb_time=0.4, max_steps=30
     )
-    assert set(episodes["perturbation"]) == {"turn"}
+    assert set(episodes["perturbation"]) == {"turn"} and episodes["perturbed"].all()
     np.testing.assert_allclose(sorted(set(episodes["magnitude"])), np.linspace(-np.pi / 2, np.pi / 2, 7), atol=1e-6)
     with pytest.raises(ValueError, match=r"angle must be in \[-pi/2, pi/2\]"):
         robustness.evaluate_robustness(model, "SimpleSwimmerPeaked-v0", magnitudes=[2.0], max_steps=5)
