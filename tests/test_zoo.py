@@ -1,0 +1,231 @@
+"""The zoo plugin: train, enjoy, record_video, plots and -optimize through ``sb3_npg.zoo``, in-process."""
+
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import optuna
+import pytest
+from matplotlib import pyplot as plt
+from stable_baselines3.common.vec_env import VecNormalize
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from sb3_npg import zoo
+
+CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
+STEPS = 3000
+# Small budgets: one env, 1000-step iterations (a full episode of the Simple tasks, which never terminate).
+FAST = ["-n", str(STEPS), "--num-threads", "1", "--seed", "0", "-params", "n_envs:1", "n_steps:1000", "batch_size:200"]
+RUNS = {
+    # name: (algo, config file, env id)
+    "npg_linear-Hopper": ("npg", "npg_linear.yml", "Hopper-v5"),
+    "npg_linear-Simple": ("npg", "npg_linear.yml", "SimpleSwimmerDiverse-v0"),
+    "npg_rff-Hopper": ("npg", "npg_rff.yml", "Hopper-v5"),
+    "npg_rff-Simple": ("npg", "npg_rff.yml", "SimpleHopperDiverse-v0"),
+    "trpo-Hopper": ("trpo", "trpo.yml", "Hopper-v5"),
+    "trpo-Simple": ("trpo", "trpo.yml", "SimpleHopperDiverse-v0"),
+}
+RFF_HOPPER = ["train", "--algo", "npg", "--env", "Hopper-v5", "-conf", str(CONFIGS / "npg_rff.yml")]
+# The run that is also evaluated during training, for all_plots.
+EVALUATED = "npg_linear-Hopper"
+
+
+@pytest.fixture(autouse=True)
+def no_network(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Nothing in the zoo commands may reach the network (e.g. the Hugging Face hub)."""
+
+    def refuse(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError("network access attempted")
+
+    monkeypatch.setattr(socket.socket, "connect", refuse)
+    monkeypatch.setattr(socket, "create_connection", refuse)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Train every run of ``RUNS`` once, each in its own folder; :return: run name -> folder."""
+    folders = {}
+    for name, (algo, config, env_id) in RUNS.items():
+        folder = tmp_path_factory.mktemp(name)
+        evaluation = ["--eval-freq", "1000", "--eval-episodes", "2"] if name == EVALUATED else ["--eval-freq", "-1"]
+        logs = ["-f", str(folder / "logs"), "-tb", str(folder / "runs")]
+        zoo.main(["train", "--algo", algo, "--env", env_id, "-conf", str(CONFIGS / config), *FAST, *evaluation, *logs])
+        folders[name] = folder
+    return folders
+
+
+def scalar_tags(folder: Path) -> set[str]:
+    (event_file,) = folder.glob("*/*/events.out.tfevents.*")
+    accumulator = EventAccumulator(str(event_file))
+    accumulator.Reload()
+    return set(accumulator.Tags()["scalars"])
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_train_writes_the_zoo_logs_folder(trained: dict[str, Path], name: str) -> None:
+    algo, _, env_id = RUNS[name]
+    run = trained[name] / "logs" / algo / f"{env_id}_1"
+    assert (run / f"{env_id}.zip").is_file()
+    assert (run / env_id / "config.yml").is_file()
+    assert (run / env_id / "vecnormalize.pkl").is_file()
+    assert list(run.glob("*.monitor.csv"))
+    tags = scalar_tags(trained[name] / "runs")
+    assert "rollout/ep_rew_mean" in tags
+    assert ("train/kl" if algo == "npg" else "train/kl_divergence_loss") in tags
+    if algo == "npg":
+        assert {"train/step_size", "train/explained_variance", "time/episodes"} <= tags
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_enjoy_runs_the_trained_agent_headless(
+    trained: dict[str, Path], name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    algo, _, env_id = RUNS[name]
+    logs = trained[name] / "logs"
+    zoo.main(["enjoy", "--algo", algo, "--env", env_id, "-f", str(logs), "--no-render", "-n", "1000"])
+    out = capsys.readouterr().out
+    assert f"Loading {logs / algo / f'{env_id}_1' / f'{env_id}.zip'}" in out
+    assert "Episode Reward" in out
+
+
+def test_enjoy_reads_logs_by_default(
+    trained: dict[str, Path], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(trained["npg_rff-Simple"])
+    zoo.main(["enjoy", "--algo", "npg", "--env", "SimpleHopperDiverse-v0", "--no-render", "-n", "10"])
+    assert "Loading logs/npg/SimpleHopperDiverse-v0_1/SimpleHopperDiverse-v0.zip" in capsys.readouterr().out
+
+
+def test_enjoy_never_downloads(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    # No local agent: the zoo's own error, not a download.
+    with pytest.raises(AssertionError, match="logs/npg folder was not found"):
+        zoo.main(["enjoy", "--algo", "npg", "--env", "Hopper-v5", "--no-render"])
+    # rl_zoo3 downloads from the hub for an rl-trained-agents folder; we refuse.
+    with pytest.raises(ValueError, match="does not download"):
+        zoo.main(["enjoy", "--algo", "npg", "--env", "Hopper-v5", "--no-render", "-f", "rl-trained-agents"])
+
+
+@pytest.mark.parametrize("name", ["npg_linear-Hopper", "npg_rff-Simple"])
+def test_record_video_writes_an_mp4(trained: dict[str, Path], name: str) -> None:
+    algo, _, env_id = RUNS[name]
+    logs = trained[name] / "logs"
+    output = trained[name] / "videos"
+    zoo.main(["record_video", "--algo", algo, "--env", env_id, "-f", str(logs), "-n", "5", "-o", str(output)])
+    (video,) = output.glob("*.mp4")
+    assert video.name.startswith(f"final-model-{algo}-{env_id}")
+    assert video.stat().st_size > 0
+
+
+def test_record_training_joins_the_videos(trained: dict[str, Path]) -> None:
+    logs = trained["npg_linear-Hopper"] / "logs"
+    output = trained["npg_linear-Hopper"] / "training-video"
+    zoo.main(["record_training", "--algo", "npg", "--env", "Hopper-v5", "-f", str(logs), "-n", "5", "-o", str(output)])
+    assert (output / "training.mp4").stat().st_size > 0
+    assert any(path.name.startswith("best-model") for path in output.glob("*.mp4"))
+
+
+def test_plots(trained: dict[str, Path], tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    # Two runs (the zoo's tables need more than one): the evaluated one and a copy of it.
+    shutil.copytree(trained[EVALUATED] / "logs" / "npg" / "Hopper-v5_1", logs / "npg" / "Hopper-v5_1")
+    shutil.copytree(trained[EVALUATED] / "logs" / "npg" / "Hopper-v5_1", logs / "npg" / "Hopper-v5_2")
+    plt.close("all")
+    zoo.main(["plot_train", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "-w", "1"])
+    assert plt.get_figlabels() == ["Training Episodic Reward"]
+    plt.close("all")
+    results = tmp_path / "results"
+    zoo.main(["all_plots", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "--no-display", "-o", str(results)])
+    assert results.with_suffix(".pkl").is_file()
+    plt.close("all")
+    plot = tmp_path / "plot.png"
+    zoo.main(["plot_from_file", "-i", str(results.with_suffix(".pkl")), "-o", str(plot), "--format", "png"])
+    assert plot.is_file()
+    plt.close("all")
+
+
+def test_optimize_into_sqlite_and_resume(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    storage = f"sqlite:///{tmp_path / 'npg.db'}"
+    # (VecNormalize?, normalized reward?) of every env the experiment manager creates
+    envs: list[tuple[bool, bool]] = []
+    create_envs = zoo.ExperimentManager.create_envs
+
+    def recording_create_envs(self: zoo.ExperimentManager, *args: Any, **kwargs: Any) -> Any:
+        env = create_envs(self, *args, **kwargs)
+        envs.append((isinstance(env, VecNormalize), isinstance(env, VecNormalize) and env.norm_reward))
+        return env
+
+    monkeypatch.setattr(zoo.ExperimentManager, "create_envs", recording_create_envs)
+
+    def optimize(n_trials: int, seed: int) -> None:
+        search = ["-optimize", "--n-trials", str(n_trials), "--n-evaluations", "1", "--eval-episodes", "1"]
+        search += ["--sampler", "random", "--pruner", "none", "--no-optim-plots", "--storage", storage]
+        zoo.main([*RFF_HOPPER, "-n", "500", "--num-threads", "1", "--seed", str(seed), *search, "--study-name", "S"])
+
+    optimize(2, seed=0)
+    study = optuna.load_study(study_name="S", storage=storage)
+    assert [t.state for t in study.trials] == [optuna.trial.TrialState.COMPLETE] * 2
+    params = study.trials[0].params
+    assert set(params) == {
+        "delta",
+        "cg_max_steps",
+        "one_minus_gamma",
+        "one_minus_gae_lambda",
+        "n_steps_pow",
+        "log_std_init",
+        "normalization",
+        "n_features",  # RFFPolicy only
+    }
+    # setup_experiment's env has the config's obs normalization; each trial's train and eval envs the sampled one.
+    expected = {"none": (False, False), "obs": (True, False), "obs_and_reward": (True, True)}
+    assert envs[0] == (True, False)
+    for number, trial in enumerate(study.trials):
+        train_env, eval_env = envs[1 + 2 * number], envs[2 + 2 * number]
+        assert train_env == expected[trial.params["normalization"]]
+        assert eval_env == (expected[trial.params["normalization"]][0], False)
+
+    optimize(1, seed=1)
+    assert len(optuna.load_study(study_name="S", storage=storage).trials) == 3
+    # A stored trial's hyperparameters train a model (the zoo's --trial-id).
+    stored = ["--storage", storage, "--study-name", "S", "--trial-id", "1"]
+    zoo.main([*RFF_HOPPER, "-n", "500", "--eval-freq", "-1", "--num-threads", "1", *stored])
+    # (-optimize makes a run folder too, without a model)
+    (run,) = [run for run in (tmp_path / "logs" / "npg").glob("Hopper-v5_*") if (run / "Hopper-v5.zip").is_file()]
+    config = (run / "Hopper-v5" / "config.yml").read_text()
+    assert f"n_features: {study.trials[1].params['n_features']}" in config
+
+
+def test_bad_algo_gives_the_zoos_error(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main(["train", "--algo", "nope", "--env", "Hopper-v5"])
+    assert excinfo.value.code == 2
+    assert "argument --algo: invalid choice: 'nope'" in capsys.readouterr().err
+
+
+def test_bad_env_gives_the_zoos_error() -> None:
+    with pytest.raises(ValueError, match="Hoper-v5 not found in gym registry, you maybe meant Hopper-v5") as excinfo:
+        zoo.main(["train", "--algo", "npg", "--env", "Hoper-v5"])
+    assert "rl_zoo3" in str(excinfo.traceback[-1].path)
+
+
+def test_unknown_command(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main(["trian"])
+    assert excinfo.value.code == 2
+    assert "unknown command 'trian'" in capsys.readouterr().err
+
+
+def test_command_line() -> None:
+    """``python -m sb3_npg.zoo`` is the same program, with npg among the zoo's algorithms."""
+    result = subprocess.run(
+        [sys.executable, "-m", "sb3_npg.zoo", "train", "-h"], capture_output=True, text=True, check=True, timeout=60
+    )
+    assert "npg" in result.stdout and "--conf-file" in result.stdout
