@@ -1,0 +1,16 @@
+"""
+The paper's experiments (Rajeswaran et al. 2017) as grids of ordinary rl-zoo trainings, with resumable local or
+Ray execution and reports beside the paper's numbers::
+
+    python -m sb3_npg.experiments run table1 --seeds 3 --budget 0.1 --out results/
+    python -m sb3_npg.experiments report table1 --out results/
+
+Modules: :mod:`~sb3_npg.experiments.grid` (what each experiment runs), :mod:`~sb3_npg.experiments.execution`
+(running a grid, resume, Ray), :mod:`~sb3_npg.experiments.evaluation` (final returns and robustness of a trained
+run), :mod:`~sb3_npg.experiments.report` (tables and plots), :mod:`~sb3_npg.experiments.paper` (the paper's
+numbers).
+"""
+
+from sb3_npg.experiments.grid import EXPERIMENTS, Experiment, RunSpec, Variant, build_grid
+
+__all__ = ["EXPERIMENTS", "Experiment", "RunSpec", "Variant", "build_grid"]

@@ -1,0 +1,122 @@
+"""
+Command line: ``python -m sb3_npg.experiments {list,run,report,evaluate} ...``; see ``--help``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+
+from sb3_npg.experiments.grid import EXPERIMENTS, build_grid, parse_params
+
+EPILOG = "experiments:\n" + "\n".join(f"  {name:<11} {e.description}" for name, e in EXPERIMENTS.items())
+
+
+def _grid_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
+    parser.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1 (default: 3, as the paper)")
+    parser.add_argument(
+        "--budget", type=float, default=1.0, help="fraction of each config's n_timesteps to train (default: 1)"
+    )
+    parser.add_argument("--out", default="results", help="results folder (default: results/)")
+    parser.add_argument("--only", nargs="+", default=[], metavar="PATTERN", help="run ids to keep (shell patterns)")
+    parser.add_argument(
+        "--params",
+        nargs="+",
+        default=[],
+        metavar="KEY:VALUE",
+        help="extra zoo -params for every run (e.g. n_steps:500)",
+    )
+    parser.add_argument("--eval-episodes", type=int, default=10, help="final evaluation episodes per action mode")
+    parser.add_argument("--robustness-episodes", type=int, default=5, help="robustness episodes per magnitude")
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    :param argv: the arguments (``None``: ``sys.argv[1:]``)
+    :return: the parsed arguments
+    """
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_npg.experiments",
+        description="Run and report the paper's experiments as rl-zoo trainings.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="train (and evaluate) every run of an experiment that is not done yet")
+    _grid_arguments(run)
+    run.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local runs in parallel (default: cores)")
+    run.add_argument("--ray-address", help="run as Ray tasks on this cluster ('auto', 'host:port', 'local')")
+    show = commands.add_parser("list", help="print the runs of an experiment, their state and commands")
+    _grid_arguments(show)
+    report = commands.add_parser("report", help="write tables and plots of the finished runs under OUT/report/")
+    report.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
+    report.add_argument("--out", default="results", help="results folder (default: results/)")
+    evaluate = commands.add_parser("evaluate", help="evaluate one trained run folder (done by `run`)")
+    evaluate.add_argument("run_dir", help="the run's folder")
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """
+    :param argv: the arguments (``None``: ``sys.argv[1:]``)
+    :return: the exit status
+    """
+    args = parse_args(argv)
+    if args.command == "evaluate":
+        from sb3_npg.experiments.evaluation import evaluate_run
+
+        evaluation = evaluate_run(args.run_dir)
+        print(f"stoc {evaluation['stoc']['return_mean']:.2f}, mean {evaluation['mean']['return_mean']:.2f}")
+        return 0
+    if args.command == "report":
+        from sb3_npg.experiments.report import write_report
+
+        for path in write_report(args.name, args.out).values():
+            print(f"wrote {path}")
+        return 0
+
+    from sb3_npg.experiments.execution import run_local, run_ray, run_state
+
+    specs = build_grid(
+        args.name,
+        seeds=args.seeds,
+        budget=args.budget,
+        only=args.only,
+        extra_params=parse_params(args.params),
+        eval_episodes=args.eval_episodes,
+        robustness_episodes=args.robustness_episodes,
+    )
+    states = {spec.run_id: run_state(spec, args.out) for spec in specs}
+    if args.command == "list":
+        for spec in specs:
+            print(f"{states[spec.run_id]:<10} {spec.run_id}: {spec.shell_command(args.out)}")
+        return 0
+    different = [spec.folder(args.out) for spec in specs if states[spec.run_id] == "different"]
+    if different:
+        print(
+            "These run folders hold finished runs made with other settings (budget, params, ...); use another "
+            "--out or delete them:\n  " + "\n  ".join(map(str, different)),
+            file=sys.stderr,
+        )
+        return 2
+    pending = [spec for spec in specs if states[spec.run_id] != "done"]
+    print(f"{args.name}: {len(specs)} runs, {len(specs) - len(pending)} done, {len(pending)} to run", flush=True)
+    try:
+        if args.ray_address:
+            results = run_ray(pending, args.out, args.ray_address)
+        else:
+            results = run_local(pending, args.out, args.workers)
+    except KeyboardInterrupt:
+        print("interrupted: finished runs are kept; run the same command again to resume", file=sys.stderr)
+        return 130
+    failed = [result for result in results if result.status not in ("done", "skipped")]
+    for result in failed:
+        print(f"{result.status}: {result.run_id} {result.message}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,282 @@
+"""
+Running a grid: each run is a zoo training subprocess then an evaluation subprocess, in its own folder, finished
+by a completion marker; runs go to a local thread pool (default) or to Ray tasks (``--ray-address``).
+
+Resume: ``run.json``, the marker, is written atomically after the model, the TensorBoard events and the evaluation
+are saved. A run whose marker is present, readable, made by the same spec and whose files are intact is skipped;
+any other existing run folder (interrupted, crashed, corrupt) is deleted and the run starts again.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import threading
+import time
+import zipfile
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from sb3_npg.experiments.evaluation import (
+    EVALUATION_FILE,
+    ROBUSTNESS_FILE,
+    SPEC_FILE,
+    event_folder,
+    model_path,
+    write_json,
+)
+from sb3_npg.experiments.grid import RunSpec
+
+MARKER_FILE = "run.json"
+TRAIN_LOG = "train.log"
+EVALUATE_LOG = "evaluate.log"
+PACKAGES = ("sb3-npg", "stable-baselines3", "sb3-contrib", "rl_zoo3", "gymnasium", "mujoco", "torch", "numpy")
+
+# Local execution: the live subprocesses, so that an interrupt can stop them.
+_live: set[subprocess.Popen] = set()
+_live_lock = threading.Lock()
+_stopping = threading.Event()
+
+
+class RunInterrupted(Exception):
+    """The runner was interrupted while this run was in progress."""
+
+
+@dataclass
+class RunResult:
+    """
+    The outcome of one run.
+
+    :param run_id: the run's id
+    :param status: ``"done"``, ``"skipped"``, ``"failed"`` or ``"interrupted"``
+    :param wall_s: seconds spent (0 when skipped)
+    :param message: what failed, with the log to read
+    """
+
+    run_id: str
+    status: str
+    wall_s: float = 0.0
+    message: str = ""
+
+
+def versions() -> dict[str, str]:
+    """:return: Python and package versions"""
+    found = {"python": platform.python_version()}
+    for package in PACKAGES:
+        try:
+            found[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            found[package] = "not installed"
+    return found
+
+
+def read_marker(run_dir: Path) -> dict[str, Any] | None:
+    """
+    :param run_dir: the run's folder
+    :return: the completion marker, or ``None`` when missing or unreadable
+    """
+    try:
+        with open(run_dir / MARKER_FILE) as file:
+            marker = json.load(file)
+    except (OSError, ValueError):
+        return None
+    return marker if isinstance(marker, dict) else None
+
+
+def _intact_zip(path: Path) -> bool:
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return archive.testzip() is None
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def run_state(spec: RunSpec, out: str | Path) -> str:
+    """
+    Where a run stands.
+
+    :param spec: the run
+    :param out: the results folder
+    :return: ``"done"`` (finished, intact), ``"missing"`` (no folder), ``"incomplete"`` (a folder without a valid
+        marker or with damaged files: to redo) or ``"different"`` (finished with another spec, e.g. another budget)
+    """
+    run_dir = spec.folder(out)
+    if not run_dir.exists():
+        return "missing"
+    marker = read_marker(run_dir)
+    if marker is None or "spec" not in marker:
+        return "incomplete"
+    try:
+        finished = RunSpec.from_dict(marker["spec"])
+    except (TypeError, ValueError):
+        return "incomplete"
+    needed = [run_dir / EVALUATION_FILE] + ([run_dir / ROBUSTNESS_FILE] if spec.robustness_env else [])
+    if not (_intact_zip(model_path(run_dir, finished)) and event_folder(run_dir) and all(p.is_file() for p in needed)):
+        return "incomplete"
+    return "done" if finished == spec else "different"
+
+
+def _run_logged(command: Sequence[str], log: Path, env: dict[str, str]) -> int:
+    """Run ``command`` with its output in ``log``; an exception here (interrupt, Ray cancel) stops it."""
+    with open(log, "w") as file:
+        file.write("$ " + " ".join(command) + "\n")
+        file.flush()
+        process = subprocess.Popen(command, stdout=file, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        with _live_lock:
+            _live.add(process)
+        try:
+            return process.wait()
+        finally:
+            if process.poll() is None:
+                process.terminate()
+                try:
+                    process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait()
+            with _live_lock:
+                _live.discard(process)
+
+
+def execute_run(spec_data: dict[str, Any], out: str) -> dict[str, Any]:
+    """
+    Train and evaluate one run unless it is done; the unit of work of both executors (a Ray task too).
+
+    :param spec_data: :meth:`RunSpec.to_dict` of the run
+    :param out: the results folder (absolute, shared by all Ray nodes)
+    :return: :class:`RunResult` as a dict
+    """
+    spec = RunSpec.from_dict(spec_data)
+    state = run_state(spec, out)
+    if state == "done":
+        return vars(RunResult(spec.run_id, "skipped"))
+    if state == "different":
+        return vars(RunResult(spec.run_id, "failed", message=f"{spec.folder(out)} holds a run with another spec"))
+    run_dir = spec.folder(out)
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
+    write_json(run_dir / SPEC_FILE, spec.to_dict())
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    env.setdefault("MUJOCO_GL", "egl")
+    start = time.time()
+    started_at = datetime.now(UTC).isoformat(timespec="seconds")
+    steps = [
+        (spec.command(out), run_dir / TRAIN_LOG),
+        ([sys.executable, "-m", "sb3_npg.experiments", "evaluate", str(run_dir.resolve())], run_dir / EVALUATE_LOG),
+    ]
+    for command, log in steps:
+        code = _run_logged(command, log, env)
+        if _stopping.is_set():
+            return vars(RunResult(spec.run_id, "interrupted", time.time() - start))
+        if code != 0:
+            return vars(RunResult(spec.run_id, "failed", time.time() - start, f"exit code {code}, see {log}"))
+    with open(run_dir / EVALUATION_FILE) as file:
+        evaluation = json.load(file)
+    marker = {
+        "spec": spec.to_dict(),
+        "command": spec.shell_command(out),
+        "started": started_at,
+        "finished": datetime.now(UTC).isoformat(timespec="seconds"),
+        "wall_s": round(time.time() - start, 1),
+        "host": platform.node(),
+        "versions": versions(),
+        "num_timesteps": evaluation["num_timesteps"],
+        "return_stoc": evaluation["stoc"]["return_mean"],
+        "return_mean": evaluation["mean"]["return_mean"],
+    }
+    write_json(run_dir / MARKER_FILE, marker)
+    return vars(RunResult(spec.run_id, "done", time.time() - start))
+
+
+Reporter = Callable[[RunResult, int, int], None]
+
+
+def _print_result(result: RunResult, index: int, total: int) -> None:
+    detail = f" ({result.wall_s:.0f} s)" if result.wall_s else ""
+    message = f": {result.message}" if result.message else ""
+    print(f"[{index}/{total}] {result.status} {result.run_id}{detail}{message}", flush=True)
+
+
+def _stop_live() -> None:
+    _stopping.set()
+    with _live_lock:
+        processes = list(_live)
+    for process in processes:
+        if process.poll() is None:
+            process.terminate()
+
+
+def run_local(
+    specs: Sequence[RunSpec], out: str | Path, workers: int, report: Reporter = _print_result
+) -> list[RunResult]:
+    """
+    Run the grid on this machine, ``workers`` runs at a time (each run uses one thread).
+
+    :param specs: the runs
+    :param out: the results folder
+    :param workers: runs in parallel
+    :param report: called with each finished run's result
+    :return: the results, in order of completion
+    """
+    out = str(Path(out).resolve())
+    _stopping.clear()
+    results: list[RunResult] = []
+    executor = ThreadPoolExecutor(max_workers=max(1, workers))
+    try:
+        futures = [executor.submit(execute_run, spec.to_dict(), out) for spec in specs]
+        for future in as_completed(futures):
+            result = RunResult(**future.result())
+            results.append(result)
+            report(result, len(results), len(specs))
+    except KeyboardInterrupt:
+        _stop_live()
+        executor.shutdown(wait=True, cancel_futures=True)
+        raise
+    executor.shutdown()
+    return results
+
+
+def run_ray(
+    specs: Sequence[RunSpec], out: str | Path, address: str, report: Reporter = _print_result
+) -> list[RunResult]:
+    """
+    Run the grid as Ray tasks (one CPU each) on the cluster at ``address``. Every node needs this package installed
+    and ``out`` on a filesystem they share.
+
+    :param specs: the runs
+    :param out: the results folder
+    :param address: the cluster's address (``ray.init(address=...)``: ``"auto"``, ``"host:port"``, ``"local"``)
+    :param report: called with each finished run's result
+    :return: the results, in order of completion
+    """
+    import ray
+
+    out = str(Path(out).resolve())
+    ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    task = ray.remote(num_cpus=1, max_retries=0)(execute_run)
+    results: list[RunResult] = []
+    try:
+        pending = [task.remote(spec.to_dict(), out) for spec in specs]
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                result = RunResult(**ray.get(done[0]))
+                results.append(result)
+                report(result, len(results), len(specs))
+        except KeyboardInterrupt:
+            for reference in pending:
+                ray.cancel(reference)
+            raise
+    finally:
+        ray.shutdown()
+    return results

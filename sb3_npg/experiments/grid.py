@@ -1,0 +1,435 @@
+"""
+The paper's experiments as grids of zoo runs: which env, algorithm, config file and hyperparameter overrides each
+run has, and its step budget.
+
+Every run is one ``python -m sb3_npg.zoo train ...`` command (see :meth:`RunSpec.command`), with the shipped
+``zoo_configs/`` file and ``-params`` overrides only where the experiment varies a hyperparameter.
+"""
+
+from __future__ import annotations
+
+import ast
+import fnmatch
+import shlex
+import sys
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+#: The shipped rl-zoo configs (``zoo_configs/`` beside the package).
+CONFIG_FOLDER = Path(__file__).resolve().parents[2] / "zoo_configs"
+STOCK_ENVS = ("Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5")
+#: Task and configuration names of the ``Simple*-v0`` ids (as in :data:`simplepol_envs.TASKS`).
+SIMPLE_CONFIGURATIONS = ("Terminate", "Peaked", "Diverse")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """
+    One line of an experiment's plots: an algorithm, a config file and overrides.
+
+    :param name: short name, used in run folder names (no ``__``)
+    :param algo: ``"npg"`` or ``"trpo"``
+    :param config: file name in ``zoo_configs/``
+    :param label: legend label (default: ``name``)
+    :param params: hyperparameter overrides, as ``-params key:value`` (value: a Python literal)
+    :param policy_kwargs: entries merged into the config's ``policy_kwargs``
+    """
+
+    name: str
+    algo: str
+    config: str
+    label: str = ""
+    params: dict[str, Any] = field(default_factory=dict)
+    policy_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def display(self) -> str:
+        """:return: the legend label"""
+        return self.label or self.name
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """
+    A grid of runs: every env with every variant and seed.
+
+    :param name: the CLI name
+    :param description: one line for ``--help`` and the report
+    :param envs: the env ids
+    :param variants: the variants
+    :param folder: the folder of its runs under ``--out`` (experiments sharing runs share it)
+    :param robustness: evaluate each trained policy under perturbations (on the task's Peaked configuration)
+    """
+
+    name: str
+    description: str
+    envs: tuple[str, ...]
+    variants: tuple[Variant, ...]
+    folder: str = ""
+    robustness: bool = False
+
+    @property
+    def runs_folder(self) -> str:
+        """:return: the folder of its runs under ``--out``"""
+        return self.folder or self.name
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """
+    One training run: everything that determines its result (two runs with equal specs give equal results).
+
+    :param experiment: the runs folder of the experiment
+    :param variant: the variant's name
+    :param env_id: the env id
+    :param seed: the random seed
+    :param algo: ``"npg"`` or ``"trpo"``
+    :param config: file name in ``zoo_configs/``
+    :param n_timesteps: the step budget (``-n``)
+    :param params: ``-params`` overrides, ``(key, Python expression)`` pairs
+    :param eval_episodes: episodes of the final evaluation, per action mode (sampled and mean)
+    :param robustness_env: evaluate robustness on this env id after training (``None``: no robustness)
+    :param robustness_episodes: episodes per perturbation magnitude
+    """
+
+    experiment: str
+    variant: str
+    env_id: str
+    seed: int
+    algo: str
+    config: str
+    n_timesteps: int
+    params: tuple[tuple[str, str], ...] = ()
+    eval_episodes: int = 10
+    robustness_env: str | None = None
+    robustness_episodes: int = 5
+
+    @property
+    def run_id(self) -> str:
+        """:return: the run's folder name, ``<variant>__<env>__seed<seed>``"""
+        return f"{self.variant}__{self.env_id}__seed{self.seed}"
+
+    def folder(self, out: str | Path) -> Path:
+        """
+        :param out: the results folder
+        :return: the run's folder, ``<out>/<experiment>/<run id>``
+        """
+        return Path(out) / self.experiment / self.run_id
+
+    def command(
+        self, out: str | Path, python: str = sys.executable, config_folder: str | Path = CONFIG_FOLDER
+    ) -> list[str]:
+        """
+        The zoo command that trains this run.
+
+        :param out: the results folder (absolute for a subprocess in another working directory)
+        :param python: the Python interpreter
+        :param config_folder: the folder of the config files
+        :return: the argument list
+        """
+        folder = self.folder(out)
+        command = [python, "-m", "sb3_npg.zoo", "train", "--algo", self.algo, "--env", self.env_id]
+        command += ["-conf", str(Path(config_folder) / self.config), "--seed", str(self.seed)]
+        command += ["-n", str(self.n_timesteps)]
+        command += ["-f", str(folder), "-tb", str(folder / "tb"), "--num-threads", "1", "--eval-freq", "-1"]
+        if self.params:
+            command += ["-params", *(f"{key}:{value}" for key, value in self.params)]
+        return command
+
+    def shell_command(self, out: str | Path) -> str:
+        """
+        :param out: the results folder
+        :return: :meth:`command` as one shell line to run from the repository root (``python``,
+            ``zoo_configs/``)
+        """
+        return shlex.join(self.command(out, python="python", config_folder="zoo_configs"))
+
+    def to_dict(self) -> dict[str, Any]:
+        """:return: a JSON-compatible dict"""
+        data = asdict(self)
+        data["params"] = [list(pair) for pair in self.params]
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunSpec:
+        """
+        :param data: output of :meth:`to_dict`
+        :return: the spec
+        """
+        data = dict(data)
+        data["params"] = tuple((str(key), str(value)) for key, value in data.get("params", ()))
+        return cls(**data)
+
+
+def _npg(name: str, config: str = "npg_linear.yml", label: str = "", **params: Any) -> Variant:
+    policy_kwargs = params.pop("policy_kwargs", {})
+    return Variant(name, "npg", config, label=label, params=params, policy_kwargs=policy_kwargs)
+
+
+LINEAR = _npg("linear", label="NPG linear")
+RFF = _npg("rff", "npg_rff.yml", label="NPG RFF (500)")
+TRPO = Variant("trpo", "trpo", "trpo.yml", label="TRPO MLP")
+#: The paper's Figure 4b policy: 300 Fourier features.
+RFF300 = {"policy_kwargs": {"n_features": 300}}
+SIMPLE_WALKER = "SimpleWalkerDiverse-v0"
+
+_TABLE1 = Experiment(
+    "table1",
+    "Table 1: final return (sampled and mean actions) on the six v5 tasks, NPG linear/RFF and TRPO+MLP",
+    STOCK_ENVS,
+    (LINEAR, RFF, TRPO),
+)
+
+EXPERIMENTS: dict[str, Experiment] = {
+    experiment.name: experiment
+    for experiment in (
+        _TABLE1,
+        Experiment(
+            "table2",
+            "Table 2: episodes until the training return first reaches the paper's threshold (the table1 runs)",
+            STOCK_ENVS,
+            (LINEAR, RFF, TRPO),
+            folder="table1",
+        ),
+        Experiment(
+            "capacity",
+            "Figure 4a: policy capacity on the Diverse Walker (linear, RFF 100/300/500 features, MLP)",
+            (SIMPLE_WALKER,),
+            (
+                LINEAR,
+                *(
+                    _npg(f"rff{n}", "npg_rff.yml", f"NPG RFF ({n})", policy_kwargs={"n_features": n})
+                    for n in (100, 300, 500)
+                ),
+                _npg("mlp", label="NPG MLP (64, 64)", policy="MlpPolicy"),
+            ),
+        ),
+        Experiment(
+            "cg",
+            "Figure 4b: conjugate-gradient steps for F^-1 g on the Diverse Walker, RFF 300 (0 = REINFORCE)",
+            (SIMPLE_WALKER,),
+            tuple(
+                _npg(
+                    f"cg{steps}",
+                    "npg_rff.yml",
+                    f"CG {steps}" + (" (REINFORCE)" if steps == 0 else ""),
+                    cg_max_steps=steps,
+                    **RFF300,
+                )
+                for steps in (0, 1, 5, 10, 20)
+            ),
+        ),
+        Experiment(
+            "robustness",
+            "Figure 5: distance travelled under pushes/turns after training with termination, peaked or diverse starts",
+            tuple(
+                f"Simple{task}{configuration}-v0"
+                for task in ("Swimmer", "Hopper", "Walker")
+                for configuration in SIMPLE_CONFIGURATIONS
+                if not (task == "Swimmer" and configuration == "Terminate")
+            ),
+            (LINEAR, RFF),
+            robustness=True,
+        ),
+        Experiment(
+            "step_size",
+            "Appendix A: normalized step delta against a fixed step alpha on the Diverse Swimmer, Hopper, Walker (RFF)",
+            ("SimpleSwimmerDiverse-v0", "SimpleHopperDiverse-v0", SIMPLE_WALKER),
+            (
+                *(_npg(f"delta{delta}", "npg_rff.yml", f"delta={delta}", delta=delta) for delta in (0.05, 0.1)),
+                *(
+                    _npg(f"alpha{alpha}", "npg_rff.yml", f"alpha={alpha}", fixed_step_size=alpha)
+                    for alpha in (0.01, 0.05, 0.25)
+                ),
+            ),
+        ),
+        Experiment(
+            "gae",
+            "Appendix B: GAE lambda on the Diverse Walker (RFF)",
+            (SIMPLE_WALKER,),
+            tuple(
+                _npg(f"lambda{lam}", "npg_rff.yml", f"lambda={lam}", gae_lambda=lam)
+                for lam in (0.0, 0.5, 0.9, 0.97, 1.0)
+            ),
+        ),
+    )
+}
+
+
+@cache
+def read_config(config: str) -> dict[str, dict[str, Any]]:
+    """
+    :param config: file name in ``zoo_configs/``
+    :return: the YAML file, env id -> hyperparameters
+    """
+    with open(CONFIG_FOLDER / config) as file:
+        return yaml.safe_load(file)
+
+
+def hyperparameters(config: str, env_id: str) -> dict[str, Any]:
+    """
+    :param config: file name in ``zoo_configs/``
+    :param env_id: the env id
+    :return: the config's entry for ``env_id``
+    """
+    entries = read_config(config)
+    if env_id not in entries:
+        raise ValueError(f"zoo_configs/{config} has no entry for {env_id}")
+    return entries[env_id]
+
+
+def parse_policy_kwargs(value: str | dict[str, Any] | None) -> dict[str, Any]:
+    """
+    Read a config's ``policy_kwargs`` (``"dict(a=1, b=2.0)"`` or a dict literal) without ``eval``.
+
+    :param value: the config value
+    :return: the keyword arguments
+    """
+    if value is None:
+        return {}
+    if isinstance(value, dict):
+        return dict(value)
+    node = ast.parse(value, mode="eval").body
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+        return {keyword.arg: ast.literal_eval(keyword.value) for keyword in node.keywords if keyword.arg}
+    literal = ast.literal_eval(node)
+    if not isinstance(literal, dict):
+        raise ValueError(f"policy_kwargs {value!r} is not a dict")
+    return literal
+
+
+def _policy_kwargs_expression(kwargs: dict[str, Any]) -> str:
+    return "dict(" + ", ".join(f"{key}={value!r}" for key, value in kwargs.items()) + ")"
+
+
+def parse_params(items: Sequence[str]) -> dict[str, str]:
+    """
+    :param items: ``key:value`` strings (the zoo's ``-params`` form)
+    :return: key -> value expression
+    """
+    params = {}
+    for item in items:
+        key, separator, value = item.partition(":")
+        if not separator or not key:
+            raise ValueError(f"Expected key:value, got {item!r}")
+        params[key] = value
+    return params
+
+
+def robustness_env(env_id: str) -> str:
+    """
+    :param env_id: a ``Simple<Task><Configuration>-v0`` id
+    :return: the env every configuration of the task is evaluated on: its Peaked configuration (stock starting
+        states, no termination), so that all policies start from the same states
+    """
+    for configuration in SIMPLE_CONFIGURATIONS:
+        suffix = f"{configuration}-v0"
+        if env_id.startswith("Simple") and env_id.endswith(suffix):
+            return env_id[: -len(suffix)] + "Peaked-v0"
+    raise ValueError(f"{env_id} is not a Simple<Task><Configuration>-v0 id")
+
+
+def split_simple_id(env_id: str) -> tuple[str, str]:
+    """
+    :param env_id: a ``Simple<Task><Configuration>-v0`` id
+    :return: ``(task, configuration)``, e.g. ``("Hopper", "Peaked")``
+    """
+    peaked = robustness_env(env_id)
+    task = peaked[len("Simple") : -len("Peaked-v0")]
+    return task, env_id[len("Simple") + len(task) : -len("-v0")]
+
+
+def make_spec(
+    experiment: Experiment,
+    variant: Variant,
+    env_id: str,
+    seed: int,
+    budget: float = 1.0,
+    extra_params: dict[str, str] | None = None,
+    eval_episodes: int = 10,
+    robustness_episodes: int = 5,
+) -> RunSpec:
+    """
+    The run of one grid cell.
+
+    :param experiment: the experiment
+    :param variant: the variant
+    :param env_id: the env id
+    :param seed: the seed
+    :param budget: fraction of the config's ``n_timesteps``
+    :param extra_params: ``-params`` overrides for every run (they win over the variant's)
+    :param eval_episodes: final evaluation episodes per action mode
+    :param robustness_episodes: robustness episodes per magnitude
+    :return: the spec
+    """
+    if budget <= 0:
+        raise ValueError(f"budget must be positive, got {budget}")
+    entry = hyperparameters(variant.config, env_id)
+    params: dict[str, str] = {key: repr(value) for key, value in variant.params.items()}
+    if variant.policy_kwargs:
+        merged = {**parse_policy_kwargs(entry.get("policy_kwargs")), **variant.policy_kwargs}
+        params["policy_kwargs"] = _policy_kwargs_expression(merged)
+    params.update(extra_params or {})
+    return RunSpec(
+        experiment=experiment.runs_folder,
+        variant=variant.name,
+        env_id=env_id,
+        seed=seed,
+        algo=variant.algo,
+        config=variant.config,
+        n_timesteps=max(1, round(budget * float(entry["n_timesteps"]))),
+        params=tuple(params.items()),
+        eval_episodes=eval_episodes,
+        robustness_env=robustness_env(env_id) if experiment.robustness else None,
+        robustness_episodes=robustness_episodes,
+    )
+
+
+def build_grid(
+    name: str,
+    seeds: int = 3,
+    budget: float = 1.0,
+    only: Sequence[str] = (),
+    extra_params: dict[str, str] | None = None,
+    eval_episodes: int = 10,
+    robustness_episodes: int = 5,
+) -> list[RunSpec]:
+    """
+    All runs of an experiment.
+
+    :param name: a key of :data:`EXPERIMENTS`
+    :param seeds: seeds 0 .. seeds-1
+    :param budget: fraction of each config's ``n_timesteps``
+    :param only: keep runs whose id matches one of these shell patterns (e.g. ``"linear__Hopper-v5__*"``)
+    :param extra_params: ``-params`` overrides for every run
+    :param eval_episodes: final evaluation episodes per action mode
+    :param robustness_episodes: robustness episodes per magnitude
+    :return: the runs, env by env, variant by variant, seed by seed
+    """
+    experiment = get_experiment(name)
+    if seeds < 1:
+        raise ValueError(f"seeds must be at least 1, got {seeds}")
+    specs = [
+        make_spec(experiment, variant, env_id, seed, budget, extra_params, eval_episodes, robustness_episodes)
+        for env_id in experiment.envs
+        for variant in experiment.variants
+        for seed in range(seeds)
+    ]
+    if only:
+        specs = [spec for spec in specs if any(fnmatch.fnmatchcase(spec.run_id, pattern) for pattern in only)]
+    return specs
+
+
+def get_experiment(name: str) -> Experiment:
+    """
+    :param name: a key of :data:`EXPERIMENTS`
+    :return: the experiment
+    """
+    if name not in EXPERIMENTS:
+        raise ValueError(f"Unknown experiment {name!r}: expected one of {', '.join(EXPERIMENTS)}")
+    return EXPERIMENTS[name]
