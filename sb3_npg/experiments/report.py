@@ -20,18 +20,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 
 from sb3_npg.experiments import paper
 from sb3_npg.experiments.evaluation import ROBUSTNESS_FILE, event_folder, model_path
 from sb3_npg.experiments.execution import MARKER_FILE, read_marker, run_state
 from sb3_npg.experiments.grid import Experiment, RunSpec, get_experiment, split_simple_id
-
-matplotlib.use("Agg")
-from matplotlib import pyplot as plt
-from matplotlib.figure import Figure
 
 RETURN_TAG = "rollout/ep_rew_mean"
 EPISODES_TAG = "time/episodes"
@@ -298,7 +294,8 @@ def plot_curves(
     envs = [env for env in experiment.envs if env in set(table["env"])] or list(experiment.envs[:1])
     columns = min(3, len(envs))
     rows = math.ceil(len(envs) / columns)
-    figure, axes = plt.subplots(rows, columns, figsize=(4.5 * columns, 3.4 * rows), squeeze=False)
+    figure = Figure(figsize=(4.5 * columns, 3.4 * rows))
+    axes = figure.subplots(rows, columns, squeeze=False)
     labels = {variant.name: variant.display for variant in experiment.variants}
     for axis, env in zip(axes.flat, envs, strict=False):
         for variant in experiment.variants:
@@ -334,7 +331,8 @@ def plot_robustness(summary: pd.DataFrame) -> Figure:
     panels = list(summary.groupby(["task", "policy"], sort=False)) if len(summary) else []
     columns = max(1, min(3, len(panels)))
     rows = max(1, math.ceil(len(panels) / columns))
-    figure, axes = plt.subplots(rows, columns, figsize=(4.5 * columns, 3.4 * rows), squeeze=False)
+    figure = Figure(figsize=(4.5 * columns, 3.4 * rows))
+    axes = figure.subplots(rows, columns, squeeze=False)
     for axis, ((task, policy), group) in zip(axes.flat, panels, strict=False):
         for configuration, lines in group.groupby("configuration", sort=False):
             lines = lines.sort_values("magnitude")
@@ -518,7 +516,6 @@ def write_report(name: str, out: str | Path) -> dict[str, Path]:
     table.to_csv(written["csv"], index=False)
     written["curves_png"] = folder / f"{name}_curves.png"
     figure.savefig(written["curves_png"], dpi=120)
-    plt.close(figure)
     sections.append(f"![learning curves against {x}]({written['curves_png'].name})")
 
     if experiment.robustness:
@@ -529,7 +526,6 @@ def write_report(name: str, out: str | Path) -> dict[str, Path]:
         figure = plot_robustness(summary)
         written["robustness_png"] = folder / f"{name}_distance.png"
         figure.savefig(written["robustness_png"], dpi=120)
-        plt.close(figure)
         if len(summary):
             sections.append(
                 "## Distance travelled (m) under perturbations, mean ± std over seeds and episodes\n\n"
