@@ -15,6 +15,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_npg.torch_layers import QuadraticFeatures, RandomFourierFeatures
+from sb3_npg.value_functions import StandardizedRegressor
 
 VALUE_FUNCTIONS = ("mlp", "quadratic")
 LOG_2PI = math.log(2.0 * math.pi)
@@ -84,8 +85,8 @@ class NPGPolicy(BasePolicy):
     :param net_arch: hidden layers of the actor's MLP ``h``; empty (default) for a linear head
     :param activation_fn: activation of all hidden layers
     :param log_std_init: initial log standard deviation (the authors' code uses 0)
-    :param value_function: ``"mlp"`` (an MLP trained by regression) or ``"quadratic"`` (least squares on
-        the features ``[1, s, s^2]``, fitted in closed form, as in the paper's baseline)
+    :param value_function: ``"mlp"`` (an MLP trained by regression on standardized returns) or ``"quadratic"``
+        (least squares on the features ``[1, s, s^2]``, fitted in closed form, as in the paper's baseline)
     :param value_net_arch: hidden layers of the MLP value function
     :param optimizer_class: optimizer of the MLP value function
     :param optimizer_kwargs: extra keyword arguments of the optimizer
@@ -140,7 +141,8 @@ class NPGPolicy(BasePolicy):
             nn.init.zeros_(self.value_net.bias)
         else:
             self.value_features = nn.Identity()
-            self.value_net = nn.Sequential(*create_mlp(obs_dim, 1, self.value_net_arch, activation_fn))
+            mlp = nn.Sequential(*create_mlp(obs_dim, 1, self.value_net_arch, activation_fn))
+            self.value_net = StandardizedRegressor(mlp)
         # Only the value function is trained by gradient descent; the actor moves by natural-gradient steps.
         self.optimizer = self.optimizer_class(self.value_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
 

@@ -30,6 +30,27 @@ def fit_least_squares(linear: nn.Linear, features: th.Tensor, targets: th.Tensor
     return float((residual * residual).mean())
 
 
+class StandardizedRegressor(nn.Module):
+    """
+    A regression network that predicts in standardized units: ``f(x) = shift + scale * net(x)``.
+
+    :func:`fit_regression` sets ``shift`` and ``scale`` to the mean and standard deviation of each batch's
+    targets before fitting, so the network always learns targets of unit scale. Without this an MLP value
+    function whose returns are in the hundreds needs thousands of Adam steps just to move its output bias.
+
+    :param net: the network, mapping inputs (N, d) to (N, 1)
+    """
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+        self.register_buffer("shift", th.zeros(()))
+        self.register_buffer("scale", th.ones(()))
+
+    def forward(self, inputs: th.Tensor) -> th.Tensor:
+        return self.shift + self.scale * self.net(inputs)
+
+
 def fit_regression(
     net: nn.Module,
     optimizer: th.optim.Optimizer,
@@ -41,15 +62,23 @@ def fit_regression(
     """
     Fit ``net`` to ``targets`` by minibatch gradient descent on the mean squared error.
 
-    :param net: maps inputs (N, d) to predictions (N, 1)
+    :param net: maps inputs (N, d) to predictions (N, 1); a :class:`StandardizedRegressor` is first re-centred
+        on the targets' mean and standard deviation
     :param optimizer: optimizer over ``net``'s parameters
     :param inputs: inputs, shape (N, d)
     :param targets: targets, shape (N,)
     :param n_epochs: passes over the data
     :param batch_size: minibatch size
-    :return: the mean minibatch loss of the last epoch (0 when ``n_epochs`` is 0)
+    :return: the mean minibatch loss of the last epoch, in the targets' units (0 when ``n_epochs`` is 0)
     """
     n_samples = inputs.shape[0]
+    unit = 1.0
+    if isinstance(net, StandardizedRegressor):
+        net.shift.fill_(float(targets.mean()))
+        net.scale.fill_(float(targets.std()) + 1e-6 if n_samples > 1 else 1.0)
+        targets = (targets - net.shift) / net.scale
+        unit = float(net.scale) ** 2
+        net = net.net
     losses: list[float] = []
     for _ in range(n_epochs):
         losses = []
@@ -59,4 +88,4 @@ def fit_regression(
             loss.backward()
             optimizer.step()
             losses.append(loss.item())
-    return sum(losses) / len(losses) if losses else 0.0
+    return unit * sum(losses) / len(losses) if losses else 0.0

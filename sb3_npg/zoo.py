@@ -186,11 +186,18 @@ def _ffmpeg_on_path() -> Iterator[None]:
         return
     import imageio_ffmpeg
 
+    path = os.environ.get("PATH")
     with tempfile.TemporaryDirectory() as folder:
         os.symlink(imageio_ffmpeg.get_ffmpeg_exe(), os.path.join(folder, "ffmpeg"))
-        with _patched(os, "environ", os.environ.copy()):
-            os.environ["PATH"] = folder + os.pathsep + os.environ.get("PATH", "")
+        # rl_zoo3 calls ffmpeg through os.system, which sees the process environment.
+        os.environ["PATH"] = folder + os.pathsep + (path or "")
+        try:
             yield
+        finally:
+            if path is None:
+                del os.environ["PATH"]
+            else:
+                os.environ["PATH"] = path
 
 
 def _call_with_npg(original: Callable[..., int]) -> Callable[..., int]:

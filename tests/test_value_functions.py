@@ -4,7 +4,7 @@ import pytest
 import torch as th
 from torch import nn
 
-from sb3_npg.value_functions import fit_least_squares, fit_regression
+from sb3_npg.value_functions import StandardizedRegressor, fit_least_squares, fit_regression
 
 
 def test_least_squares_recovers_a_linear_target():
@@ -32,3 +32,17 @@ def test_regression_reduces_the_loss():
     first = fit_regression(net, optimizer, inputs, targets, n_epochs=1, batch_size=64)
     last = fit_regression(net, optimizer, inputs, targets, n_epochs=50, batch_size=64)
     assert last < 0.25 * first
+
+
+def test_standardized_regressor_fits_large_targets_quickly():
+    th.manual_seed(0)
+    inputs = th.randn(512, 2)
+    targets = 500.0 + 50.0 * inputs[:, 0]
+    net = StandardizedRegressor(nn.Sequential(nn.Linear(2, 16), nn.Tanh(), nn.Linear(16, 1)))
+    optimizer = th.optim.Adam(net.parameters(), lr=1e-2)
+    mse = fit_regression(net, optimizer, inputs, targets, n_epochs=20, batch_size=64)
+    assert float(net.shift) == pytest.approx(float(targets.mean()))
+    assert float(net.scale) == pytest.approx(float(targets.std()), rel=1e-4)
+    assert mse < 0.05 * float(targets.var())  # reported in the targets' units
+    predictions = net(inputs).flatten().detach()
+    assert float(((predictions - targets) ** 2).mean()) == pytest.approx(mse, rel=0.5)
