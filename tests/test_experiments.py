@@ -1,0 +1,393 @@
+"""
+The experiment runner end to end on tiny budgets: grids, zoo runs, evaluation, reports from the event files,
+resume after an interrupt, damaged runs redone, the Ray path against a local head, and both notebooks.
+"""
+
+import ast
+import contextlib
+import json
+import math
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import nbclient
+import nbformat
+import pandas as pd
+import pytest
+from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
+
+from sb3_npg.experiments import EXPERIMENTS, build_grid, report
+from sb3_npg.experiments.__main__ import main
+from sb3_npg.experiments.evaluation import model_path
+from sb3_npg.experiments.execution import MARKER_FILE, run_state
+from sb3_npg.experiments.grid import CONFIG_FOLDER, hyperparameters, parse_params, parse_policy_kwargs
+
+ROOT = Path(__file__).resolve().parent.parent
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# 1e-4 of the configs' budgets with 1000-step iterations: one or two iterations per run.
+FAST = ["--seeds", "1", "--budget", "1e-4", "--params", "n_steps:1000", "--eval-episodes", "2"]
+TABLE1_RUNS = ("linear__Hopper-v5__seed0", "rff__Hopper-v5__seed0")
+TABLE1_ARGS = ["table1", *FAST, "--only", *TABLE1_RUNS]
+ROBUSTNESS_ARGS = ["robustness", *FAST, "--robustness-episodes", "1", "--only", "linear__SimpleSwimmer*"]
+
+
+def cli(*args: str, env: dict[str, str] | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run ``python -m sb3_npg.experiments`` in a subprocess."""
+    command = [sys.executable, "-m", "sb3_npg.experiments", *args]
+    return subprocess.run(command, capture_output=True, text=True, env=env, timeout=timeout, cwd=ROOT)
+
+
+def scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
+    """All scalars of a run, read with tensorboard's EventAccumulator independently of the report."""
+    (folder,) = {path.parent for path in (run_dir / "tb").glob("*/*/events.out.tfevents.*")}
+    accumulator = EventAccumulator(str(folder), size_guidance={SCALARS: 0})
+    accumulator.Reload()
+    return {tag: [(e.step, e.value) for e in accumulator.Scalars(tag)] for tag in accumulator.Tags()[SCALARS]}
+
+
+@pytest.fixture(scope="module")
+def table1_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two tiny table1 runs (NPG linear and RFF on Hopper-v5), reported as table1 and table2."""
+    out = tmp_path_factory.mktemp("results")
+    assert main(["run", *TABLE1_ARGS, "--workers", "2", "--out", str(out)]) == 0
+    assert main(["report", "table1", "--out", str(out)]) == 0
+    assert main(["report", "table2", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def robustness_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The robustness experiment for the linear Swimmer (Peaked and Diverse), tiny, reported."""
+    out = tmp_path_factory.mktemp("robustness")
+    assert main(["run", *ROBUSTNESS_ARGS, "--workers", "2", "--out", str(out)]) == 0
+    assert main(["report", "robustness", "--out", str(out)]) == 0
+    return out
+
+
+# -- grids ---------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_every_experiment_builds_its_grid(name: str, tmp_path: Path) -> None:
+    experiment = EXPERIMENTS[name]
+    specs = build_grid(name, seeds=2, budget=0.5)
+    assert len(specs) == len(experiment.envs) * len(experiment.variants) * 2
+    assert len({spec.run_id for spec in specs}) == len(specs)
+    for spec in specs:
+        entry = hyperparameters(spec.config, spec.env_id)
+        assert spec.n_timesteps == round(0.5 * float(entry["n_timesteps"]))
+        command = spec.command(tmp_path)
+        assert command[1:4] == ["-m", "sb3_npg.zoo", "train"]
+        assert command[command.index("--algo") + 1] == spec.algo
+        assert Path(command[command.index("-conf") + 1]).is_file()
+        assert command[command.index("-f") + 1] == str(tmp_path / experiment.runs_folder / spec.run_id)
+        assert command[command.index("-n") + 1] == str(spec.n_timesteps)
+        for _, value in spec.params:
+            ast.parse(value, mode="eval")  # the zoo evaluates every -params value
+        assert (spec.robustness_env is not None) == experiment.robustness
+
+
+def test_grids_hold_the_papers_settings() -> None:
+    def params(name: str) -> dict[str, dict[str, str]]:
+        return {spec.variant: dict(spec.params) for spec in build_grid(name, seeds=1)}
+
+    table1 = build_grid("table1", seeds=3)
+    assert len(table1) == 6 * 3 * 3 and {spec.algo for spec in table1} == {"npg", "trpo"}
+    assert [spec.run_id for spec in build_grid("table2", seeds=3)] == [spec.run_id for spec in table1]
+    assert {spec.experiment for spec in build_grid("table2")} == {"table1"}  # the same runs
+    assert params("cg")["cg0"]["cg_max_steps"] == "0"
+    assert parse_policy_kwargs(params("cg")["cg0"]["policy_kwargs"]) == {"n_features": 300, "log_std_init": 0.0}
+    assert parse_policy_kwargs(params("capacity")["rff100"]["policy_kwargs"])["n_features"] == 100
+    assert params("capacity")["mlp"]["policy"] == "'MlpPolicy'"
+    assert {float(p["gae_lambda"]) for p in params("gae").values()} == {0.0, 0.5, 0.9, 0.97, 1.0}
+    assert "fixed_step_size" in params("step_size")["alpha0.25"]
+    robustness = build_grid("robustness", seeds=1)
+    assert "SimpleSwimmerTerminate-v0" not in {spec.env_id for spec in robustness}
+    assert {spec.robustness_env for spec in robustness if "Walker" in spec.env_id} == {"SimpleWalkerPeaked-v0"}
+    # Filters and overrides.
+    only = build_grid("table1", seeds=2, only=["linear__Hopper*"], extra_params=parse_params(["n_steps:500"]))
+    assert [spec.run_id for spec in only] == ["linear__Hopper-v5__seed0", "linear__Hopper-v5__seed1"]
+    assert all(dict(spec.params) == {"n_steps": "500"} for spec in only)
+
+
+def test_grid_errors() -> None:
+    with pytest.raises(ValueError, match="Unknown experiment"):
+        build_grid("table3")
+    with pytest.raises(ValueError, match="budget"):
+        build_grid("gae", budget=0)
+    with pytest.raises(ValueError, match="key:value"):
+        parse_params(["n_steps"])
+    assert parse_policy_kwargs("dict(n_features=500, log_std_init=0.0)") == {"n_features": 500, "log_std_init": 0.0}
+    assert parse_policy_kwargs("{'a': [1, 2]}") == {"a": [1, 2]}
+    with pytest.raises(ValueError):
+        parse_policy_kwargs("dict(a=os.system('x'))")
+    assert CONFIG_FOLDER == ROOT / "zoo_configs"
+
+
+# -- run and report ------------------------------------------------------------------------------------------------
+
+
+def test_runs_are_ordinary_zoo_runs(table1_out: Path) -> None:
+    for run_id in TABLE1_RUNS:
+        run_dir = table1_out / "table1" / run_id
+        marker = json.loads((run_dir / MARKER_FILE).read_text())
+        env_id = marker["spec"]["env_id"]
+        zoo_run = run_dir / "npg" / f"{env_id}_1"
+        assert (zoo_run / f"{env_id}.zip").is_file()
+        assert (zoo_run / env_id / "vecnormalize.pkl").is_file()
+        assert (zoo_run / env_id / "config.yml").is_file()
+        assert marker["command"].startswith(f"python -m sb3_npg.zoo train --algo npg --env {env_id} -conf zoo_configs/")
+        assert marker["num_timesteps"] >= marker["spec"]["n_timesteps"]
+        assert {"stable-baselines3", "torch", "rl_zoo3"} <= set(marker["versions"])
+        tags = scalars(run_dir)
+        assert {"rollout/ep_rew_mean", "time/episodes", "final/return_stoc", "final/return_mean"} <= set(tags)
+        # SB3 writes an iteration's train/* values with the next iteration's rollout/* ones.
+        assert ("train/kl" in tags) == (len(tags["rollout/ep_rew_mean"]) > 1)
+
+
+def test_report_numbers_come_from_the_event_files(table1_out: Path) -> None:
+    folder = table1_out / "report"
+    table1 = pd.read_csv(folder / "table1.csv")
+    curves = pd.read_csv(folder / "table1_curves.csv")
+    table2 = pd.read_csv(folder / "table2.csv")
+    for run_id in TABLE1_RUNS:
+        variant = run_id.split("__")[0]
+        run_dir = table1_out / "table1" / run_id
+        tags = scalars(run_dir)
+        evaluation = json.loads((run_dir / "evaluation.json").read_text())
+        for metric in ("stoc", "mean"):
+            row = table1[(table1["variant"] == variant) & (table1["metric"] == metric)].iloc[0]
+            assert row["mean"] == pytest.approx(tags[f"final/return_{metric}"][-1][1])
+            assert row["mean"] == pytest.approx(evaluation[metric]["return_mean"], rel=1e-6)
+            assert row["seeds"] == 1
+        assert table1[table1["variant"] == variant]["paper"].tolist() == [
+            report.paper.TABLE1["Hopper-v5"][f"{variant}_stoc"],
+            report.paper.TABLE1["Hopper-v5"][f"{variant}_mean"],
+        ]
+        curve = curves[curves["variant"] == variant]
+        assert curve["step"].tolist() == [step for step, _ in tags["rollout/ep_rew_mean"]]
+        assert curve["return"].to_numpy() == pytest.approx([value for _, value in tags["rollout/ep_rew_mean"]])
+        assert curve["episodes"].tolist() == [value for _, value in tags["time/episodes"]]
+        # The tiny runs stay below the paper's threshold; a threshold they reach gives the logged episode count.
+        row = table2[table2["variant"] == variant].iloc[0]
+        assert (
+            row["reached"] == 0
+            and math.isnan(row["episodes"])
+            and row["paper"] == report.paper.TABLE2["Hopper-v5"][variant]
+        )
+        _, best = max(tags["rollout/ep_rew_mean"], key=lambda item: item[1])
+        first_step = next(step for step, value in tags["rollout/ep_rew_mean"] if value >= best)
+        episodes, steps = report.first_reach(curve, best)
+        assert steps == first_step and episodes == dict(tags["time/episodes"])[first_step]
+        assert math.isnan(report.first_reach(curve, best + 1)[0])
+    markdown = (folder / "table1.md").read_text()
+    assert "| Hopper-v5 |" in markdown and "3466" in markdown and "not run" in markdown
+    linear = table1[(table1["variant"] == "linear") & (table1["metric"] == "stoc")]["mean"].iloc[0]
+    assert f"| Hopper-v5 | {linear:.0f} | 3466 |" in markdown
+    assert "not reached in" in (folder / "table2.md").read_text()
+    for png in ("table1_curves.png", "table2_curves.png"):
+        assert (folder / png).read_bytes()[:8] == PNG_SIGNATURE
+
+
+def test_trpo_episodes_come_from_the_monitor_files(table1_out: Path) -> None:
+    # TRPO logs no time/episodes: the report counts Monitor episodes; check that against NPG's own count.
+    run_dir = table1_out / "table1" / TABLE1_RUNS[0]
+    (run,) = [run for run in report.load_runs(table1_out, "table1") if run.spec.run_id == TABLE1_RUNS[0]]
+    logged = report.learning_curve(run)
+    del run.scalars["time/episodes"]
+    counted = report.learning_curve(run)
+    assert counted["episodes"].tolist() == logged["episodes"].tolist()
+    assert model_path(run_dir, run.spec).is_file()
+
+
+def test_robustness_report(robustness_out: Path) -> None:
+    folder = robustness_out / "report"
+    summary = pd.read_csv(folder / "robustness_distance.csv")
+    assert set(summary["configuration"]) == {"Peaked", "Diverse"} and set(summary["perturbation"]) == {"turn"}
+    assert len(summary) == 2 * 7 and (summary["episodes"] == 1).all()
+    for configuration in ("Peaked", "Diverse"):
+        run_dir = robustness_out / "robustness" / f"linear__SimpleSwimmer{configuration}-v0__seed0"
+        episodes = pd.read_csv(run_dir / "robustness.csv")
+        ours = summary[summary["configuration"] == configuration].sort_values("magnitude")
+        assert ours["distance_mean"].to_numpy() == pytest.approx(
+            episodes.sort_values("magnitude")["distance"].to_numpy()
+        )
+    markdown = (folder / "robustness.md").read_text()
+    assert "| Swimmer | linear | Peaked | turn | 1 |" in markdown
+    assert (folder / "robustness_distance.png").read_bytes()[:8] == PNG_SIGNATURE
+
+
+# -- resume --------------------------------------------------------------------------------------------------------
+
+
+def test_interrupted_grid_resumes_and_finishes_only_the_rest(table1_out: Path, tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    shutil.copytree(table1_out / "table1", out / "table1")
+    done, redo = (out / "table1" / run_id for run_id in TABLE1_RUNS)
+    shutil.rmtree(redo)
+    kept = {path: path.stat().st_mtime_ns for path in done.rglob("*") if path.is_file()}
+
+    # Interrupt (Ctrl-C) the grid while the second run trains: it is left half-written.
+    command = [sys.executable, "-m", "sb3_npg.experiments", "run", *TABLE1_ARGS, "--workers", "1", "--out", str(out)]
+    runner = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 60
+    while not (redo / "train.log").is_file() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    runner.send_signal(signal.SIGINT)
+    output, _ = runner.communicate(timeout=60)
+    assert runner.returncode == 130, output
+    assert "1 done, 1 to run" in output and "run the same command again" in output
+    assert redo.is_dir() and not (redo / MARKER_FILE).exists()
+    assert not (redo / "npg" / "Hopper-v5_1" / "Hopper-v5.zip").exists()
+
+    rerun = cli("run", *TABLE1_ARGS, "--workers", "2", "--out", str(out))
+    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
+    assert "1 done, 1 to run" in rerun.stdout and f"done {redo.name}" in rerun.stdout
+    assert {path: path.stat().st_mtime_ns for path in done.rglob("*") if path.is_file()} == kept
+    assert (redo / MARKER_FILE).is_file()
+    # The redone run gives the numbers of the first one: training and evaluation are seeded.
+    assert main(["report", "table1", "--out", str(out)]) == 0
+    pd.testing.assert_frame_equal(
+        pd.read_csv(out / "report" / "table1_curves.csv"), pd.read_csv(table1_out / "report" / "table1_curves.csv")
+    )
+    pd.testing.assert_frame_equal(
+        pd.read_csv(out / "report" / "table1.csv"), pd.read_csv(table1_out / "report" / "table1.csv")
+    )
+    again = cli("run", *TABLE1_ARGS, "--out", str(out))
+    assert again.returncode == 0 and "2 done, 0 to run" in again.stdout
+
+
+def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
+    fast = {"seeds": 1, "only": TABLE1_RUNS[:1], "extra_params": {"n_steps": "1000"}, "eval_episodes": 2}
+    (spec,) = build_grid("table1", budget=1e-4, **fast)
+    assert run_state(spec, table1_out) == "done"
+
+    def damaged(damage: str) -> str:
+        out = tmp_path / damage
+        shutil.copytree(spec.folder(table1_out), spec.folder(out))
+        run_dir = spec.folder(out)
+        if damage == "truncated-marker":
+            (run_dir / MARKER_FILE).write_text((run_dir / MARKER_FILE).read_text()[:50])
+        elif damage == "truncated-model":
+            path = model_path(run_dir, spec)
+            path.write_bytes(path.read_bytes()[:1000])
+        elif damage == "no-events":
+            shutil.rmtree(run_dir / "tb")
+        elif damage == "no-evaluation":
+            (run_dir / "evaluation.json").unlink()
+        return run_state(spec, out)
+
+    for damage in ("truncated-marker", "truncated-model", "no-events", "no-evaluation"):
+        assert damaged(damage) == "incomplete", damage
+    assert run_state(spec, tmp_path / "empty") == "missing"
+    # The same folder with another budget: finished, but not this run; `run` refuses instead of deleting it.
+    (other,) = build_grid("table1", budget=2e-4, **fast)
+    assert run_state(other, table1_out) == "different"
+    refused = cli(
+        "run",
+        "table1",
+        "--seeds",
+        "1",
+        "--budget",
+        "2e-4",
+        "--params",
+        "n_steps:1000",
+        "--eval-episodes",
+        "2",
+        "--only",
+        TABLE1_RUNS[0],
+        "--out",
+        str(table1_out),
+    )
+    assert refused.returncode == 2 and "other settings" in refused.stderr
+    listed = cli("list", *TABLE1_ARGS, "--out", str(table1_out))
+    assert listed.returncode == 0 and listed.stdout.count("done ") == 2
+
+
+# -- Ray -----------------------------------------------------------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def ray_head() -> tuple[str, dict[str, str]]:
+    """A local Ray head (2 CPUs, its own temp folder and token), stopped by its process group at the end."""
+    temp = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # short: Ray's socket paths have a length limit
+    env = {**os.environ, "RAY_AUTH_TOKEN": secrets.token_hex(32)}
+    port = _free_port()
+    command = [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--block", "--num-cpus", "2"]
+    command += ["--port", str(port), "--temp-dir", str(temp), "--include-dashboard", "false", "--disable-usage-stats"]
+    command += ["--dashboard-agent-listen-port", str(_free_port()), "--runtime-env-agent-port", str(_free_port())]
+    log = open(temp / "head.log", "w")  # noqa: SIM115  (closed at teardown)
+    head = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while "will now block" not in (temp / "head.log").read_text():
+            assert head.poll() is None and time.time() < deadline, (temp / "head.log").read_text()
+            time.sleep(0.5)
+        yield f"127.0.0.1:{port}", env
+    finally:
+        for sig, wait in ((signal.SIGTERM, 5), (signal.SIGKILL, 10)):
+            try:
+                os.killpg(head.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                head.wait(timeout=wait)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(head.pid, signal.SIGKILL)  # what the head started, in its process group
+        log.close()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def test_ray_gives_the_same_report_as_the_local_path(
+    ray_head: tuple[str, dict[str, str]], table1_out: Path, tmp_path: Path
+) -> None:
+    address, env = ray_head
+    out = tmp_path / "ray-results"
+    result = cli("run", *TABLE1_ARGS, "--ray-address", address, "--out", str(out), env=env)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "2 to run" in result.stdout and result.stdout.count("] done ") == 2
+    assert main(["report", "table1", "--out", str(out)]) == 0
+    for name in ("table1.csv", "table1_curves.csv"):
+        assert (out / "report" / name).read_text() == (table1_out / "report" / name).read_text()
+    again = cli("run", *TABLE1_ARGS, "--ray-address", address, "--out", str(out), env=env)
+    assert again.returncode == 0 and "2 done, 0 to run" in again.stdout
+
+
+# -- notebooks -----------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("notebook", "fixture"), [("learning_curves", "table1_out"), ("robustness", "robustness_out")])
+def test_notebook_executes(notebook: str, fixture: str, request: pytest.FixtureRequest, monkeypatch) -> None:
+    out = request.getfixturevalue(fixture)
+    monkeypatch.setenv("SB3_NPG_RESULTS", str(out))
+    book = nbformat.read(ROOT / "notebooks" / f"{notebook}.ipynb", as_version=4)
+    client = nbclient.NotebookClient(
+        book, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(ROOT / "notebooks")}}
+    )
+    client.execute()
+    outputs = [output for cell in book.cells if cell.cell_type == "code" for output in cell.outputs]
+    assert not [output for output in outputs if output.output_type == "error"]
+    images = [output for output in outputs if "image/png" in output.get("data", {})]
+    assert len(images) >= 2
+    text = "".join(output.get("text", "") for output in outputs)
+    assert f"2 finished runs in {out}" in text if notebook == "learning_curves" else "2 finished runs" in text
+    markdown = [output["data"]["text/markdown"] for output in outputs if "text/markdown" in output.get("data", {})]
+    assert markdown and all("| --- |" in table or "|---|" in table for table in markdown)
