@@ -48,7 +48,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     run = commands.add_parser("run", help="train (and evaluate) every run of an experiment that is not done yet")
     _grid_arguments(run)
     run.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local runs in parallel (default: cores)")
-    run.add_argument("--ray-address", help="run as Ray tasks on this cluster ('auto', 'host:port', 'local')")
+    run.add_argument("--ray-address", help="run as Ray tasks on this cluster ('host:port' or 'auto')")
     show = commands.add_parser("list", help="print the runs of an experiment, their state and commands")
     _grid_arguments(show)
     report = commands.add_parser("report", help="write tables and plots of the finished runs under OUT/report/")

@@ -255,7 +255,7 @@ def run_ray(
 
     :param specs: the runs
     :param out: the results folder
-    :param address: the cluster's address (``ray.init(address=...)``: ``"auto"``, ``"host:port"``, ``"local"``)
+    :param address: the cluster's address (``ray.init(address=...)``: ``"host:port"`` or ``"auto"``)
     :param report: called with each finished run's result
     :return: the results, in order of completion
     """

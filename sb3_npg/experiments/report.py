@@ -27,7 +27,7 @@ from matplotlib.figure import Figure
 from sb3_npg.experiments import paper
 from sb3_npg.experiments.evaluation import ROBUSTNESS_FILE, event_folder, model_path
 from sb3_npg.experiments.execution import MARKER_FILE, read_marker, run_state
-from sb3_npg.experiments.grid import Experiment, RunSpec, get_experiment, split_simple_id
+from sb3_npg.experiments.grid import Experiment, RunSpec, get_experiment, hyperparameters, split_simple_id
 
 RETURN_TAG = "rollout/ep_rew_mean"
 EPISODES_TAG = "time/episodes"
@@ -469,9 +469,16 @@ def _provenance(runs: Sequence[Run], out: str | Path) -> str:
         return "No finished runs."
     marker = read_marker(runs[0].folder) or {}
     budgets = sorted({run.spec.n_timesteps for run in runs})
+    fractions = sorted(
+        {
+            f"{run.spec.n_timesteps / float(hyperparameters(run.spec.config, run.spec.env_id)['n_timesteps']):.3g}"
+            for run in runs
+        }
+    )
     lines = [
         f"Finished runs: {len(runs)}; seeds: {sorted({run.spec.seed for run in runs})}; "
-        f"steps per run: {', '.join(str(b) for b in budgets)}.",
+        f"steps per run: {', '.join(str(b) for b in budgets)} (budget: {', '.join(fractions)} of the configs' "
+        "n_timesteps).",
         f"Example run: `{runs[0].spec.shell_command(out)}`",
         "Versions: " + ", ".join(f"{k} {v}" for k, v in marker.get("versions", {}).items()),
     ]
