@@ -8,10 +8,11 @@ import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.walker2d_v5 import DEFAULT_CAMERA_CONFIG, Walker2dEnv
 
-from simplepol_envs._utils import asset_path, prone_qpos
+from simplepol_envs._planar import PlanarGetUpMixin
+from simplepol_envs._utils import asset_path
 
 
-class SimpleWalker2dEnv(Walker2dEnv):
+class SimpleWalker2dEnv(PlanarGetUpMixin, Walker2dEnv):
     r"""
     ## Description
     The stock `Walker2d-v5` body made weaker (`assets/simple_walker2d.xml`, see the package README),
@@ -136,55 +137,3 @@ class SimpleWalker2dEnv(Walker2dEnv):
         self._prone_pitch_range = prone_pitch_range
         self._prone_joint_noise = prone_joint_noise
         self._prone_clearance = prone_clearance
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        x_position_before = self.data.qpos[0]
-        self.do_simulation(action, self.frame_skip)
-        x_position_after = self.data.qpos[0]
-        x_velocity = (x_position_after - x_position_before) / self.dt
-        height = self.data.qpos[1]
-
-        forward_reward = self._forward_reward_weight * x_velocity
-        height_cost = self._height_cost_weight * (height - self._desired_height) ** 2
-        ctrl_cost = float(self.control_cost(action))
-        reward = forward_reward - height_cost - ctrl_cost
-
-        terminated = self._terminate_when_unhealthy and not self.is_healthy
-        info = {
-            "x_position": x_position_after,
-            "y_position": 0.0,
-            "z_position": height,
-            "z_distance_from_origin": height - self.init_qpos[1],
-            "x_velocity": x_velocity,
-            "reward_forward": forward_reward,
-            "reward_height": -height_cost,
-            "reward_ctrl": -ctrl_cost,
-        }
-        if self.render_mode == "human":
-            self.render()
-        return self._get_obs(), float(reward), bool(terminated), False, info
-
-    def reset_model(self) -> np.ndarray:
-        noise = self._reset_noise_scale
-        qpos = self.init_qpos + self.np_random.uniform(low=-noise, high=noise, size=self.model.nq)
-        qvel = self.init_qvel + self.np_random.uniform(low=-noise, high=noise, size=self.model.nv)
-        if self.np_random.uniform() < self._prone_fraction:
-            qpos = prone_qpos(
-                self.model,
-                self.data,
-                qpos,
-                self.np_random,
-                self._prone_pitch_range,
-                self._prone_joint_noise,
-                self._prone_clearance,
-            )
-        self.set_state(qpos, qvel)
-        return self._get_obs()
-
-    def _get_reset_info(self) -> dict[str, float]:
-        return {
-            "x_position": self.data.qpos[0],
-            "y_position": 0.0,
-            "z_position": self.data.qpos[1],
-            "z_distance_from_origin": self.data.qpos[1] - self.init_qpos[1],
-        }

@@ -36,17 +36,6 @@ def test_observation_excludes_contact_forces():
     assert gym.make("SimpleAntDiverse-v0", include_cfrc_ext_in_observation=True).observation_space.shape == (105,)
 
 
-@pytest.mark.parametrize("env_id", ["SimpleAntDiverse-v0", "SimpleAntPeaked-v0"])
-def test_no_termination_for_1000_random_steps(env_id):
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    for step in range(1000):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        assert not terminated
-        assert truncated == (step == 999)
-
-
 @pytest.mark.parametrize("env_id", ["SimpleAntDiverse-v0", "SimpleAntTerminate-v0"])
 def test_only_terminate_configuration_terminates_when_thrown_up(env_id):
     # The stock rule ends an episode when the torso leaves [0.2, 1.0] m; throw the ant upwards.

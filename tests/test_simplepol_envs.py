@@ -45,6 +45,17 @@ def test_check_env(env_id):
     env.close()
 
 
+@pytest.mark.parametrize("env_id", sorted(i for i in EXPECTED_IDS if not i.endswith("Terminate-v0")))
+def test_no_termination_for_1000_random_steps(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for step in range(1000):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert not terminated
+        assert truncated == (step == 999)
+
+
 def test_make_with_module_prefix_and_time_limit():
     env = gym.make("simplepol_envs:SimpleHopperDiverse-v0")
     assert isinstance(env.unwrapped, simplepol_envs.SimpleHopperEnv)

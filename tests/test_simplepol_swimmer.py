@@ -1,4 +1,7 @@
-"""SimpleSwimmer: Table 3 reward (with the wrapped heading term), no termination, random headings."""
+"""
+SimpleSwimmer: Table 3 reward (with the wrapped heading term), random headings. Its no-termination
+check is in test_simplepol_envs.py, with the other tasks'.
+"""
 
 import gymnasium as gym
 import numpy as np
@@ -36,17 +39,6 @@ def test_desired_heading_rotates_the_task():
     *_, info = env.step(np.zeros(2, dtype=np.float32))
     assert info["reward_forward"] == pytest.approx((sim.data.qpos[1] - y_before) / sim.dt)
     assert info["reward_heading"] == pytest.approx(-0.1 * np.pi / 2, abs=0.02)
-
-
-@pytest.mark.parametrize("env_id", ["SimpleSwimmerDiverse-v0", "SimpleSwimmerPeaked-v0"])
-def test_no_termination_for_1000_random_steps(env_id):
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    for step in range(1000):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        assert not terminated
-        assert truncated == (step == 999)
 
 
 def test_diverse_headings_cover_the_circle():

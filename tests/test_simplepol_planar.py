@@ -1,4 +1,8 @@
-"""SimpleHopper: Table 3 reward from the simulator state, termination rules, prone starts."""
+"""
+SimpleHopper and SimpleWalker, the planar get-up tasks (``simplepol_envs/_planar.py``): Table 3 reward
+from the simulator state, termination rules, prone starts. The no-termination check of the ``Diverse``
+and ``Peaked`` configurations is in test_simplepol_envs.py, with the other tasks'.
+"""
 
 import gymnasium as gym
 import mujoco
@@ -8,14 +12,19 @@ import pytest
 import simplepol_envs  # noqa: F401  (registers the ids)
 from simplepol_envs._utils import lowest_point
 
+# task id prefix -> (stock gymnasium id, reset seed of the reward test)
+TASKS = {"SimpleHopper": ("Hopper-v5", 1), "SimpleWalker": ("Walker2d-v5", 2)}
+over_tasks = pytest.mark.parametrize("task", list(TASKS))
 
-def test_reward_matches_table_3():
-    env = gym.make("SimpleHopperDiverse-v0")
+
+@over_tasks
+def test_reward_matches_table_3(task):
+    env = gym.make(f"{task}Diverse-v0")
     sim = env.unwrapped
-    env.reset(seed=1)
+    env.reset(seed=TASKS[task][1])
     rng = np.random.default_rng(0)
     for _ in range(200):
-        action = rng.uniform(-1, 1, size=3).astype(np.float32)
+        action = rng.uniform(-1, 1, size=env.action_space.shape).astype(np.float32)
         mujoco.mj_kinematics(sim.model, sim.data)  # body positions of the current qpos
         x_before = sim.data.body("torso").xpos[0]
         _, reward, _, _, info = env.step(action)
@@ -24,25 +33,14 @@ def test_reward_matches_table_3():
         v_x = (torso[0] - x_before) / sim.dt
         expected = v_x - 3.0 * (torso[2] - 1.25) ** 2 - 0.1 * np.sum(np.square(action))
         assert reward == pytest.approx(expected, rel=1e-9, abs=1e-9)
-        terms = info["reward_forward"] + info["reward_height"] + info["reward_ctrl"]
-        assert terms == pytest.approx(reward)
+        assert info["reward_forward"] + info["reward_height"] + info["reward_ctrl"] == pytest.approx(reward)
         assert info["x_position"] == pytest.approx(torso[0])
         assert info["y_position"] == 0.0
 
 
-@pytest.mark.parametrize("env_id", ["SimpleHopperDiverse-v0", "SimpleHopperPeaked-v0"])
-def test_no_termination_for_1000_random_steps(env_id):
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    for step in range(1000):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        assert not terminated
-        assert truncated == (step == 999)
-
-
-def test_terminate_configuration_terminates():
-    env = gym.make("SimpleHopperTerminate-v0")
+@over_tasks
+def test_terminate_configuration_terminates(task):
+    env = gym.make(f"{task}Terminate-v0")
     env.action_space.seed(0)
     for episode in range(3):
         env.reset(seed=episode)
@@ -56,15 +54,17 @@ def test_terminate_configuration_terminates():
 
 def _starts(env_id, n):
     env = gym.make(env_id).unwrapped
-    poses = []
+    poses, lowest = [], []
     for seed in range(n):
         env.reset(seed=seed)
-        poses.append((env.data.qpos.copy(), lowest_point(env.model, env.data)))
-    return np.array([p for p, _ in poses]), np.array([low for _, low in poses])
+        poses.append(env.data.qpos.copy())
+        lowest.append(lowest_point(env.model, env.data))
+    return np.array(poses), np.array(lowest)
 
 
-def test_diverse_starts_include_a_share_lying_on_the_ground():
-    qpos, lowest = _starts("SimpleHopperDiverse-v0", 300)
+@over_tasks
+def test_diverse_starts_include_a_share_lying_on_the_ground(task):
+    qpos, lowest = _starts(f"{task}Diverse-v0", 300)
     prone = (np.abs(qpos[:, 2]) > 1.0) & (qpos[:, 1] < 0.9)
     standing = (np.abs(qpos[:, 2]) < 0.01) & (np.abs(qpos[:, 1] - 1.25) < 0.01)
     assert np.all(prone | standing)
@@ -75,13 +75,14 @@ def test_diverse_starts_include_a_share_lying_on_the_ground():
     assert np.all(np.abs(qpos[prone, 2]) >= 1.3) and np.all(np.abs(qpos[prone, 2]) <= 1.6)
 
 
-def test_peaked_starts_are_narrow():
-    qpos, _ = _starts("SimpleHopperPeaked-v0", 100)
-    stock = gym.make("Hopper-v5").unwrapped.init_qpos
+@over_tasks
+def test_peaked_starts_are_narrow(task):
+    qpos, _ = _starts(f"{task}Peaked-v0", 100)
+    stock = gym.make(TASKS[task][0]).unwrapped.init_qpos
     assert np.max(np.abs(qpos - stock)) <= 5e-3 + 1e-12
 
 
-def test_lying_start_stays_down_without_actions():
+def test_hopper_lying_start_stays_down_without_actions():
     env = gym.make("SimpleHopperDiverse-v0", prone_fraction=1.0)
     env.reset(seed=3)
     for _ in range(100):
