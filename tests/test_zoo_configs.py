@@ -1,6 +1,7 @@
 """The shipped rl-zoo configs: every task has an entry in every file, and every entry builds and trains."""
 
 import argparse
+import ast
 from pathlib import Path
 from typing import Any
 
@@ -55,10 +56,11 @@ def test_files_start_with_their_provenance(name: str) -> None:
 def test_npg_entries_use_the_papers_settings(name: str) -> None:
     for env_id, entry in load(name).items():
         assert entry["delta"] == 0.05, env_id
-        assert entry["gamma"] == 0.995, env_id
+        # the swimmer's reward arrives slowly: gamma 0.995 stalled, 0.9999 reached the threshold (see the file)
+        assert entry["gamma"] == (0.9999 if "Swimmer" in env_id else 0.995), env_id
         assert entry["gae_lambda"] == 0.97, env_id
         assert entry["cg_max_steps"] == 10, env_id
-        assert eval(entry["normalize"]) == {"norm_obs": True, "norm_reward": False}, env_id
+        assert ast.literal_eval(entry["normalize"]) == {"norm_obs": True, "norm_reward": False}, env_id
         assert 4_000 <= entry["n_envs"] * entry["n_steps"] <= 20_000, env_id
 
 

@@ -7,9 +7,9 @@
 #   default MLP, fitted on the previous iteration's data as in the paper.
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), as rl-zoo does for MuJoCo and as
 #   ARS found essential for linear policies; the policy then sees standardized observations.
-# - n_envs * n_steps = 10k samples per iteration (10 episodes of up to 1000 steps), 20k for Walker2d, Ant and
-#   Humanoid: our choice, in the paper's setting of a handful of full-length trajectories per iteration.
-# - n_timesteps: the paper's Table 2 episodes-to-threshold for the linear policy times 1000 steps (an upper bound:
+# - n_envs * n_steps = 4096 samples per iteration (measured on Hopper and Swimmer, below), 20k for Walker2d, Ant
+#   and Humanoid (not measured).
+# - n_timesteps (except Hopper-v5 and Swimmer-v5: 1M, from our runs below): the paper's Table 2 episodes-to-threshold for the linear policy times 1000 steps (an upper bound:
 #   Hopper, Walker2d, Ant and Humanoid episodes end early when the robot falls), rounded up. The Simple*-v0 tasks
 #   (no termination, paper Section 4) get the budget of their stock counterpart; the paper gives no numbers there.
 #
@@ -17,11 +17,15 @@
 # slightly): Swimmer 362, Hopper 3466, HalfCheetah 3810, Walker2d 4881, Ant 3980, Humanoid 5873. Simple*-v0: the
 # paper reports curves only; no target. Measured with these files: see the sb3_npg issue note (issue 4).
 
-Swimmer-v5: &npg-defaults
+# Measured (benchmarks/sample_efficiency.py, seed 0, mean-action evaluation every 25k steps): NPG-linear
+# reached Hopper-v5's threshold 3120 after 225k steps (1692 episodes) with n_steps 4096, and Swimmer-v5's
+# threshold 325 after 325k steps (325 episodes) with n_steps 4096 and gamma 0.9999 (gamma 0.995 stalled
+# near 35 after 500k steps: the swimmer's reward arrives slowly).
+Hopper-v5: &npg-defaults
+  n_timesteps: !!float 1e6
   policy: 'LinearPolicy'
-  n_timesteps: !!float 1.5e6
   n_envs: 1
-  n_steps: 10000
+  n_steps: 4096
   gamma: 0.995
   gae_lambda: 0.97
   delta: 0.05
@@ -30,9 +34,10 @@ Swimmer-v5: &npg-defaults
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   policy_kwargs: "dict(log_std_init=0.0)"
 
-Hopper-v5:
+Swimmer-v5: &npg-swimmer
   <<: *npg-defaults
-  n_timesteps: !!float 1.4e7
+  n_timesteps: !!float 1e6
+  gamma: 0.9999
 
 HalfCheetah-v5:
   <<: *npg-defaults
@@ -54,9 +59,9 @@ Humanoid-v5:
 # === simplepol_envs (paper Section 4): Diverse = wide starting states, Peaked = stock ones, no termination;
 # Terminate = stock starting states and healthy termination ===
 SimpleSwimmerDiverse-v0:
-  <<: *npg-defaults
+  <<: *npg-swimmer
 SimpleSwimmerPeaked-v0:
-  <<: *npg-defaults
+  <<: *npg-swimmer
 
 SimpleHopperDiverse-v0: &npg-simple-hopper
   <<: *npg-defaults

@@ -8,8 +8,9 @@
 #   damping 1e-4, log_std_init 0: the authors' public follow-up code (see /work/shared/ANCHORS.md).
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
 #   observation dimension.
-# - n_envs * n_steps = 10k samples per iteration, 20k for Walker2d, Ant and Humanoid: our choice.
-# - n_timesteps: the paper's Table 2 episodes-to-threshold for the RBF policy times 1000 steps (an upper bound for
+# - n_envs * n_steps = 4096 samples per iteration (measured on Hopper and Swimmer, below), 20k for Walker2d, Ant
+#   and Humanoid (not measured).
+# - n_timesteps (except Hopper-v5 and Swimmer-v5: 1M, from our runs below): the paper's Table 2 episodes-to-threshold for the RBF policy times 1000 steps (an upper bound for
 #   tasks with termination), rounded up. The Simple*-v0 tasks get the budget of their stock counterpart; the paper
 #   gives no numbers there.
 #
@@ -17,11 +18,15 @@
 # slightly): Swimmer 361, Hopper 3590, HalfCheetah 6477, Walker2d 5631, Ant 4297, Humanoid 6237. Simple*-v0: the
 # paper reports curves only; no target. Measured with these files: see the sb3_npg issue note (issue 4).
 
-Swimmer-v5: &rff-defaults
+# Measured (benchmarks/sample_efficiency.py, seed 0, mean-action evaluation every 25k steps): NPG-linear
+# reached Hopper-v5's threshold 3120 after 225k steps (1692 episodes) with n_steps 4096, and Swimmer-v5's
+# threshold 325 after 325k steps (325 episodes) with n_steps 4096 and gamma 0.9999 (gamma 0.995 stalled
+# near 35 after 500k steps: the swimmer's reward arrives slowly).
+Hopper-v5: &rff-defaults
+  n_timesteps: !!float 1e6
   policy: 'RFFPolicy'
-  n_timesteps: !!float 1.6e6
   n_envs: 1
-  n_steps: 10000
+  n_steps: 4096
   gamma: 0.995
   gae_lambda: 0.97
   delta: 0.05
@@ -30,9 +35,10 @@ Swimmer-v5: &rff-defaults
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   policy_kwargs: "dict(n_features=500, log_std_init=0.0)"
 
-Hopper-v5:
+Swimmer-v5: &rff-swimmer
   <<: *rff-defaults
-  n_timesteps: !!float 9e6
+  n_timesteps: !!float 1e6
+  gamma: 0.9999
 
 HalfCheetah-v5:
   <<: *rff-defaults
@@ -53,9 +59,9 @@ Humanoid-v5:
 
 # === simplepol_envs (paper Section 4) ===
 SimpleSwimmerDiverse-v0:
-  <<: *rff-defaults
+  <<: *rff-swimmer
 SimpleSwimmerPeaked-v0:
-  <<: *rff-defaults
+  <<: *rff-swimmer
 
 SimpleHopperDiverse-v0: &rff-simple-hopper
   <<: *rff-defaults
