@@ -5,7 +5,8 @@ For each task and VecEnv set-up, with the same number of env steps, measures in 
 (a) a bare loop of ``vec_env.step`` with random actions, (b) ``NPG("LinearPolicy").learn``,
 (c) ``NPG("RFFPolicy").learn``, (d) sb3-contrib ``TRPO("MlpPolicy").learn``; prints env steps per second
 and each ratio to (a). Then measures the share of an iteration that the NPG update itself takes
-(Fisher products, CG, value fit) on Humanoid-v5 with a linear policy and 20k samples per iteration.
+(Fisher products, CG, value fit) on Humanoid-v5 with a linear policy and 20k samples per iteration, and the
+time and peak-memory growth of one update on 50k Humanoid samples for the linear and the 500-feature RFF policy.
 
     python benchmarks/throughput.py                       # full run, about 10 minutes on 2 cores
     python benchmarks/throughput.py --steps 4000 --envs Hopper-v5 --setups dummy:1   # quick look
@@ -14,12 +15,14 @@ Absolute numbers drift on shared machines; compare the ratios, which are measure
 """
 
 import argparse
+import resource
 import time
 
 import numpy as np
 import torch as th
 from sb3_contrib import TRPO
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
@@ -78,6 +81,30 @@ def update_share(env_id: str, samples_per_iteration: int, iterations: int) -> tu
     return float(np.mean(update_seconds)), sum(update_seconds) / total
 
 
+def update_memory(env_id: str, policy: str, n_samples: int) -> tuple[float, float]:
+    """
+    One NPG update on a synthetic batch of ``n_samples`` (random observations, actions and returns; no env steps).
+
+    :return: (seconds, growth of the peak resident memory in MiB) of building the batch and the update
+    """
+    model = NPG(policy, make_vec_env(env_id, n_envs=1, seed=0), n_steps=n_samples, seed=0)
+    model.set_logger(configure(None, []))
+    buffer, rng = model.rollout_buffer, np.random.default_rng(0)
+    buffer.observations[:] = rng.normal(size=buffer.observations.shape)
+    buffer.actions[:] = rng.normal(size=buffer.actions.shape)
+    buffer.returns[:] = rng.normal(size=buffer.returns.shape)
+    buffer.advantages[:] = rng.normal(size=buffer.advantages.shape)
+    buffer.full = True
+    if policy == "RFFPolicy":
+        model.policy.fit_bandwidth(th.as_tensor(buffer.observations[:2000, 0]))
+    peak_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    start = time.perf_counter()
+    model.train()
+    seconds = time.perf_counter() - start
+    peak_after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    return seconds, (peak_after - peak_before) / 1024
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=["Hopper-v5", "Humanoid-v5"])
@@ -106,6 +133,10 @@ def main() -> None:
                 f"{rates['(b) NPG linear'] / rates['(d) TRPO MLP']:12.2f}  (linear NPG speed-up over TRPO)",
                 flush=True,
             )
+
+    for policy in ("LinearPolicy", "RFFPolicy"):
+        seconds, peak_mib = update_memory("Humanoid-v5", policy, 50_000)
+        print(f"Humanoid-v5 {policy} update on 50k samples: {seconds:.2f} s, peak memory +{peak_mib:.0f} MiB")
 
     seconds, share = update_share("Humanoid-v5", args.update_samples, args.update_iterations)
     print(
