@@ -37,10 +37,11 @@ class NPG(OnPolicyAlgorithm):
     ``theta += sqrt(delta / g^T F^-1 g) F^-1 g`` with ``F`` the empirical Fisher (eq. 4) and ``F^-1 g`` from
     conjugate gradient; then fit the value function on this iteration's returns.
 
-    Value function default: an MLP (``value_function="mlp"`` in ``policy_kwargs``). On Hopper-v5 (NPG-linear,
-    400k steps, seed 0, ``python benchmarks/value_function.py --steps 400000``) its mean-action return was 1366
-    against 787 for the paper's quadratic least-squares baseline, at about the same wall-clock; the quadratic one
-    is kept (``value_function="quadratic"``) for the comparison.
+    Value function default: an MLP (``value_function="mlp"`` in ``policy_kwargs``) regressing standardized returns.
+    On Hopper-v5 (NPG-linear, 400k steps, seed 0, ``python benchmarks/value_function.py --steps 400000``) an MLP on
+    raw returns reached a mean-action return of 1366 against 787 for the paper's quadratic least-squares baseline;
+    with standardized targets the MLP then reached the paper's threshold 3120 after 225k steps
+    (``benchmarks/sample_efficiency.py``). The quadratic one is kept (``value_function="quadratic"``) for comparison.
 
     Linear and RFF policies roll out in NumPy (no PyTorch call per environment step); values and
     log-likelihoods are computed for the whole batch at the end of the rollout.
