@@ -85,7 +85,7 @@ class NPG(OnPolicyAlgorithm):
         policy: str | type[NPGPolicy],
         env: GymEnv | str,
         learning_rate: float | Schedule = 1e-3,
-        n_steps: int = 2048,
+        n_steps: int = 4096,
         gamma: float = 0.995,
         gae_lambda: float = 0.97,
         delta: float = 0.05,
