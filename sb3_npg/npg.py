@@ -1,6 +1,7 @@
 """Natural Policy Gradient (Rajeswaran, Lowrey, Todorov, Kakade 2017), an SB3 ``OnPolicyAlgorithm``."""
 
 import math
+from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -372,34 +373,22 @@ class NPG(OnPolicyAlgorithm):
 
 def _check_hyperparameters(**values: Any) -> None:
     """Raise a ``ValueError`` that names the first invalid hyperparameter."""
-    checks = {
-        "delta": lambda v: math.isfinite(v) and v > 0,
-        "cg_max_steps": lambda v: isinstance(v, int | np.integer) and v >= 0,
-        "cg_damping": lambda v: math.isfinite(v) and v >= 0,
-        "fixed_step_size": lambda v: v is None or (math.isfinite(v) and v > 0),
-        "gamma": lambda v: 0 < v <= 1,
-        "gae_lambda": lambda v: 0 <= v <= 1,
-        "n_steps": lambda v: isinstance(v, int | np.integer) and v >= 1,
-        "n_critic_updates": lambda v: isinstance(v, int | np.integer) and v >= 0,
-        "batch_size": lambda v: isinstance(v, int | np.integer) and v >= 1,
-        "vf_ridge": lambda v: math.isfinite(v) and v >= 0,
-    }
-    expected = {
-        "delta": "a positive number",
-        "cg_max_steps": "an integer >= 0",
-        "cg_damping": "a number >= 0",
-        "fixed_step_size": "None or a positive number",
-        "gamma": "in (0, 1]",
-        "gae_lambda": "in [0, 1]",
-        "n_steps": "an integer >= 1",
-        "n_critic_updates": "an integer >= 0",
-        "batch_size": "an integer >= 1",
-        "vf_ridge": "a number >= 0",
+    rules: dict[str, tuple[Callable[[Any], bool], str]] = {
+        "delta": (lambda v: math.isfinite(v) and v > 0, "a positive number"),
+        "cg_max_steps": (lambda v: isinstance(v, int | np.integer) and v >= 0, "an integer >= 0"),
+        "cg_damping": (lambda v: math.isfinite(v) and v >= 0, "a number >= 0"),
+        "fixed_step_size": (lambda v: v is None or (math.isfinite(v) and v > 0), "None or a positive number"),
+        "gamma": (lambda v: 0 < v <= 1, "in (0, 1]"),
+        "gae_lambda": (lambda v: 0 <= v <= 1, "in [0, 1]"),
+        "n_steps": (lambda v: isinstance(v, int | np.integer) and v >= 1, "an integer >= 1"),
+        "n_critic_updates": (lambda v: isinstance(v, int | np.integer) and v >= 0, "an integer >= 0"),
+        "batch_size": (lambda v: isinstance(v, int | np.integer) and v >= 1, "an integer >= 1"),
+        "vf_ridge": (lambda v: math.isfinite(v) and v >= 0, "a number >= 0"),
     }
     for name, value in values.items():
         try:
-            valid = checks[name](value)
+            valid = rules[name][0](value)
         except TypeError:
             valid = False
         if not valid:
-            raise ValueError(f"NPG: {name} must be {expected[name]}, got {value!r}")
+            raise ValueError(f"NPG: {name} must be {rules[name][1]}, got {value!r}")

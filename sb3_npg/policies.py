@@ -135,8 +135,9 @@ class NPGPolicy(BasePolicy):
         self.actor = GaussianActor(self.actor_features_dim, action_dim, self.net_arch, activation_fn, log_std_init)
         self.action_dist = DiagGaussianDistribution(action_dim)
         if value_function == "quadratic":
-            self.value_features: nn.Module = QuadraticFeatures(obs_dim)
-            self.value_net: nn.Module = nn.Linear(2 * obs_dim, 1)
+            quadratic = QuadraticFeatures(obs_dim)
+            self.value_features: nn.Module = quadratic
+            self.value_net: nn.Module = nn.Linear(quadratic.features_dim, 1)
             nn.init.zeros_(self.value_net.weight)
             nn.init.zeros_(self.value_net.bias)
         else:
