@@ -118,6 +118,66 @@ class LinearGaussianFisher(FisherProducts):
         return flatten({name: by_role[self._role_of[name]] for name in self._params})
 
 
+class AnalyticGaussianFisher(EmpiricalFisher):
+    """
+    The Fisher information of a diagonal Gaussian policy in its analytic (expected) form: the expectation over
+    actions of the score outer product, ``F = (1/N) sum_i [J_mu_i^T diag(sigma^-2) J_mu_i + 2 J_ls^T J_ls]``, where
+    ``J_mu_i`` is the Jacobian of sample ``i``'s mean action and ``J_ls`` that of the log standard deviation.
+    It is the Hessian of the KL divergence (what TRPO uses) and carries no action noise, unlike the empirical Fisher
+    of eq. 4 that it replaces; the scores (``J``, ``J^T``, hence the policy gradient) stay those of the sampled
+    actions.
+
+    :param log_likelihood: maps a parameter dict to the per-sample log-likelihoods, shape (N,)
+    :param mean_and_log_std: maps a parameter dict to the mean actions (N, m) and the log-std (m,)
+    :param params: the current parameters (detached tensors)
+    :param damping: added to the diagonal
+    """
+
+    def __init__(
+        self,
+        log_likelihood: Callable[[Params], th.Tensor],
+        mean_and_log_std: Callable[[Params], tuple[th.Tensor, th.Tensor]],
+        params: Params,
+        damping: float,
+    ) -> None:
+        super().__init__(log_likelihood, params, damping)
+        self._mean_and_log_std = mean_and_log_std
+        (_, log_std), self._distribution_vjp = vjp(mean_and_log_std, params)
+        self._inverse_variance = th.exp(-2.0 * log_std)
+
+    def __call__(self, vector: th.Tensor) -> th.Tensor:
+        _, (mean_change, log_std_change) = jvp(
+            self._mean_and_log_std, (self._params,), (unflatten(vector, self._params),)
+        )
+        cotangents = (mean_change * self._inverse_variance / self.n_samples, 2.0 * log_std_change)
+        return flatten(self._distribution_vjp(cotangents)[0]) + self.damping * vector
+
+
+class LinearGaussianAnalyticFisher(LinearGaussianFisher):
+    """
+    Closed form of :class:`AnalyticGaussianFisher` for ``a ~ N(W y + b, diag(exp(log_std))^2)`` with fixed features
+    ``y``: ``F v`` is ``(y v_W^T + v_b) sigma^-2`` projected back on ``y`` (two matrix products), plus ``2 v_ls``.
+    Same parameters as :class:`LinearGaussianFisher`.
+    """
+
+    def __init__(
+        self, features: th.Tensor, actions: th.Tensor, params: Params, names: dict[str, str], damping: float
+    ) -> None:
+        super().__init__(features, actions, params, names, damping)
+        self._inverse_variance = th.exp(-2.0 * params[names["log_std"]])
+
+    def __call__(self, vector: th.Tensor) -> th.Tensor:
+        v = unflatten(vector, self._params)
+        mean_change = self._features @ v[self._names["weight"]].T + v[self._names["bias"]]
+        weighted = mean_change * self._inverse_variance / self.n_samples
+        by_role = {
+            "weight": weighted.T @ self._features,
+            "bias": weighted.sum(dim=0),
+            "log_std": 2.0 * v[self._names["log_std"]],
+        }
+        return flatten({name: by_role[self._role_of[name]] for name in self._params}) + self.damping * vector
+
+
 @dataclass
 class NaturalStep:
     """One policy update: ``theta += step_size * direction``, or nothing when ``skipped``."""

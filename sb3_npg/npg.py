@@ -18,8 +18,10 @@ from torch.func import functional_call
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from sb3_npg.natural_gradient import (
+    AnalyticGaussianFisher,
     EmpiricalFisher,
     FisherProducts,
+    LinearGaussianAnalyticFisher,
     LinearGaussianFisher,
     natural_gradient_step,
 )
@@ -27,6 +29,7 @@ from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaus
 from sb3_npg.value_functions import fit_least_squares, fit_regression
 
 SelfNPG = TypeVar("SelfNPG", bound="NPG")
+FISHER_ESTIMATORS = ("empirical", "analytic")
 
 
 class NPG(OnPolicyAlgorithm):
@@ -57,6 +60,9 @@ class NPG(OnPolicyAlgorithm):
     :param cg_max_steps: conjugate gradient iterations for ``F^-1 g``; 0 gives the normalized vanilla
         gradient (the paper's REINFORCE curve, Fig. 4b)
     :param cg_damping: damping added to the Fisher's diagonal (the authors' code: 1e-4)
+    :param fisher: ``"empirical"`` (default, the paper's eq. 4: the mean outer product of the sampled actions'
+        scores) or ``"analytic"`` (the Gaussian's expected Fisher, the KL Hessian that TRPO uses: no action noise in
+        the metric; the gradient is the same)
     :param fixed_step_size: if set, take the fixed step ``theta += fixed_step_size * F^-1 g`` (Appendix A)
         instead of the normalized one
     :param normalize_advantage: standardize advantages in each batch (as the authors' code does)
@@ -92,6 +98,7 @@ class NPG(OnPolicyAlgorithm):
         delta: float = 0.05,
         cg_max_steps: int = 10,
         cg_damping: float = 1e-4,
+        fisher: str = "empirical",
         fixed_step_size: float | None = None,
         normalize_advantage: bool = True,
         n_critic_updates: int = 5,
@@ -110,6 +117,7 @@ class NPG(OnPolicyAlgorithm):
             delta=delta,
             cg_max_steps=cg_max_steps,
             cg_damping=cg_damping,
+            fisher=fisher,
             fixed_step_size=fixed_step_size,
             gamma=gamma,
             gae_lambda=gae_lambda,
@@ -144,6 +152,7 @@ class NPG(OnPolicyAlgorithm):
         self.delta = delta
         self.cg_max_steps = cg_max_steps
         self.cg_damping = cg_damping
+        self.fisher = fisher
         self.fixed_step_size = fixed_step_size
         self.normalize_advantage = normalize_advantage
         self.n_critic_updates = n_critic_updates
@@ -304,17 +313,23 @@ class NPG(OnPolicyAlgorithm):
             old_mean, old_log_std = actor(features)
         params = {name: param.detach() for name, param in actor.named_parameters()}
 
+        def mean_and_log_std(params: dict[str, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
+            return functional_call(actor, params, (features,))
+
         def log_likelihood(params: dict[str, th.Tensor]) -> th.Tensor:
-            mean, log_std = functional_call(actor, params, (features,))
-            return gaussian_log_prob(actions, mean, log_std)
+            return gaussian_log_prob(actions, *mean_and_log_std(params))
 
         fisher: FisherProducts
+        analytic = self.fisher == "analytic"
         if actor.is_linear:
-            names = {"weight": "action_net.weight", "bias": "action_net.bias", "log_std": "log_std"}
-            fisher = LinearGaussianFisher(features, actions, params, names, damping=self.cg_damping)
+            linear_fisher = LinearGaussianAnalyticFisher if analytic else LinearGaussianFisher
+            fisher = linear_fisher(features, actions, params, actor.linear_head_roles, damping=self.cg_damping)
+        elif analytic:
+            fisher = AnalyticGaussianFisher(log_likelihood, mean_and_log_std, params, damping=self.cg_damping)
         else:
             fisher = EmpiricalFisher(log_likelihood, params, damping=self.cg_damping)
         gradient = fisher.transpose_product(advantages / fisher.n_samples)
+        self._record_gradient_agreement(fisher, advantages)
         step = natural_gradient_step(fisher, gradient, self.delta, self.cg_max_steps, self.fixed_step_size)
 
         old_vector = parameters_to_vector(actor.parameters()).detach()
@@ -337,6 +352,21 @@ class NPG(OnPolicyAlgorithm):
         self.logger.record("train/natural_grad_norm", step.direction.norm().item())
         self.logger.record("train/std", th.exp(actor.log_std).mean().item())
         self.logger.record("train/skipped_steps", self.n_skipped_steps)
+
+    def _record_gradient_agreement(self, fisher: FisherProducts, advantages: th.Tensor) -> None:
+        """
+        Log ``train/grad_agreement``: the cosine between the policy gradients of the batch's first and second
+        half, a measure of the gradient's signal against its sampling noise (near 1: the batch agrees on the
+        direction; near 0: the step follows noise).
+        """
+        half = advantages.shape[0] // 2
+        if half == 0:
+            return
+        first, second = advantages.clone(), advantages.clone()
+        first[half:], second[:half] = 0.0, 0.0
+        first_gradient, second_gradient = fisher.transpose_product(first), fisher.transpose_product(second)
+        cosine = th.nn.functional.cosine_similarity(first_gradient, second_gradient, dim=0).item()
+        self.logger.record("train/grad_agreement", cosine)
 
     def _fit_value_function(self, observations: th.Tensor, returns: th.Tensor) -> float:
         flat_obs = self.policy.flat_observations(observations)
@@ -377,6 +407,7 @@ def _check_hyperparameters(**values: Any) -> None:
         "delta": (lambda v: math.isfinite(v) and v > 0, "a positive number"),
         "cg_max_steps": (lambda v: isinstance(v, int | np.integer) and v >= 0, "an integer >= 0"),
         "cg_damping": (lambda v: math.isfinite(v) and v >= 0, "a number >= 0"),
+        "fisher": (lambda v: v in FISHER_ESTIMATORS, f"one of {FISHER_ESTIMATORS}"),
         "fixed_step_size": (lambda v: v is None or (math.isfinite(v) and v > 0), "None or a positive number"),
         "gamma": (lambda v: 0 < v <= 1, "in (0, 1]"),
         "gae_lambda": (lambda v: 0 <= v <= 1, "in [0, 1]"),

@@ -66,6 +66,11 @@ class GaussianActor(nn.Module):
         """Whether the mean is linear in the features (no hidden layers)."""
         return len(self.net) == 0
 
+    @property
+    def linear_head_roles(self) -> dict[str, str]:
+        """The parameter names of ``W``, ``b`` and ``log_std``, for the closed-form Fisher of a linear head."""
+        return {"weight": "action_net.weight", "bias": "action_net.bias", "log_std": "log_std"}
+
     def forward(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         return self.action_net(self.net(features)), self.log_std
 

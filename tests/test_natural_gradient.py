@@ -6,7 +6,15 @@ import pytest
 import torch as th
 from torch.func import functional_call, jacrev
 
-from sb3_npg.natural_gradient import EmpiricalFisher, LinearGaussianFisher, flatten, natural_gradient_step, unflatten
+from sb3_npg.natural_gradient import (
+    AnalyticGaussianFisher,
+    EmpiricalFisher,
+    LinearGaussianAnalyticFisher,
+    LinearGaussianFisher,
+    flatten,
+    natural_gradient_step,
+    unflatten,
+)
 from sb3_npg.policies import GaussianActor, gaussian_log_prob
 
 
@@ -142,3 +150,60 @@ def test_flatten_unflatten_round_trip():
     params = {"a": th.randn(2, 3), "b": th.randn(4)}
     back = unflatten(flatten(params), params)
     assert all(th.equal(back[name], params[name]) for name in params)
+
+
+def mean_and_log_std_of(net_arch: list[int], seed: int = 0):
+    """The (mean, log_std) function of :func:`small_problem`'s actor, on the same features."""
+    th.manual_seed(seed)
+    actor = GaussianActor(features_dim=4, action_dim=2, net_arch=net_arch, activation_fn=th.nn.Tanh, log_std_init=-0.3)
+    log_likelihood, _, _ = small_problem(net_arch, seed)
+    return lambda p: functional_call(actor, p, (log_likelihood.features,))
+
+
+def explicit_analytic_fisher(mean_and_log_std, params, damping: float) -> th.Tensor:
+    """``(1/N) sum_i J_mu_i^T diag(sigma^-2) J_mu_i + 2 J_ls^T J_ls`` from the full Jacobians."""
+    mean_jacobian, log_std_jacobian = jacrev(mean_and_log_std)(params)
+    mean_rows = th.cat([mean_jacobian[name].flatten(start_dim=2) for name in params], dim=2)  # (N, m, P)
+    log_std_rows = th.cat([log_std_jacobian[name].flatten(start_dim=1) for name in params], dim=1)  # (m, P)
+    inverse_variance = th.exp(-2.0 * mean_and_log_std(params)[1])
+    mean_part = th.einsum("nmp,m,nmq->pq", mean_rows, inverse_variance, mean_rows) / mean_rows.shape[0]
+    return mean_part + 2.0 * log_std_rows.T @ log_std_rows + damping * th.eye(mean_rows.shape[2])
+
+
+@pytest.mark.parametrize("net_arch", [[], [8]])
+def test_analytic_fisher_matches_the_gaussian_fisher_information(net_arch):
+    log_likelihood, params, advantages = small_problem(net_arch)
+    mean_and_log_std = mean_and_log_std_of(net_arch)
+    fisher = AnalyticGaussianFisher(log_likelihood, mean_and_log_std, params, damping=1e-3)
+    matrix = explicit_analytic_fisher(mean_and_log_std, params, damping=1e-3)
+    empirical = EmpiricalFisher(log_likelihood, params, damping=1e-3)
+    for _ in range(3):
+        vector = th.randn(matrix.shape[0])
+        th.testing.assert_close(fisher(vector), matrix @ vector, rtol=1e-4, atol=1e-5)
+    # The scores, hence the policy gradient, are the empirical ones.
+    th.testing.assert_close(fisher.transpose_product(advantages), empirical.transpose_product(advantages))
+
+
+def test_closed_form_analytic_fisher_matches_the_generic_one():
+    log_likelihood, params, advantages = small_problem([])
+    generic = AnalyticGaussianFisher(log_likelihood, mean_and_log_std_of([]), params, damping=1e-3)
+    closed = LinearGaussianAnalyticFisher(
+        log_likelihood.features, log_likelihood.actions, params, LINEAR_NAMES, damping=1e-3
+    )
+    for _ in range(3):
+        vector = th.randn(flatten(params).shape[0])
+        th.testing.assert_close(closed(vector), generic(vector), rtol=1e-4, atol=1e-5)
+    th.testing.assert_close(closed.transpose_product(advantages), generic.transpose_product(advantages))
+
+
+def test_empirical_fisher_averages_to_the_analytic_one_over_actions():
+    """E_a[s s^T] is the Fisher information: the empirical Fisher of many action draws per state converges to it."""
+    th.manual_seed(1)
+    features = th.randn(8, 4).repeat(20_000, 1)
+    weight, bias, log_std = 0.3 * th.randn(2, 4), 0.1 * th.randn(2), th.tensor([-0.2, 0.4])
+    actions = features @ weight.T + bias + th.exp(log_std) * th.randn(features.shape[0], 2)
+    params = {"action_net.weight": weight, "action_net.bias": bias, "log_std": log_std}
+    empirical = LinearGaussianFisher(features, actions, params, LINEAR_NAMES, damping=0.0)
+    analytic = LinearGaussianAnalyticFisher(features, actions, params, LINEAR_NAMES, damping=0.0)
+    vector = th.randn(flatten(params).shape[0])
+    th.testing.assert_close(empirical(vector), analytic(vector), rtol=0.05, atol=0.05)
