@@ -1,51 +1,66 @@
 """
-Episodes (and env steps, wall-clock) until the mean-action policy first reaches a return threshold.
+The sample-efficiency race: env steps, episodes and wall-clock until the mean-action policy first reaches a return
+threshold, for NPG (linear, RFF) and sb3-contrib TRPO, each with its shipped ``zoo_configs/`` entry, side by side.
 
-Measured the way ../shared/ANCHORS.md measures TRPO and ARS: after every ``--chunk`` training steps, the
-deterministic (mean-action) policy is evaluated for 5 episodes; the first evaluation whose mean return reaches
-the threshold stops the run. Observation normalisation (VecNormalize, obs only) as in rl-zoo's configs.
+Protocol (the same for every algorithm): after every ``--chunk`` training steps the deterministic (mean-action)
+policy is evaluated for 5 episodes on an env with the training run's observation normalization; the first
+evaluation whose mean return reaches the threshold marks the run's figures. The run then goes on for
+``--after`` more steps to measure stability (the worst later evaluation, as a fraction of the threshold).
+Hyperparameters are read and preprocessed by rl_zoo3's own ``ExperimentManager`` from the config file, so a race
+entry trains exactly what ``sb3-npg-zoo train --algo A --env E -conf zoo_configs/F.yml`` trains. Runs go
+``--workers`` at a time in separate processes, one torch thread each.
 
-    python benchmarks/sample_efficiency.py --env Hopper-v5 --threshold 3120 --algo npg --policy LinearPolicy \\
-        --max-steps 2000000 --hp n_steps=4096 delta=0.05
-    python benchmarks/sample_efficiency.py --env Hopper-v5 --threshold 3120 --algo trpo --policy MlpPolicy
+    python benchmarks/sample_efficiency.py --env Hopper-v5 --threshold 3120 --seeds 0 1 2 \\
+        --entries npg_linear npg_rff trpo --max-steps 1000000 --out results/race/Hopper-v5
 
-Hyperparameters after ``--hp`` are ``key=value`` pairs, values read as Python literals (``ast.literal_eval``).
+Prints, per entry, the median over seeds of steps, episodes and seconds to the threshold and their ratio to the
+``--baseline`` entry (default ``trpo``); writes ``race.csv`` (one row per run), ``race.md`` (the table),
+``curves.csv`` and ``curves.png`` (the evaluation curves) under ``--out``. An entry is ``CONFIG`` or
+``CONFIG:key=value,key=value`` (zoo hyperparameter overrides, values read as Python literals), where ``CONFIG`` names
+``zoo_configs/CONFIG.yml`` and the algorithm is the part before the first underscore (``npg_rff`` -> ``npg``).
 """
 
 import argparse
 import ast
+import json
+import math
+import multiprocessing
+import statistics
 import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from tempfile import TemporaryDirectory
+from typing import Any
 
 import numpy as np
 import torch as th
-from sb3_contrib import ARS, TRPO
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
+from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
-from sb3_npg import NPG
-
-ALGOS = {"npg": NPG, "trpo": TRPO, "ars": ARS}
+CONFIG_FOLDER = Path(__file__).resolve().parent.parent / "zoo_configs"
 
 
 class ThresholdCallback(BaseCallback):
     """
-    Count finished training episodes; every ``chunk`` steps evaluate the mean action and stop at the threshold.
+    Count finished training episodes; every ``chunk`` steps evaluate the mean action; note when the threshold is
+    first reached and stop ``after`` steps later.
 
-    :param eval_env: evaluation env (its normalisation statistics are synced from the training env)
+    :param eval_env: evaluation env (its normalization statistics are synced from the training env)
     :param threshold: return to reach
     :param chunk: env steps between evaluations
+    :param after: env steps to go on training after the threshold is reached
     :param n_eval_episodes: evaluation episodes
     """
 
-    def __init__(self, eval_env: VecNormalize, threshold: float, chunk: int, n_eval_episodes: int = 5) -> None:
+    def __init__(self, eval_env: VecEnv, threshold: float, chunk: int, after: int, n_eval_episodes: int = 5) -> None:
         super().__init__()
-        self.eval_env, self.threshold, self.chunk, self.n_eval_episodes = eval_env, threshold, chunk, n_eval_episodes
+        self.eval_env, self.threshold, self.chunk, self.after = eval_env, threshold, chunk, after
+        self.n_eval_episodes = n_eval_episodes
         self.episodes = 0
         self.next_eval = chunk
         self.reached: dict[str, float] | None = None
-        self.history: list[tuple[int, int, float]] = []
+        self.history: list[dict[str, float]] = []
         self.start = time.perf_counter()
 
     def _on_step(self) -> bool:
@@ -55,55 +70,217 @@ class ThresholdCallback(BaseCallback):
         self.next_eval += self.chunk
         sync_envs_normalization(self.training_env, self.eval_env)
         mean_return, _ = evaluate_policy(self.model, self.eval_env, self.n_eval_episodes, deterministic=True)
-        self.history.append((self.num_timesteps, self.episodes, float(mean_return)))
-        print(f"  steps={self.num_timesteps:8d} episodes={self.episodes:6d} mean-action return={mean_return:8.1f}")
-        if mean_return >= self.threshold:
-            self.reached = {
-                "steps": self.num_timesteps,
-                "episodes": self.episodes,
-                "wall_s": time.perf_counter() - self.start,
-                "return": float(mean_return),
+        point = {
+            "steps": self.num_timesteps,
+            "episodes": self.episodes,
+            "wall_s": time.perf_counter() - self.start,
+            "return": float(mean_return),
+        }
+        self.history.append(point)
+        if self.reached is None and mean_return >= self.threshold:
+            self.reached = point
+        return self.reached is None or self.num_timesteps < self.reached["steps"] + self.after
+
+
+def parse_entry(entry: str) -> tuple[str, str, dict[str, Any]]:
+    """
+    :param entry: ``CONFIG`` or ``CONFIG:key=value,...``
+    :return: the algorithm, the config file name and the hyperparameter overrides
+    """
+    config, _, overrides = entry.partition(":")
+    if not (CONFIG_FOLDER / f"{config}.yml").is_file():
+        raise SystemExit(f"entry {entry!r}: no config {CONFIG_FOLDER / (config + '.yml')}")
+    hyperparameters = {}
+    for item in filter(None, overrides.split(",")):
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"entry {entry!r}: override {item!r} is not key=value")
+        hyperparameters[key] = ast.literal_eval(value)
+    return config.split("_")[0], config, hyperparameters
+
+
+def run_one(entry: str, env_id: str, seed: int, options: dict[str, Any]) -> dict[str, Any]:
+    """
+    Train one race entry from its zoo config until the threshold (plus ``after`` steps) or ``max_steps``.
+
+    :return: the run's row: figures at the threshold (None when not reached) and the evaluation history
+    """
+    th.set_num_threads(1)
+    from sb3_npg.zoo import ExperimentManager  # registers npg and the Simple*-v0 tasks in this process
+
+    algo, config, overrides = parse_entry(entry)
+    with TemporaryDirectory() as log_folder:
+        manager = ExperimentManager(
+            argparse.Namespace(),
+            algo,
+            env_id,
+            log_folder,
+            n_timesteps=options["max_steps"],
+            eval_freq=-1,
+            hyperparams=overrides,
+            seed=seed,
+            verbose=0,
+            device="cpu",
+            config=str(CONFIG_FOLDER / f"{config}.yml"),
+        )
+        model, _ = manager.setup_experiment()
+        eval_env = manager.create_envs(1, eval_env=True)
+        callback = ThresholdCallback(eval_env, options["threshold"], options["chunk"], options["after"])
+        model.learn(options["max_steps"], callback=callback)
+    history = callback.history
+    reached = callback.reached
+    later = [point["return"] for point in history if reached is not None and point["steps"] > reached["steps"]]
+    return {
+        "entry": entry,
+        "env": env_id,
+        "seed": seed,
+        "reached": reached,
+        "worst_after": min(later) / options["threshold"] if later else None,
+        "final_return": history[-1]["return"] if history else None,
+        "history": history,
+    }
+
+
+def median_or_none(values: list[float | None]) -> float | None:
+    """:return: the median over seeds, a run that never reached the threshold counting as infinitely slow."""
+    middle = statistics.median([math.inf if value is None else value for value in values])
+    return None if math.isinf(middle) else middle
+
+
+def summarize(rows: list[dict[str, Any]], baseline: str) -> list[dict[str, Any]]:
+    """:return: per entry, the median figures to the threshold and their ratio to the baseline entry's."""
+    summary = []
+    for entry in dict.fromkeys(row["entry"] for row in rows):
+        runs = [row for row in rows if row["entry"] == entry]
+        medians = {
+            key: median_or_none([row["reached"][key] if row["reached"] else None for row in runs])
+            for key in ("steps", "episodes", "wall_s")
+        }
+        drops = [row["worst_after"] for row in runs if row["worst_after"] is not None]
+        summary.append(
+            {
+                "entry": entry,
+                "reached": f"{sum(row['reached'] is not None for row in runs)}/{len(runs)}",
+                **medians,
+                "worst_after": min(drops) if drops else None,
             }
-            return False
-        return True
+        )
+    base = next((item for item in summary if item["entry"] == baseline), None)
+    for item in summary:
+        for key in ("steps", "wall_s"):
+            ratio = None
+            if base is not None and item[key] is not None and base[key]:
+                ratio = item[key] / base[key]
+            item[f"{key}_ratio"] = ratio
+    return summary
 
 
-def run(args: argparse.Namespace, seed: int) -> dict[str, float] | None:
-    """:return: the figures at the threshold, or None if it was not reached within ``--max-steps``."""
-    env = VecNormalize(make_vec_env(args.env, n_envs=args.n_envs, seed=seed), norm_reward=False)
-    eval_env = VecNormalize(make_vec_env(args.env, n_envs=1, seed=seed + 1000), norm_reward=False, training=False)
-    hyperparameters = {key: ast.literal_eval(value) for key, value in (item.split("=", 1) for item in args.hp)}
-    model = ALGOS[args.algo](args.policy, env, seed=seed, **hyperparameters)
-    callback = ThresholdCallback(eval_env, args.threshold, args.chunk)
-    model.learn(args.max_steps, callback=callback)
-    return callback.reached
+def format_table(summary: list[dict[str, Any]], env_id: str, threshold: float, baseline: str) -> str:
+    """:return: the summary as a markdown table."""
+
+    def show(value: float | None, pattern: str, missing: str = "not reached") -> str:
+        return missing if value is None else pattern.format(value)
+
+    lines = [
+        f"{env_id}, threshold {threshold:g}: medians over seeds; ratios to `{baseline}`",
+        "",
+        "| entry | reached | steps | episodes | wall-clock (s) | steps ratio | wall-clock ratio | worst later eval |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for item in summary:
+        lines.append(
+            f"| `{item['entry']}` | {item['reached']} | {show(item['steps'], '{:.0f}')} | "
+            f"{show(item['episodes'], '{:.0f}')} | {show(item['wall_s'], '{:.0f}')} | "
+            f"{show(item['steps_ratio'], '{:.2f}')} | {show(item['wall_s_ratio'], '{:.2f}')} | "
+            f"{show(item['worst_after'], '{:.0%} of threshold', 'n/a')} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(rows: list[dict[str, Any]], out: Path, table: str, threshold: float) -> None:
+    """Write race.csv, race.md, runs.json, curves.csv and curves.png under ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "race.md").write_text(table)
+    (out / "runs.json").write_text(json.dumps(rows, indent=1))
+    flat = [
+        {
+            "entry": row["entry"],
+            "seed": row["seed"],
+            **{f"{k}_to_threshold": v for k, v in (row["reached"] or {}).items()},
+        }
+        | {"worst_after": row["worst_after"], "final_return": row["final_return"]}
+        for row in rows
+    ]
+    pd.DataFrame(flat).to_csv(out / "race.csv", index=False)
+    curves = pd.DataFrame(
+        [{"entry": row["entry"], "seed": row["seed"], **point} for row in rows for point in row["history"]]
+    )
+    curves.to_csv(out / "curves.csv", index=False)
+    figure, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for (entry, seed), points in curves.groupby(["entry", "seed"]):
+        color = f"C{list(dict.fromkeys(curves['entry'])).index(entry)}"
+        for axis, x in zip(axes, ("steps", "wall_s"), strict=True):
+            axis.plot(
+                points[x],
+                points["return"],
+                color=color,
+                alpha=0.8,
+                label=entry if seed == curves["seed"].min() else None,
+            )
+    for axis, x in zip(axes, ("env steps", "wall-clock (s)"), strict=True):
+        axis.axhline(threshold, color="grey", linestyle="--", linewidth=1)
+        axis.set_xlabel(x)
+        axis.set_ylabel("mean-action return (5 episodes)")
+    axes[0].legend()
+    figure.tight_layout()
+    figure.savefig(out / "curves.png", dpi=100)
+    plt.close(figure)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="Hopper-v5")
     parser.add_argument("--threshold", type=float, default=3120.0)
-    parser.add_argument("--algo", choices=sorted(ALGOS), default="npg")
-    parser.add_argument("--policy", default="LinearPolicy")
-    parser.add_argument("--n-envs", type=int, default=1)
-    parser.add_argument("--max-steps", type=int, default=2_000_000)
-    parser.add_argument("--chunk", type=int, default=20_000, help="env steps between evaluations")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
-    parser.add_argument("--hp", nargs="*", default=[], help="hyperparameters as key=value")
+    parser.add_argument("--entries", nargs="+", default=["npg_linear", "npg_rff", "trpo"])
+    parser.add_argument("--baseline", default="trpo", help="the entry that ratios are taken against")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--max-steps", type=int, default=1_000_000)
+    parser.add_argument("--chunk", type=int, default=25_000, help="env steps between evaluations")
+    parser.add_argument("--after", type=int, default=100_000, help="env steps trained after the threshold")
+    parser.add_argument("--workers", type=int, default=2, help="runs at a time, one process and one thread each")
+    parser.add_argument("--out", type=Path, default=None, help="folder for race.md/csv and curves.png")
     args = parser.parse_args()
-    th.set_num_threads(1)
-    for seed in args.seeds:
-        print(f"{args.algo} {args.policy} {args.env} seed={seed} hp={args.hp}", flush=True)
-        reached = run(args, seed)
-        if reached is None:
-            print(f"RESULT {args.env} {args.algo} {args.policy} seed={seed}: not reached in {args.max_steps} steps")
-        else:
-            print(
-                f"RESULT {args.env} {args.algo} {args.policy} seed={seed}: threshold {args.threshold} reached after "
-                f"{reached['episodes']} episodes, {reached['steps']} steps, {reached['wall_s']:.0f} s "
-                f"(return {reached['return']:.0f})",
-                flush=True,
+    for name in ("max_steps", "chunk", "workers"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    for entry in args.entries:
+        parse_entry(entry)
+    options = {"threshold": args.threshold, "max_steps": args.max_steps, "chunk": args.chunk, "after": args.after}
+    # Interleave entries so that the runs side by side on the cores are of different algorithms.
+    jobs = [(entry, seed) for seed in args.seeds for entry in args.entries]
+    with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(run_one, entry, args.env, seed, options) for entry, seed in jobs]
+        rows = []
+        for future in futures:
+            row = future.result()
+            rows.append(row)
+            reached = row["reached"]
+            status = (
+                f"reached after {reached['steps']} steps, {reached['episodes']} episodes, {reached['wall_s']:.0f} s"
+                if reached
+                else f"not reached in {args.max_steps} steps (final {row['final_return']:.0f})"
             )
+            print(f"RESULT {args.env} {row['entry']} seed={row['seed']}: {status}", flush=True)
+    table = format_table(summarize(rows, args.baseline), args.env, args.threshold, args.baseline)
+    print(table)
+    if args.out is not None:
+        write_outputs(rows, args.out, table, args.threshold)
 
 
 if __name__ == "__main__":
