@@ -5,9 +5,10 @@ robustness evaluation. Importing the package registers the gymnasium ids below, 
 ``gym.make("simplepol_envs:SimpleHopperDiverse-v0")`` work.
 
 For each task the configurations differ only in the starting state and termination (same physics,
-reward and observation): ``Diverse`` (wide starting states, no termination), ``Peaked`` (the stock
-narrow starting states, no termination) and ``Terminate`` (narrow starting states and the stock
-healthy-termination rule; not for the Swimmer, which has none).
+Table 3 reward terms and observation): ``Diverse`` (wide starting states, no termination), ``Peaked`` (the stock
+narrow starting states, no termination) and ``Terminate`` (narrow starting states, the stock
+healthy-termination rule and the stock survival bonus ``healthy_reward``; not for the Swimmer, which
+has none).
 """
 
 from __future__ import annotations
@@ -26,6 +27,9 @@ MAX_EPISODE_STEPS = 1000
 
 # task name -> (class path, {configuration name -> constructor kwargs})
 _NARROW_HEADING = {"init_heading_range": (0.0, 0.0)}
+# The paper's "with termination conditions" training: the stock rule and the stock bonus per healthy
+# step (1.0 in Hopper-v5, Walker2d-v5 and Ant-v5), without which ending an episode stops the costs.
+_TERMINATE = {"terminate_when_unhealthy": True, "healthy_reward": 1.0}
 TASKS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
     "Swimmer": (
         "simplepol_envs.swimmer:SimpleSwimmerEnv",
@@ -36,7 +40,7 @@ TASKS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
         {
             "Diverse": {},
             "Peaked": {"prone_fraction": 0.0},
-            "Terminate": {"prone_fraction": 0.0, "terminate_when_unhealthy": True},
+            "Terminate": {"prone_fraction": 0.0, **_TERMINATE},
         },
     ),
     "Walker": (
@@ -44,7 +48,7 @@ TASKS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
         {
             "Diverse": {},
             "Peaked": {"prone_fraction": 0.0},
-            "Terminate": {"prone_fraction": 0.0, "terminate_when_unhealthy": True},
+            "Terminate": {"prone_fraction": 0.0, **_TERMINATE},
         },
     ),
     "Ant": (
@@ -52,7 +56,7 @@ TASKS: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {
         {
             "Diverse": {},
             "Peaked": _NARROW_HEADING,
-            "Terminate": {**_NARROW_HEADING, "terminate_when_unhealthy": True},
+            "Terminate": {**_NARROW_HEADING, **_TERMINATE},
         },
     ),
 }

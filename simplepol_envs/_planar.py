@@ -12,14 +12,15 @@ from simplepol_envs._utils import prone_qpos
 class PlanarGetUpMixin:
     r"""
     ``step``, ``reset_model`` and ``_get_reset_info`` of a planar walker (``qpos = [rootx, rootz,
-    rooty, joints...]``) with the Table 3 reward $v_x - w_h (p_z - p_z^{des})^2 - w_c \|a\|^2$ and a
-    share ``prone_fraction`` of starts lying on the ground.
+    rooty, joints...]``) with the Table 3 reward $v_x - w_h (p_z - p_z^{des})^2 - w_c \|a\|^2$ (plus
+    the stock survival bonus ``healthy_reward`` on each healthy step, 0 unless set) and a share
+    ``prone_fraction`` of starts lying on the ground.
 
     Put it before the stock gymnasium env in the bases (``class SimpleHopperEnv(PlanarGetUpMixin,
     HopperEnv)``); the constructor must set ``_height_cost_weight``, ``_desired_height``,
     ``_prone_fraction``, ``_prone_pitch_range``, ``_prone_joint_noise`` and ``_prone_clearance``. The
     rest (``_forward_reward_weight``, ``_terminate_when_unhealthy``, ``_reset_noise_scale``,
-    ``control_cost``, ``is_healthy``, ``_get_obs``) comes from the stock env.
+    ``control_cost``, ``healthy_reward``, ``is_healthy``, ``_get_obs``) comes from the stock env.
     """
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -32,7 +33,8 @@ class PlanarGetUpMixin:
         forward_reward = self._forward_reward_weight * x_velocity
         height_cost = self._height_cost_weight * (height - self._desired_height) ** 2
         ctrl_cost = float(self.control_cost(action))
-        reward = forward_reward - height_cost - ctrl_cost
+        healthy_reward = float(self.healthy_reward)
+        reward = forward_reward + healthy_reward - height_cost - ctrl_cost
 
         terminated = self._terminate_when_unhealthy and not self.is_healthy
         info = {
@@ -44,6 +46,7 @@ class PlanarGetUpMixin:
             "reward_forward": forward_reward,
             "reward_height": -height_cost,
             "reward_ctrl": -ctrl_cost,
+            "reward_survive": healthy_reward,
         }
         if self.render_mode == "human":
             self.render()

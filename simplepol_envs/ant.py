@@ -20,7 +20,7 @@ class SimpleAntEnv(AntEnv):
     keeping the torso at its standing height. By default an episode starts with a heading drawn over
     the full circle, so that a policy must turn towards the desired direction. The registered ids
     `SimpleAntDiverse-v0`, `SimpleAntPeaked-v0` and `SimpleAntTerminate-v0` differ only in
-    `init_heading_range` and `terminate_when_unhealthy`.
+    `init_heading_range`, `terminate_when_unhealthy` and `healthy_reward`.
 
     ## Action Space
     `Box(-1, 1, (8,), float32)`: torques on the hip and ankle hinges (as `Ant-v5`, times the model's
@@ -43,8 +43,11 @@ class SimpleAntEnv(AntEnv):
     $r = v - w_h (p_z - p_z^{des})^2 - w_c \|a\|^2$, where $v$ is the velocity of the torso along
     the desired direction $(\cos\theta^{des}, \sin\theta^{des})$ over the step, $p_z$ the torso
     height after it, and by default $w_h = 3$, $p_z^{des} = 0.55$ (the torso height at rest),
-    $\theta^{des} = 0$ (+x) and $w_c = 0.01$. `info` carries `reward_forward` ($v$), `reward_height`
-    ($-w_h (p_z - p_z^{des})^2$), `reward_ctrl` ($-w_c\|a\|^2$), `heading` (yaw of the torso),
+    $\theta^{des} = 0$ (+x) and $w_c = 0.01$. With `healthy_reward` $= b > 0$ (the `Terminate` id:
+    $b = 1$, `Ant-v5`'s value) each step on which the ant is healthy (the stock rule under Episode
+    End) also pays $b$, so that ending an episode early is not a way to stop paying the costs. `info`
+    carries `reward_forward` ($v$), `reward_height` ($-w_h (p_z - p_z^{des})^2$), `reward_ctrl`
+    ($-w_c\|a\|^2$), `reward_survive` ($b$ when healthy, else 0), `heading` (yaw of the torso),
     `x_position`, `y_position`, `z_position`, `x_velocity` and `y_velocity`.
 
     ## Starting State
@@ -68,6 +71,7 @@ class SimpleAntEnv(AntEnv):
     | `desired_height`                  | float | `0.55`                | $p_z^{des}$ (m)                       |
     | `desired_heading`                 | float | `0.0`                 | $\theta^{des}$ (rad)                  |
     | `ctrl_cost_weight`                | float | `0.01`                | $w_c$                                 |
+    | `healthy_reward`                  | float | `0.0`                 | bonus per healthy step (`Terminate`: `1.0`) |
     | `terminate_when_unhealthy`        | bool  | `False`               | stock healthy-termination rule        |
     | `healthy_z_range`                 | tuple | `(0.2, 1.0)`          | healthy torso heights (m)             |
     | `reset_noise_scale`               | float | `0.1`                 | stock noise on every start            |
@@ -90,6 +94,7 @@ class SimpleAntEnv(AntEnv):
         desired_heading: float = 0.0,
         ctrl_cost_weight: float = 0.01,
         main_body: int | str = 1,
+        healthy_reward: float = 0.0,
         terminate_when_unhealthy: bool = False,
         healthy_z_range: tuple[float, float] = (0.2, 1.0),
         contact_force_range: tuple[float, float] = (-1.0, 1.0),
@@ -106,7 +111,7 @@ class SimpleAntEnv(AntEnv):
             forward_reward_weight=forward_reward_weight,
             ctrl_cost_weight=ctrl_cost_weight,
             contact_cost_weight=0.0,
-            healthy_reward=0.0,
+            healthy_reward=healthy_reward,
             main_body=main_body,
             terminate_when_unhealthy=terminate_when_unhealthy,
             healthy_z_range=healthy_z_range,
@@ -126,6 +131,7 @@ class SimpleAntEnv(AntEnv):
             desired_height=desired_height,
             desired_heading=desired_heading,
             ctrl_cost_weight=ctrl_cost_weight,
+            healthy_reward=healthy_reward,
             main_body=main_body,
             terminate_when_unhealthy=terminate_when_unhealthy,
             healthy_z_range=healthy_z_range,
@@ -154,7 +160,8 @@ class SimpleAntEnv(AntEnv):
         forward_reward = self._forward_reward_weight * float(xy_velocity @ self.desired_direction)
         height_cost = self._height_cost_weight * (height - self._desired_height) ** 2
         ctrl_cost = float(self.control_cost(action))
-        reward = forward_reward - height_cost - ctrl_cost
+        healthy_reward = float(self.healthy_reward)
+        reward = forward_reward + healthy_reward - height_cost - ctrl_cost
 
         terminated = self._terminate_when_unhealthy and not self.is_healthy
         info = {
@@ -168,6 +175,7 @@ class SimpleAntEnv(AntEnv):
             "reward_forward": forward_reward,
             "reward_height": -height_cost,
             "reward_ctrl": -ctrl_cost,
+            "reward_survive": healthy_reward,
         }
         if self.render_mode == "human":
             self.render()

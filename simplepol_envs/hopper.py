@@ -19,7 +19,8 @@ class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
     the reward of Table 3 of Rajeswaran et al. (2017) and, by default, no termination and a share of
     episodes that start lying on the ground, so that a policy must learn to get up as well as to hop.
     The registered ids `SimpleHopperDiverse-v0`, `SimpleHopperPeaked-v0` and
-    `SimpleHopperTerminate-v0` differ only in `prone_fraction` and `terminate_when_unhealthy`.
+    `SimpleHopperTerminate-v0` differ only in `prone_fraction`, `terminate_when_unhealthy` and
+    `healthy_reward`.
 
     ## Action Space
     `Box(-1, 1, (3,), float32)`: torques on the thigh, leg and foot hinges (as `Hopper-v5`, times the
@@ -38,8 +39,11 @@ class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
     ## Rewards
     $r = v_x - w_h (p_z - p_z^{des})^2 - w_c \|a\|^2$, where $v_x$ is the torso's forward velocity
     over the step, $p_z$ the torso height after it, and by default $w_h = 3$, $p_z^{des} = 1.25$
-    (standing height) and $w_c = 0.1$. `info` carries `reward_forward` ($v_x$), `reward_height`
-    ($-w_h (p_z - p_z^{des})^2$), `reward_ctrl` ($-w_c\|a\|^2$), `x_position`, `y_position`,
+    (standing height) and $w_c = 0.1$. With `healthy_reward` $= b > 0$ (the `Terminate` id: $b = 1$,
+    `Hopper-v5`'s value) each step on which the body is healthy (the stock rule under Episode End) also
+    pays $b$, so that ending an episode early is not a way to stop paying the costs. `info` carries
+    `reward_forward` ($v_x$), `reward_height` ($-w_h (p_z - p_z^{des})^2$), `reward_ctrl`
+    ($-w_c\|a\|^2$), `reward_survive` ($b$ when healthy, else 0), `x_position`, `y_position`,
     `z_position` and `x_velocity`.
 
     ## Starting State
@@ -64,6 +68,7 @@ class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
     | `height_cost_weight`       | float | `3.0`                   | $w_h$                                          |
     | `desired_height`           | float | `1.25`                  | $p_z^{des}$ (m)                                |
     | `ctrl_cost_weight`         | float | `0.1`                   | $w_c$                                          |
+    | `healthy_reward`           | float | `0.0`                   | bonus per healthy step (`Terminate` id: `1.0`) |
     | `terminate_when_unhealthy` | bool  | `False`                 | stock healthy-termination rule                 |
     | `reset_noise_scale`        | float | `5e-3`                  | stock noise on every start                     |
     | `prone_fraction`           | float | `0.5`                   | share of episodes starting on the ground       |
@@ -84,6 +89,7 @@ class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
         height_cost_weight: float = 3.0,
         desired_height: float = 1.25,
         ctrl_cost_weight: float = 0.1,
+        healthy_reward: float = 0.0,
         terminate_when_unhealthy: bool = False,
         healthy_state_range: tuple[float, float] = (-100.0, 100.0),
         healthy_z_range: tuple[float, float] = (0.7, float("inf")),
@@ -104,7 +110,7 @@ class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
             default_camera_config=default_camera_config,
             forward_reward_weight=forward_reward_weight,
             ctrl_cost_weight=ctrl_cost_weight,
-            healthy_reward=0.0,
+            healthy_reward=healthy_reward,
             terminate_when_unhealthy=terminate_when_unhealthy,
             healthy_state_range=healthy_state_range,
             healthy_z_range=healthy_z_range,
@@ -122,6 +128,7 @@ class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
             height_cost_weight=height_cost_weight,
             desired_height=desired_height,
             ctrl_cost_weight=ctrl_cost_weight,
+            healthy_reward=healthy_reward,
             terminate_when_unhealthy=terminate_when_unhealthy,
             healthy_state_range=healthy_state_range,
             healthy_z_range=healthy_z_range,

@@ -26,6 +26,7 @@ def test_reward_matches_table_3():
         expected = v_x - 3.0 * (sim.data.qpos[2] - 0.55) ** 2 - 0.01 * np.sum(np.square(action))
         assert reward == pytest.approx(expected, rel=1e-9, abs=1e-9)
         assert info["reward_forward"] + info["reward_height"] + info["reward_ctrl"] == pytest.approx(reward)
+        assert info["reward_survive"] == 0.0
         assert info["x_position"] == pytest.approx(sim.data.qpos[0])
         assert info["y_position"] == pytest.approx(sim.data.qpos[1])
 
@@ -49,6 +50,26 @@ def test_only_terminate_configuration_terminates_when_thrown_up(env_id):
             break
     assert max(heights) > 1.0
     assert terminated == (env_id == "SimpleAntTerminate-v0")
+
+
+@pytest.mark.parametrize(
+    ("env_id", "bonus"), [("SimpleAntDiverse-v0", 0.0), ("SimpleAntPeaked-v0", 0.0), ("SimpleAntTerminate-v0", 1.0)]
+)
+def test_survival_bonus_only_in_terminate_configuration(env_id, bonus):
+    # Ant-v5's bonus, 1 per healthy step: paid while the torso is in [0.2, 1.0] m, not once thrown above.
+    env = PushPerturbation(gym.make(env_id), 100.0, start_time=0.5, duration=0.5, direction=(0, 0, 1))
+    env.reset(seed=0)
+    survive, healthy = [], []
+    for _ in range(100):
+        _, reward, terminated, _, info = env.step(np.zeros(8, dtype=np.float32))
+        table_3 = info["reward_forward"] + info["reward_height"] + info["reward_ctrl"]
+        assert reward == pytest.approx(table_3 + info["reward_survive"], abs=1e-9)
+        survive.append(info["reward_survive"])
+        healthy.append(env.unwrapped.is_healthy)
+        if terminated:
+            break
+    assert any(healthy) and not all(healthy)
+    np.testing.assert_array_equal(survive, bonus * np.array(healthy, dtype=np.float64))
 
 
 def test_diverse_headings_cover_the_circle():

@@ -34,6 +34,7 @@ def test_reward_matches_table_3(task):
         expected = v_x - 3.0 * (torso[2] - 1.25) ** 2 - 0.1 * np.sum(np.square(action))
         assert reward == pytest.approx(expected, rel=1e-9, abs=1e-9)
         assert info["reward_forward"] + info["reward_height"] + info["reward_ctrl"] == pytest.approx(reward)
+        assert info["reward_survive"] == 0.0
         assert info["x_position"] == pytest.approx(torso[0])
         assert info["y_position"] == 0.0
 
@@ -50,6 +51,42 @@ def test_terminate_configuration_terminates(task):
             length += 1
         assert terminated and length < 1000
         assert not env.unwrapped.is_healthy
+
+
+def _survival_bonus_per_step(env_id, seed):
+    """Random-action episode: (reward_survive, healthy after the step, reward minus the Table 3 terms)."""
+    env = gym.make(env_id)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    rows, done = [], False
+    while not done and len(rows) < 300:
+        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        table_3 = info["reward_forward"] + info["reward_height"] + info["reward_ctrl"]
+        rows.append((info["reward_survive"], env.unwrapped.is_healthy, reward - table_3))
+        done = terminated or truncated
+    return np.array(rows, dtype=np.float64)
+
+
+@over_tasks
+def test_terminate_configuration_pays_the_survival_bonus(task):
+    # Gymnasium's Hopper-v5 / Walker2d-v5 bonus: 1 per healthy step, so ending the episode is no shortcut.
+    assert gym.spec(f"{task}Terminate-v0").kwargs["healthy_reward"] == 1.0
+    rows = _survival_bonus_per_step(f"{task}Terminate-v0", seed=0)
+    survive, healthy, extra = rows.T
+    np.testing.assert_array_equal(survive, healthy)  # 1.0 while healthy, 0.0 on the step that ends it
+    np.testing.assert_allclose(extra, survive, atol=1e-9)
+    assert survive[:-1].all() and survive[-1] == 0.0 and len(survive) < 300
+
+
+@over_tasks
+@pytest.mark.parametrize("configuration", ["Diverse", "Peaked"])
+def test_diverse_and_peaked_pay_no_survival_bonus(task, configuration):
+    # Episodes from several seeds, so that Diverse has standing starts too.
+    rows = np.concatenate([_survival_bonus_per_step(f"{task}{configuration}-v0", seed) for seed in range(4)])
+    survive, healthy, extra = rows.T
+    assert healthy.any()  # there were healthy steps that the Terminate configuration would pay
+    np.testing.assert_array_equal(survive, 0.0)
+    np.testing.assert_allclose(extra, 0.0, atol=1e-9)
 
 
 def _starts(env_id, n):

@@ -57,7 +57,7 @@ Humanoid-v5:
   n_timesteps: !!float 8e7
 
 # === simplepol_envs (paper Section 4): Diverse = wide starting states, Peaked = stock ones, no termination;
-# Terminate = stock starting states and healthy termination ===
+# Terminate = stock starting states, healthy termination and the stock survival bonus ===
 SimpleSwimmerDiverse-v0:
   <<: *npg-swimmer
 SimpleSwimmerPeaked-v0:
