@@ -12,7 +12,14 @@ Differences from ``python -m rl_zoo3.<command>``:
 - ``enjoy``, ``record_video`` and ``record_training`` read ``logs/`` by default instead of
   ``rl-trained-agents/``, and never download from the Hugging Face hub;
 - ``record_training`` runs this module's ``record_video`` (so that ``npg`` is known) and uses the ffmpeg of
-  ``imageio-ffmpeg`` when there is none on the ``PATH``.
+  ``imageio-ffmpeg`` when there is none on the ``PATH``;
+- ``train --save-freq N`` checkpoints also hold the VecNormalize statistics of their step
+  (``rl_model_vecnormalize_<steps>_steps.pkl``; the zoo's checkpoints leave them out, so a normalized run could
+  not be continued from one);
+- ``train -i/--trained-agent model.zip`` continues the model's step count and TensorBoard curve
+  (``learn(..., reset_num_timesteps=False)``; the zoo restarts both at 0): ``-n`` is then the number of steps
+  to add, and the curve goes on in the model's TensorBoard run folder. As with the zoo, the VecNormalize
+  statistics are read from ``<folder of model.zip>/<env>/vecnormalize.pkl``.
 """
 
 import os
@@ -21,6 +28,7 @@ import os
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import argparse
+import functools
 import runpy
 import shutil
 import subprocess
@@ -31,6 +39,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
+from unittest import mock
 
 import optuna
 import rl_zoo3.enjoy
@@ -38,6 +47,8 @@ import rl_zoo3.exp_manager
 import rl_zoo3.train
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from rl_zoo3.utils import ALGOS
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 import simplepol_envs  # noqa: F401  (registers the Simple*-v0 tasks)
@@ -70,6 +81,29 @@ class ExperimentManager(rl_zoo3.exp_manager.ExperimentManager):
     """
 
     _normalization_lock = threading.Lock()
+
+    def create_callbacks(self) -> None:
+        """The zoo's callbacks, with the VecNormalize statistics saved in every checkpoint."""
+        super().create_callbacks()
+        for callback in self.callbacks:
+            if isinstance(callback, CheckpointCallback):
+                callback.save_vecnormalize = True  # saved only when the model has a VecNormalize env
+
+    def learn(self, model: BaseAlgorithm) -> None:
+        """
+        Train (see rl_zoo3); a model given with ``-i/--trained-agent`` keeps its step count and TensorBoard run.
+
+        :param model: the model
+        """
+        if not self.continue_training:
+            super().learn(model)
+            return
+        # rl_zoo3 calls ``model.learn(n_timesteps, **kwargs)``: continue instead of restarting at step 0. Patched on
+        # the class for the call, not on the instance, whose attributes the checkpoints save.
+        learn = type(model).learn
+        continued = functools.partialmethod(learn, reset_num_timesteps=False)
+        with mock.patch.object(type(model), "learn", continued):
+            super().learn(model)
 
     def objective(self, trial: optuna.Trial) -> float:
         """

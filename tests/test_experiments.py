@@ -5,6 +5,8 @@ resume after an interrupt, damaged runs redone, the Ray path against a local hea
 
 import ast
 import contextlib
+import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -26,8 +28,8 @@ from tensorboard.backend.event_processing.event_accumulator import SCALARS, Even
 
 from sb3_npg.experiments import EXPERIMENTS, build_grid, report
 from sb3_npg.experiments.__main__ import main
-from sb3_npg.experiments.evaluation import model_path
-from sb3_npg.experiments.execution import MARKER_FILE, run_state
+from sb3_npg.experiments.evaluation import SPEC_FILE, model_path, write_json
+from sb3_npg.experiments.execution import MARKER_FILE, checkpoint_freq, newest_checkpoint, run_state
 from sb3_npg.experiments.grid import CONFIG_FOLDER, hyperparameters, parse_params, parse_policy_kwargs
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -264,6 +266,99 @@ def test_interrupted_grid_resumes_and_finishes_only_the_rest(table1_out: Path, t
     )
     again = cli("run", *TABLE1_ARGS, "--out", str(out))
     assert again.returncode == 0 and "2 done, 0 to run" in again.stdout
+
+
+def _digests(folder: Path) -> dict[Path, str]:
+    return {path: hashlib.sha256(path.read_bytes()).hexdigest() for path in folder.rglob("*") if path.is_file()}
+
+
+def _rollout_steps(path: Path) -> list[int]:
+    accumulator = EventAccumulator(str(path), size_guidance={SCALARS: 0})
+    accumulator.Reload()
+    return [event.step for event in accumulator.Scalars("rollout/ep_rew_mean")]
+
+
+def test_checkpoint_frequency_is_whole_iterations() -> None:
+    (npg,) = build_grid("table1", seeds=1, only=["linear__Hopper-v5__seed0"], extra_params={"n_steps": "1000"})
+    (trpo,) = build_grid("table1", seeds=1, only=["trpo__Hopper-v5__seed0"])
+    assert npg.rollout_steps() == 1000 and trpo.rollout_steps() == 2048  # n_steps 1024, n_envs 2
+    assert checkpoint_freq(npg, 1500) == 2000 and checkpoint_freq(npg, 1000) == 1000
+    assert checkpoint_freq(trpo, 500_000) == 501_760 and checkpoint_freq(trpo, 0) == -1
+    assert npg.normalized() and trpo.normalized()
+    assert not dataclasses.replace(npg, params=(("normalize", "False"),)).normalized()
+
+
+def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: Path) -> None:
+    # NPG linear on Hopper-v5, iterations of 1000 steps, a 4000-step budget (4e-3 of the config's 1e6).
+    args = ["table1", "--seeds", "1", "--budget", "4e-3", "--params", "n_steps:1000", "--eval-episodes", "2"]
+    args += ["--only", TABLE1_RUNS[0], "--out", str(tmp_path), "--save-freq", "1000"]
+    (spec,) = build_grid("table1", budget=4e-3, seeds=1, only=TABLE1_RUNS[:1], extra_params={"n_steps": "1000"})
+    spec = dataclasses.replace(spec, eval_episodes=2)
+    assert spec.n_timesteps == 4000
+    run_dir = spec.folder(tmp_path)
+    first_part = run_dir / "npg" / "Hopper-v5_1"
+
+    # The first part, stopped explicitly: the runner's own command for this run with a 3000-step budget exits
+    # normally after checkpoints at 1000, 2000 and 3000 steps, leaving the run unfinished (no marker).
+    run_dir.mkdir(parents=True)
+    write_json(run_dir / SPEC_FILE, spec.to_dict())
+    command = dataclasses.replace(spec, n_timesteps=3000).command(tmp_path, save_freq=1000)
+    trained = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert trained.returncode == 0, trained.stdout + trained.stderr
+    assert run_state(spec, tmp_path) == "incomplete"
+    for steps in (1000, 2000, 3000):
+        assert (first_part / f"rl_model_{steps}_steps.zip").is_file()
+        assert (first_part / f"rl_model_vecnormalize_{steps}_steps.pkl").is_file()
+    # The newest checkpoint is damaged (as by a kill while it was written): the continuation falls back to 2000.
+    newest = first_part / "rl_model_3000_steps.zip"
+    newest.write_bytes(newest.read_bytes()[:500])
+    assert newest_checkpoint(spec, run_dir)[2] == 2000
+    kept = _digests(first_part)
+    (first_events,) = (run_dir / "tb").glob("*/*/events.out.tfevents.*")
+    assert _rollout_steps(first_events) == [1000, 2000, 3000]
+    first_events_digest = hashlib.sha256(first_events.read_bytes()).hexdigest()
+
+    assert main(["run", *args]) == 0
+    marker = json.loads((run_dir / MARKER_FILE).read_text())
+    assert marker["continued_from"] == [2000] and marker["num_timesteps"] == 4000
+    path = model_path(run_dir, spec)
+    assert path == run_dir / "npg" / "Hopper-v5_2" / "Hopper-v5.zip"
+    from sb3_npg import NPG
+
+    assert NPG.load(path, device="cpu").num_timesteps == spec.n_timesteps
+    log = (run_dir / "train.from2000.log").read_text()
+    assert " -i " in log and "-n 2000" in log
+    assert "Loading pretrained agent" in log and "Loading saved VecNormalize stats" in log
+    # The checkpoint's own statistics were put where the zoo reads them, beside the model it continued.
+    assert (run_dir / "resume" / "Hopper-v5" / "vecnormalize.pkl").read_bytes() == (
+        first_part / "rl_model_vecnormalize_2000_steps.pkl"
+    ).read_bytes()
+
+    # The first part is untouched; the continuation went on in the same TensorBoard run from step 2000.
+    assert _digests(first_part) == kept
+    assert hashlib.sha256(first_events.read_bytes()).hexdigest() == first_events_digest
+    events = sorted(first_events.parent.glob("events.out.tfevents.*"))
+    assert events[0] == first_events and _rollout_steps(events[1]) == [3000, 4000]
+    tags = scalars(run_dir)
+    assert sorted({step for step, _ in tags["rollout/ep_rew_mean"]}) == [1000, 2000, 3000, 4000]
+    (run,) = report.load_runs(tmp_path, "table1")
+    curve = report.learning_curve(run)
+    assert curve["step"].tolist() == [1000, 2000, 3000, 4000]
+    assert curve["return"].iloc[2] == pytest.approx(tags["rollout/ep_rew_mean"][-2][1])  # the continuation's
+    # The episode count goes on from the checkpoint's; counted from both parts' Monitor files it is the same.
+    assert curve["episodes"].is_monotonic_increasing
+    del run.scalars["time/episodes"]
+    assert report.learning_curve(run)["episodes"].tolist() == curve["episodes"].tolist()
+    # The continuation checkpoints too: a later interruption would go on from its newest checkpoint.
+    assert newest_checkpoint(spec, run_dir)[0] == run_dir / "npg" / "Hopper-v5_2" / "rl_model_3000_steps.zip"
+
+    # A run trained to its budget but not evaluated (stopped during the evaluation) is only evaluated.
+    (run_dir / MARKER_FILE).unlink()
+    (run_dir / "evaluation.json").unlink()
+    trained_files = _digests(run_dir / "npg")
+    assert main(["run", *args]) == 0
+    assert run_state(spec, tmp_path) == "done" and _digests(run_dir / "npg") == trained_files
+    assert sorted(path.name for path in run_dir.glob("train*.log")) == ["train.from2000.log"]
 
 
 def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:

@@ -49,6 +49,15 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     _grid_arguments(run)
     run.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local runs in parallel (default: cores)")
     run.add_argument("--ray-address", help="run as Ray tasks on this cluster ('host:port' or 'auto')")
+    run.add_argument(
+        "--save-freq",
+        type=int,
+        default=None,
+        metavar="STEPS",
+        help="checkpoint every STEPS environment steps (rounded up to whole iterations), so that an interrupted "
+        "run continues from its newest checkpoint when the command is run again; 0: no checkpoints "
+        "(default: 500000)",
+    )
     show = commands.add_parser("list", help="print the runs of an experiment, their state and commands")
     _grid_arguments(show)
     report = commands.add_parser("report", help="write tables and plots of the finished runs under OUT/report/")
@@ -78,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"wrote {path}")
         return 0
 
-    from sb3_npg.experiments.execution import run_local, run_ray, run_state
+    from sb3_npg.experiments.execution import SAVE_FREQ, run_local, run_ray, run_state
 
     specs = build_grid(
         args.name,
@@ -105,12 +114,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     pending = [spec for spec in specs if states[spec.run_id] != "done"]
     print(f"{args.name}: {len(specs)} runs, {len(specs) - len(pending)} done, {len(pending)} to run", flush=True)
     try:
+        save_freq = SAVE_FREQ if args.save_freq is None else args.save_freq
         if args.ray_address:
-            results = run_ray(pending, args.out, args.ray_address)
+            results = run_ray(pending, args.out, args.ray_address, save_freq=save_freq)
         else:
-            results = run_local(pending, args.out, args.workers)
+            results = run_local(pending, args.out, args.workers, save_freq=save_freq)
     except KeyboardInterrupt:
-        print("interrupted: finished runs are kept; run the same command again to resume", file=sys.stderr)
+        print(
+            "interrupted: finished runs are kept; run the same command again to resume (unfinished runs continue "
+            "from their newest checkpoint)",
+            file=sys.stderr,
+        )
         return 130
     failed = [result for result in results if result.status not in ("done", "skipped")]
     for result in failed:

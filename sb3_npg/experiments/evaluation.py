@@ -23,17 +23,49 @@ from sb3_npg.experiments.grid import RunSpec
 SPEC_FILE = "spec.json"
 EVALUATION_FILE = "evaluation.json"
 ROBUSTNESS_FILE = "robustness.csv"
+#: Written by the runner when it continues a run from a checkpoint (see :func:`training_parts`).
+CONTINUATIONS_FILE = "continuations.json"
 #: Seed of the first evaluation episode is ``EVAL_SEED + run seed`` (training episodes use other seeds).
 EVAL_SEED = 10_000
+
+
+def training_parts(run_dir: Path, spec: RunSpec) -> list[tuple[Path, int]]:
+    """
+    The zoo folders of a run's training: ``<run>/<algo>/<env>_1`` and, for a run continued from checkpoints, one
+    more folder per continuation (``<env>_2``, ...; listed in ``continuations.json`` by the runner).
+
+    :param run_dir: the run's folder
+    :param spec: the run
+    :return: ``(folder, step it started from)``, first to last
+    """
+    parts = [(run_dir / spec.algo / f"{spec.env_id}_1", 0)]
+    for entry in read_continuations(run_dir):
+        parts.append((run_dir / spec.algo / entry["folder"], int(entry["from_step"])))
+    return parts
+
+
+def read_continuations(run_dir: Path) -> list[dict[str, Any]]:
+    """
+    :param run_dir: the run's folder
+    :return: the continuations of its training, ``{"folder", "from_step", "checkpoint"}`` each, oldest first
+        (none when the file is missing or unreadable)
+    """
+    try:
+        with open(run_dir / CONTINUATIONS_FILE) as file:
+            entries = json.load(file)
+    except (OSError, ValueError):
+        return []
+    return entries if isinstance(entries, list) else []
 
 
 def model_path(run_dir: Path, spec: RunSpec) -> Path:
     """
     :param run_dir: the run's folder
     :param spec: the run
-    :return: the saved model, ``<run>/<algo>/<env>_1/<env>.zip`` (the zoo's layout)
+    :return: the saved model, ``<run>/<algo>/<env>_1/<env>.zip`` (the zoo's layout), or that of the last
+        continuation's folder
     """
-    return run_dir / spec.algo / f"{spec.env_id}_1" / f"{spec.env_id}.zip"
+    return training_parts(run_dir, spec)[-1][0] / f"{spec.env_id}.zip"
 
 
 def vecnormalize_path(run_dir: Path, spec: RunSpec) -> Path | None:

@@ -3,15 +3,25 @@ Running a grid: each run is a zoo training subprocess then an evaluation subproc
 by a completion marker; runs go to a local thread pool (default) or to Ray tasks (``--ray-address``).
 
 Resume: ``run.json``, the marker, is written atomically after the model, the TensorBoard events and the evaluation
-are saved. A run whose marker is present, readable, made by the same spec and whose files are intact is skipped;
-any other existing run folder (interrupted, crashed, corrupt) is deleted and the run starts again.
+are saved. A run whose marker is present, readable, made by the same spec and whose files are intact is skipped.
+An unfinished run of the same spec (``spec.json``) goes on where it stopped: a trained model of the full budget is
+only evaluated, and otherwise the training continues from its newest intact checkpoint (the zoo's ``--save-freq``
+checkpoints, every ``save_freq`` steps, rounded to whole iterations so that the TensorBoard steps of the parts
+line up; see :func:`newest_checkpoint`) with ``-i`` for the steps left, in a new zoo folder of the run (listed in
+``continuations.json``); the step count and the TensorBoard curve go on from the checkpoint and the first part's
+files are kept. A continued run has made one update fewer per continuation than an uninterrupted one (a
+checkpoint is written at the end of a rollout, before the update on it) and reseeds its envs, so its numbers are
+not bit-identical to an uninterrupted run's. Any other existing run folder (no checkpoint, another spec) is
+deleted and the run starts again.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import pickle
 import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -27,17 +37,23 @@ from pathlib import Path
 from typing import Any
 
 from sb3_npg.experiments.evaluation import (
+    CONTINUATIONS_FILE,
     EVALUATION_FILE,
     ROBUSTNESS_FILE,
     SPEC_FILE,
     event_folder,
     model_path,
+    read_continuations,
     write_json,
 )
 from sb3_npg.experiments.grid import RunSpec
 
 MARKER_FILE = "run.json"
 TRAIN_LOG = "train.log"
+#: Default checkpoint frequency of the runner, in environment steps (a few minutes of one core's training).
+SAVE_FREQ = 500_000
+RESUME_FOLDER = "resume"
+_CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip")
 EVALUATE_LOG = "evaluate.log"
 PACKAGES = ("sb3-npg", "stable-baselines3", "sb3-contrib", "rl_zoo3", "gymnasium", "mujoco", "torch", "numpy")
 
@@ -100,6 +116,110 @@ def _intact_zip(path: Path) -> bool:
         return False
 
 
+def _saved_num_timesteps(path: Path) -> int | None:
+    """:return: the step count saved in an SB3 model file, or ``None`` when the file is missing or damaged"""
+    if not _intact_zip(path):
+        return None
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return int(json.loads(archive.read("data"))["num_timesteps"])
+    except (KeyError, ValueError, TypeError):
+        return None
+
+
+def _loadable_pickle(path: Path) -> bool:
+    try:
+        with open(path, "rb") as file:
+            pickle.load(file)
+    except Exception:  # a truncated or damaged pickle raises many kinds of errors
+        return False
+    return True
+
+
+def checkpoint_freq(spec: RunSpec, save_freq: int) -> int:
+    """
+    :param spec: the run
+    :param save_freq: the wanted checkpoint frequency in steps (not positive: no checkpoints)
+    :return: it rounded up to whole training iterations (``n_steps * n_envs``), so that a checkpoint's step count
+        is one at which the training logs; ``-1`` for none
+    """
+    if save_freq <= 0:
+        return -1
+    rollout = spec.rollout_steps() or 1
+    return -(-save_freq // rollout) * rollout
+
+
+def newest_checkpoint(spec: RunSpec, run_dir: Path) -> tuple[Path, Path | None, int] | None:
+    """
+    The checkpoint a run continues from: the zoo's newest ``rl_model_<steps>_steps.zip`` in any of the run's zoo
+    folders, below the budget, whose zip is intact and, for a normalized run, whose
+    ``rl_model_vecnormalize_<steps>_steps.pkl`` loads; a damaged newest one falls back to the one before.
+
+    :param spec: the run
+    :param run_dir: the run's folder
+    :return: ``(model, VecNormalize statistics or None, steps)``, or ``None`` when there is none
+    """
+    found = []
+    for path in (run_dir / spec.algo).glob(f"{spec.env_id}_*/rl_model_*_steps.zip"):
+        match = _CHECKPOINT.fullmatch(path.name)
+        if match and 0 < int(match.group(1)) < spec.n_timesteps:
+            found.append((int(match.group(1)), path))
+    for steps, path in sorted(found, key=lambda item: item[0], reverse=True):
+        if _saved_num_timesteps(path) != steps:
+            continue
+        statistics = path.with_name(f"rl_model_vecnormalize_{steps}_steps.pkl")
+        if not spec.normalized():
+            return path, None, steps
+        if _loadable_pickle(statistics):
+            return path, statistics, steps
+    return None
+
+
+def _next_zoo_folder(spec: RunSpec, run_dir: Path) -> str:
+    """The folder the zoo creates for its next training in this run (as ``rl_zoo3.utils.get_latest_run_id``)."""
+    numbers = [0]
+    for folder in (run_dir / spec.algo).glob(f"{spec.env_id}_*"):
+        suffix = folder.name[len(spec.env_id) + 1 :]
+        if folder.is_dir() and suffix.isdigit():
+            numbers.append(int(suffix))
+    return f"{spec.env_id}_{max(numbers) + 1}"
+
+
+def prepare_continuation(spec: RunSpec, run_dir: Path, checkpoint: tuple[Path, Path | None, int]) -> Path:
+    """
+    Lay out a checkpoint the way ``-i/--trained-agent`` reads it: the model in ``<run>/resume/`` and its
+    VecNormalize statistics as ``<run>/resume/<env>/vecnormalize.pkl`` (where the zoo looks, beside the model);
+    record the coming zoo folder and its first step in ``continuations.json``.
+
+    :param spec: the run
+    :param run_dir: the run's folder
+    :param checkpoint: :func:`newest_checkpoint`'s answer
+    :return: the model file to pass to ``-i``
+    """
+    model, statistics, steps = checkpoint
+    staging = run_dir / RESUME_FOLDER
+    if staging.exists():
+        shutil.rmtree(staging)
+    (staging / spec.env_id).mkdir(parents=True)
+    shutil.copyfile(model, staging / model.name)
+    if statistics is not None:
+        shutil.copyfile(statistics, staging / spec.env_id / "vecnormalize.pkl")
+    folder = _next_zoo_folder(spec, run_dir)
+    # A continuation that failed before the zoo made its folder is replaced by this one.
+    entries = [entry for entry in read_continuations(run_dir) if entry["folder"] != folder]
+    entries.append({"folder": folder, "from_step": steps, "checkpoint": str(model.relative_to(run_dir))})
+    write_json(run_dir / CONTINUATIONS_FILE, entries)
+    return staging / model.name
+
+
+def _same_spec(spec: RunSpec, run_dir: Path) -> bool:
+    try:
+        with open(run_dir / SPEC_FILE) as file:
+            return RunSpec.from_dict(json.load(file)) == spec
+    except (OSError, ValueError, TypeError):
+        return False
+
+
 def run_state(spec: RunSpec, out: str | Path) -> str:
     """
     Where a run stands.
@@ -147,12 +267,37 @@ def _run_logged(command: Sequence[str], log: Path, env: dict[str, str]) -> int:
                 _live.discard(process)
 
 
-def execute_run(spec_data: dict[str, Any], out: str) -> dict[str, Any]:
+def _training_command(spec: RunSpec, out: str, run_dir: Path, save_freq: int) -> tuple[list[str], Path] | None:
     """
-    Train and evaluate one run unless it is done; the unit of work of both executors (a Ray task too).
+    How to (go on) training an unfinished run, after clearing what cannot be continued.
+
+    :return: the command and its log, or ``None`` when a model of the full budget is saved (only to evaluate)
+    """
+    save_freq = checkpoint_freq(spec, save_freq)
+    if run_dir.exists() and _same_spec(spec, run_dir):
+        trained = _saved_num_timesteps(model_path(run_dir, spec))
+        if trained is not None and trained >= spec.n_timesteps:
+            return None
+        checkpoint = newest_checkpoint(spec, run_dir)
+        if checkpoint is not None:
+            agent = prepare_continuation(spec, run_dir, checkpoint)
+            log = run_dir / f"train.from{checkpoint[2]}.log"
+            return spec.command(out, save_freq=save_freq, continue_from=(agent, checkpoint[2])), log
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
+    write_json(run_dir / SPEC_FILE, spec.to_dict())
+    return spec.command(out, save_freq=save_freq), run_dir / TRAIN_LOG
+
+
+def execute_run(spec_data: dict[str, Any], out: str, save_freq: int = SAVE_FREQ) -> dict[str, Any]:
+    """
+    Train and evaluate one run unless it is done, continuing an interrupted one from its newest checkpoint; the
+    unit of work of both executors (a Ray task too).
 
     :param spec_data: :meth:`RunSpec.to_dict` of the run
     :param out: the results folder (absolute, shared by all Ray nodes)
+    :param save_freq: a checkpoint every this many steps (rounded up to whole iterations; not positive: none)
     :return: :class:`RunResult` as a dict
     """
     spec = RunSpec.from_dict(spec_data)
@@ -162,18 +307,15 @@ def execute_run(spec_data: dict[str, Any], out: str) -> dict[str, Any]:
     if state == "different":
         return vars(RunResult(spec.run_id, "failed", message=f"{spec.folder(out)} holds a run with another spec"))
     run_dir = spec.folder(out)
-    if run_dir.exists():
-        shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True)
-    write_json(run_dir / SPEC_FILE, spec.to_dict())
+    training = _training_command(spec, out, run_dir, save_freq)
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
     env.setdefault("MUJOCO_GL", "egl")
     start = time.time()
     started_at = datetime.now(UTC).isoformat(timespec="seconds")
-    steps = [
-        (spec.command(out), run_dir / TRAIN_LOG),
-        ([sys.executable, "-m", "sb3_npg.experiments", "evaluate", str(run_dir.resolve())], run_dir / EVALUATE_LOG),
-    ]
+    steps = [training] if training is not None else []
+    steps.append(
+        ([sys.executable, "-m", "sb3_npg.experiments", "evaluate", str(run_dir.resolve())], run_dir / EVALUATE_LOG)
+    )
     for command, log in steps:
         code = _run_logged(command, log, env)
         if _stopping.is_set():
@@ -193,6 +335,7 @@ def execute_run(spec_data: dict[str, Any], out: str) -> dict[str, Any]:
         "num_timesteps": evaluation["num_timesteps"],
         "return_stoc": evaluation["stoc"]["return_mean"],
         "return_mean": evaluation["mean"]["return_mean"],
+        "continued_from": [entry["from_step"] for entry in read_continuations(run_dir)],
     }
     write_json(run_dir / MARKER_FILE, marker)
     return vars(RunResult(spec.run_id, "done", time.time() - start))
@@ -217,7 +360,11 @@ def _stop_live() -> None:
 
 
 def run_local(
-    specs: Sequence[RunSpec], out: str | Path, workers: int, report: Reporter = _print_result
+    specs: Sequence[RunSpec],
+    out: str | Path,
+    workers: int,
+    report: Reporter = _print_result,
+    save_freq: int = SAVE_FREQ,
 ) -> list[RunResult]:
     """
     Run the grid on this machine, ``workers`` runs at a time (each run uses one thread).
@@ -226,6 +373,7 @@ def run_local(
     :param out: the results folder
     :param workers: runs in parallel
     :param report: called with each finished run's result
+    :param save_freq: checkpoint every this many steps, to continue from after an interruption (0: none)
     :return: the results, in order of completion
     """
     out = str(Path(out).resolve())
@@ -233,7 +381,7 @@ def run_local(
     results: list[RunResult] = []
     executor = ThreadPoolExecutor(max_workers=max(1, workers))
     try:
-        futures = [executor.submit(execute_run, spec.to_dict(), out) for spec in specs]
+        futures = [executor.submit(execute_run, spec.to_dict(), out, save_freq) for spec in specs]
         for future in as_completed(futures):
             result = RunResult(**future.result())
             results.append(result)
@@ -247,7 +395,11 @@ def run_local(
 
 
 def run_ray(
-    specs: Sequence[RunSpec], out: str | Path, address: str, report: Reporter = _print_result
+    specs: Sequence[RunSpec],
+    out: str | Path,
+    address: str,
+    report: Reporter = _print_result,
+    save_freq: int = SAVE_FREQ,
 ) -> list[RunResult]:
     """
     Run the grid as Ray tasks (one CPU each) on the cluster at ``address``. Every node needs this package installed
@@ -257,6 +409,7 @@ def run_ray(
     :param out: the results folder
     :param address: the cluster's address (``ray.init(address=...)``: ``"host:port"`` or ``"auto"``)
     :param report: called with each finished run's result
+    :param save_freq: checkpoint every this many steps, to continue from after an interruption (0: none)
     :return: the results, in order of completion
     """
     import ray
@@ -266,7 +419,7 @@ def run_ray(
     task = ray.remote(num_cpus=1, max_retries=0)(execute_run)
     results: list[RunResult] = []
     try:
-        pending = [task.remote(spec.to_dict(), out) for spec in specs]
+        pending = [task.remote(spec.to_dict(), out, save_freq) for spec in specs]
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)

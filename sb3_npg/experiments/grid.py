@@ -122,7 +122,12 @@ class RunSpec:
         return Path(out) / self.experiment / self.run_id
 
     def command(
-        self, out: str | Path, python: str = sys.executable, config_folder: str | Path = CONFIG_FOLDER
+        self,
+        out: str | Path,
+        python: str = sys.executable,
+        config_folder: str | Path = CONFIG_FOLDER,
+        save_freq: int = -1,
+        continue_from: tuple[str | Path, int] | None = None,
     ) -> list[str]:
         """
         The zoo command that trains this run.
@@ -130,16 +135,50 @@ class RunSpec:
         :param out: the results folder (absolute for a subprocess in another working directory)
         :param python: the Python interpreter
         :param config_folder: the folder of the config files
+        :param save_freq: the zoo's ``--save-freq``: a checkpoint every this many steps (not positive: none)
+        :param continue_from: ``(model.zip, its step count)``: continue that model (``-i``) for the steps left
         :return: the argument list
         """
         folder = self.folder(out)
         command = [python, "-m", "sb3_npg.zoo", "train", "--algo", self.algo, "--env", self.env_id]
         command += ["-conf", str(Path(config_folder) / self.config), "--seed", str(self.seed)]
-        command += ["-n", str(self.n_timesteps)]
+        if continue_from is None:
+            command += ["-n", str(self.n_timesteps)]
+        else:
+            path, steps = continue_from
+            if not 0 < steps < self.n_timesteps:
+                raise ValueError(f"Cannot continue from step {steps} of a {self.n_timesteps}-step run")
+            command += ["-i", str(path), "-n", str(self.n_timesteps - steps)]
         command += ["-f", str(folder), "-tb", str(folder / "tb"), "--num-threads", "1", "--eval-freq", "-1"]
+        if save_freq > 0:
+            command += ["--save-freq", str(save_freq)]
         if self.params:
             command += ["-params", *(f"{key}:{value}" for key, value in self.params)]
         return command
+
+    def hyperparameter(self, key: str, default: Any = None) -> Any:
+        """
+        :param key: a hyperparameter name
+        :param default: the value when neither the config nor ``params`` sets it
+        :return: its value in this run: the ``params`` override (a Python literal) or the config's entry
+        """
+        overrides = dict(self.params)
+        if key in overrides:
+            try:
+                return ast.literal_eval(overrides[key])
+            except (ValueError, SyntaxError):
+                return overrides[key]
+        return hyperparameters(self.config, self.env_id).get(key, default)
+
+    def rollout_steps(self) -> int | None:
+        """:return: the steps of one training iteration, ``n_steps * n_envs`` (``None`` when not set)"""
+        n_steps = self.hyperparameter("n_steps")
+        return int(n_steps) * int(self.hyperparameter("n_envs", 1)) if n_steps else None
+
+    def normalized(self) -> bool:
+        """:return: whether the run's env is wrapped in VecNormalize (the zoo's ``normalize``)"""
+        value = self.hyperparameter("normalize", False)
+        return value not in (False, None, "False", "false")
 
     def shell_command(self, out: str | Path) -> str:
         """

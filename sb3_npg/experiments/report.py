@@ -25,7 +25,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from sb3_npg.experiments import paper
-from sb3_npg.experiments.evaluation import ROBUSTNESS_FILE, event_folder, model_path
+from sb3_npg.experiments.evaluation import ROBUSTNESS_FILE, event_folder, training_parts
 from sb3_npg.experiments.execution import MARKER_FILE, read_marker, run_state
 from sb3_npg.experiments.grid import Experiment, RunSpec, get_experiment, hyperparameters, split_simple_id
 
@@ -104,9 +104,19 @@ def _cells(experiment: Experiment) -> list[tuple[str, object]]:
 
 
 def _monitor_episodes(run: Run, steps: np.ndarray) -> np.ndarray:
-    """Episodes finished by each global step, from the Monitor files (envs step in lockstep)."""
-    files = sorted(model_path(run.folder, run.spec).parent.glob("*.monitor.csv"))
-    ends = [np.cumsum(pd.read_csv(path, skiprows=1)["l"].to_numpy()) * len(files) for path in files]
+    """
+    Episodes finished by each global step, from the Monitor files (envs step in lockstep). A run continued from
+    a checkpoint has one zoo folder per part: a part's episodes count from the step it started from up to the
+    step the next part started from (what a part did after that checkpoint was thrown away).
+    """
+    parts = training_parts(run.folder, run.spec)
+    ends = []
+    for index, (folder, start) in enumerate(parts):
+        stop = parts[index + 1][1] if index + 1 < len(parts) else np.inf
+        files = sorted(folder.glob("*.monitor.csv"))
+        for path in files:
+            part_ends = start + np.cumsum(pd.read_csv(path, skiprows=1)["l"].to_numpy()) * len(files)
+            ends.append(part_ends[part_ends <= stop])
     ends_all = np.sort(np.concatenate(ends)) if ends else np.zeros(0)
     return np.searchsorted(ends_all, steps, side="right").astype(float)
 
