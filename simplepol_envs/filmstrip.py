@@ -1,0 +1,243 @@
+"""
+The get-up sequence of a policy (the paper's Figure 2): one episode from a lying start, a row of its
+frames every ``--every`` steps in one PNG, and optionally the episode as an mp4. Works with any
+Stable-Baselines3 model (through ``model.predict``) and the VecNormalize statistics saved with it.
+
+Headless (``MUJOCO_GL=egl``)::
+
+    MUJOCO_GL=egl python -m simplepol_envs.filmstrip --model logs/npg/SimpleHopperDiverse-v0_1 \\
+        --env SimpleHopperDiverse-v0 --out hopper_getup.png --video hopper_getup.mp4
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import simplepol_envs
+from simplepol_envs.loading import check_spaces, find_vecnormalize, load_model, load_vecnormalize, policy_fn
+
+#: ``--start`` -> constructor arguments of the planar tasks (Hopper, Walker2d): a lying start of the Diverse
+#: distribution, a standing one, or the env's own distribution.
+STARTS: dict[str, dict[str, Any]] = {"lying": {"prone_fraction": 1.0}, "standing": {"prone_fraction": 0.0}, "any": {}}
+
+
+@dataclass
+class Filmstrip:
+    """
+    The frames of one episode picked for a filmstrip.
+
+    :param steps: the step of each frame (0: the start)
+    :param frames: the rendered frames, ``(height, width, 3)`` each
+    :param dt: seconds per step
+    :param heights: torso height after each step (``info["z_position"]``; empty when the env has none)
+    :param video_frames: frames written to the video
+    """
+
+    steps: list[int] = field(default_factory=list)
+    frames: list[np.ndarray] = field(default_factory=list)
+    dt: float = 0.0
+    heights: list[float] = field(default_factory=list)
+    video_frames: int = 0
+
+    @property
+    def times(self) -> list[float]:
+        """:return: the time of each frame (s)"""
+        return [step * self.dt for step in self.steps]
+
+
+def record_episode(
+    env: gym.Env,
+    act: Callable[[Any], Any],
+    n_frames: int = 8,
+    every: int = 25,
+    seed: int = 0,
+    video: str | None = None,
+    video_steps: int | None = None,
+    target_fps: float = 30.0,
+) -> Filmstrip:
+    """
+    Run one episode and keep a frame every ``every`` steps (``env`` must have ``render_mode="rgb_array"``).
+
+    :param env: the env
+    :param act: ``obs -> action``
+    :param n_frames: frames of the filmstrip (the first is the start)
+    :param every: steps between two filmstrip frames
+    :param seed: seed of the episode
+    :param video: also write the episode to this mp4 (``None``: no video)
+    :param video_steps: steps in the video (default: up to the last filmstrip frame)
+    :param target_fps: video frames are dropped to approach this rate while keeping real time
+    :return: the frames; fewer than ``n_frames`` when the episode ends first
+    """
+    if n_frames < 1 or every < 1:
+        raise ValueError(f"n_frames and every must be at least 1, got {n_frames} and {every}")
+    strip_steps = (n_frames - 1) * every
+    n_steps = max(strip_steps, video_steps or 0) if video else strip_steps
+    strip = Filmstrip(dt=float(env.unwrapped.dt))
+    writer, video_every = None, 1
+    if video is not None:
+        import imageio
+
+        render_fps = float(env.metadata.get("render_fps") or 1.0 / strip.dt)
+        video_every = max(1, round(render_fps / target_fps))
+        os.makedirs(os.path.dirname(os.path.abspath(video)), exist_ok=True)
+        writer = imageio.get_writer(video, fps=render_fps / video_every, macro_block_size=1)
+    try:
+        obs, _ = env.reset(seed=seed)
+        step, done = 0, False
+        while True:
+            in_strip = step <= strip_steps and step % every == 0
+            in_video = writer is not None and step <= (video_steps or strip_steps) and step % video_every == 0
+            if in_strip or in_video:
+                frame = env.render()
+                if in_strip:
+                    strip.steps.append(step)
+                    strip.frames.append(frame)
+                if in_video:
+                    writer.append_data(frame)
+                    strip.video_frames += 1
+            if done or step >= n_steps:
+                break
+            obs, _, terminated, truncated, info = env.step(act(obs))
+            if "z_position" in info:
+                strip.heights.append(float(info["z_position"]))
+            done = terminated or truncated
+            step += 1
+    finally:
+        if writer is not None:
+            writer.close()
+    return strip
+
+
+def up_time(strip: Filmstrip, height: float) -> float | None:
+    """
+    :param strip: a recorded episode
+    :param height: the torso height that counts as up (e.g. the stock healthy height)
+    :return: the first time (s) the torso was above ``height``, or ``None``
+    """
+    above = np.flatnonzero(np.asarray(strip.heights) > height)
+    return float((above[0] + 1) * strip.dt) if above.size else None
+
+
+def save_filmstrip(strip: Filmstrip, path: str, title: str | None = None, dpi: int = 100) -> None:
+    """
+    Write the frames side by side in one PNG, each labelled with its time.
+
+    :param strip: the frames
+    :param path: the image file
+    :param title: a title above the row
+    :param dpi: resolution (a frame is shown at its pixel size at this dpi)
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not strip.frames:
+        raise ValueError("No frames to draw")
+    height, width = strip.frames[0].shape[:2]
+    n = len(strip.frames)
+    extra = 0.35 + (0.3 if title else 0.0)
+    figure, axes = plt.subplots(1, n, figsize=(n * width / dpi, height / dpi + extra), squeeze=False)
+    for axis, frame, when in zip(axes[0], strip.frames, strip.times, strict=True):
+        axis.imshow(frame)
+        axis.set_title(f"{when:.2f} s", fontsize=9)
+        axis.axis("off")
+    if title:
+        figure.suptitle(title, fontsize=10)
+    figure.tight_layout(pad=0.2)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    figure.savefig(path, dpi=dpi)
+    plt.close(figure)
+
+
+def _model_file(model: str, env_id: str) -> str:
+    """A zoo run folder (``logs/<algo>/<env>_<n>/``) means the ``<env>.zip`` in it."""
+    if os.path.isdir(model):
+        return os.path.join(model, f"{env_id.split(':')[-1]}.zip")
+    return model
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    Command-line arguments of ``python -m simplepol_envs.filmstrip``.
+
+    :param argv: arguments (``None``: ``sys.argv``)
+    :return: the parsed arguments
+    """
+    parser = argparse.ArgumentParser(
+        prog="python -m simplepol_envs.filmstrip",
+        description="A row of frames of one episode from a lying start (the paper's Figure 2), and an mp4 of it.",
+    )
+    parser.add_argument("--model", required=True, help="saved SB3 model (.zip) or a zoo run folder holding <env>.zip")
+    parser.add_argument("--env", required=True, help="gymnasium id")
+    parser.add_argument("--out", required=True, metavar="OUT.png", help="the filmstrip image")
+    parser.add_argument("--video", metavar="OUT.mp4", help="also write the episode as an mp4")
+    parser.add_argument("--video-steps", type=int, help="steps in the video (default: to the last frame)")
+    parser.add_argument("--algo", help="ppo, sac, ... or module:Class such as sb3_npg:NPG (default: detected)")
+    parser.add_argument("--vecnormalize", help="VecNormalize .pkl (default: found beside the model)")
+    parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
+    parser.add_argument(
+        "--start",
+        choices=sorted(STARTS),
+        default="lying",
+        help="lying or standing start of the Hopper/Walker tasks, or the env's own (default: lying)",
+    )
+    parser.add_argument("--frames", type=int, default=8, help="frames in the filmstrip (default: 8)")
+    parser.add_argument("--every", type=int, default=25, help="steps between two frames (default: 25)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the episode")
+    parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
+    parser.add_argument("--width", type=int, default=240)
+    parser.add_argument("--height", type=int, default=240)
+    parser.add_argument("--fps", type=float, default=30.0, help="approximate video frame rate")
+    parser.add_argument("--title", help="title above the filmstrip")
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """
+    Entry point of ``python -m simplepol_envs.filmstrip`` and ``simplepol-filmstrip``.
+
+    :param argv: command-line arguments (``None``: ``sys.argv``)
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    args = parse_args(argv)
+    model_file = _model_file(args.model, args.env)
+    model = load_model(model_file, args.algo)
+    start = STARTS[args.start]
+    try:
+        env = simplepol_envs.make(args.env, render_mode="rgb_array", width=args.width, height=args.height, **start)
+    except TypeError as error:
+        raise ValueError(f"{args.env} has no lying or standing starts; use --start any ({error})") from error
+    check_spaces(model, env, model_name=model_file, env_name=args.env)
+    statistics = args.vecnormalize
+    if statistics is None and not args.no_vecnormalize:
+        statistics = find_vecnormalize(model_file, args.env)
+    vec_normalize = load_vecnormalize(statistics, lambda: simplepol_envs.make(args.env)) if statistics else None
+    act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
+    strip = record_episode(
+        env, act, args.frames, args.every, args.seed, args.video, args.video_steps, target_fps=args.fps
+    )
+    save_filmstrip(strip, args.out, title=args.title)
+    healthy_z = getattr(env.unwrapped, "_healthy_z_range", None)
+    message = f"wrote {args.out} ({len(strip.frames)} frames, every {args.every * strip.dt:.3f} s"
+    message += f"; VecNormalize {statistics})" if statistics else "; no VecNormalize)"
+    if healthy_z is not None:
+        when = up_time(strip, healthy_z[0])
+        message += f"; torso above {healthy_z[0]} m " + (f"at {when:.2f} s" if when is not None else "never")
+    if args.video:
+        message += f"; wrote {args.video} ({strip.video_frames} frames)"
+    print(message)
+    env.close()
+
+
+if __name__ == "__main__":
+    main()

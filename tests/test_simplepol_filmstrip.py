@@ -1,0 +1,74 @@
+"""The get-up filmstrip: frames of one episode from a lying start in one PNG, and its mp4."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+import simplepol_envs
+from simplepol_envs import filmstrip
+from simplepol_envs.loading import policy_fn
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+ENV_ID = "SimpleHopperDiverse-v0"
+
+
+class ZeroPolicy:
+    """Any object with SB3's ``predict`` will do."""
+
+    def predict(self, obs, deterministic=True):
+        return np.zeros(3, dtype=np.float32), None
+
+
+@pytest.fixture(scope="module")
+def zoo_run(tmp_path_factory):
+    """A tiny PPO model with VecNormalize statistics, laid out as a zoo run folder."""
+    folder = tmp_path_factory.mktemp("logs") / "ppo" / f"{ENV_ID}_1"
+    (folder / ENV_ID).mkdir(parents=True)
+    env = VecNormalize(DummyVecEnv([lambda: gym.make(ENV_ID)]), norm_reward=False)
+    model = PPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(256)
+    model.save(folder / f"{ENV_ID}.zip")
+    env.save(str(folder / ENV_ID / "vecnormalize.pkl"))
+    return folder
+
+
+def test_record_episode_from_a_lying_start(tmp_path):
+    env = simplepol_envs.make(ENV_ID, render_mode="rgb_array", width=64, height=48, **filmstrip.STARTS["lying"])
+    video = tmp_path / "hopper.mp4"
+    act = policy_fn(ZeroPolicy(), None, deterministic=True)
+    strip = filmstrip.record_episode(env, act, n_frames=4, every=10, seed=0, video=str(video), video_steps=60)
+    assert strip.steps == [0, 10, 20, 30] and strip.times == pytest.approx([0.0, 0.08, 0.16, 0.24])
+    assert all(frame.shape == (48, 64, 3) for frame in strip.frames)
+    assert len(strip.heights) == 60 and max(strip.heights) < 0.7  # lying, and no torque to get up
+    assert filmstrip.up_time(strip, 0.7) is None and filmstrip.up_time(strip, 0.0) == pytest.approx(0.008)
+    # 125 fps render -> every 4th step for about 30 fps: steps 0, 4, ..., 60.
+    assert strip.video_frames == 16 and iio.imread(video).shape == (16, 48, 64, 3)
+    path = tmp_path / "strip.png"
+    filmstrip.save_filmstrip(strip, str(path), title="zero torque")
+    assert path.read_bytes()[:8] == PNG_SIGNATURE
+    image = iio.imread(path)
+    assert image.shape[1] == 4 * 64 and image.shape[0] > 48 and image.std() > 0
+
+
+def test_command_on_a_zoo_run_folder(zoo_run, tmp_path, capsys):
+    out, video = tmp_path / "figures" / "getup.png", tmp_path / "figures" / "getup.mp4"
+    args = ["--model", str(zoo_run), "--env", ENV_ID, "--out", str(out), "--video", str(video)]
+    filmstrip.main([*args, "--frames", "3", "--every", "8", "--width", "32", "--height", "32"])
+    printed = capsys.readouterr().out
+    assert f"VecNormalize {zoo_run / ENV_ID / 'vecnormalize.pkl'}" in printed and "torso above 0.7 m" in printed
+    assert iio.imread(out).shape[1] == 3 * 32
+    assert iio.imread(video).shape[0] == 5  # steps 0, 4, 8, 12, 16
+
+
+def test_lying_start_needs_a_planar_task(zoo_run, tmp_path):
+    args = ["--model", str(zoo_run / f"{ENV_ID}.zip"), "--env", "SimpleSwimmerDiverse-v0"]
+    args += ["--out", str(tmp_path / "s.png")]
+    with pytest.raises(ValueError, match="no lying or standing starts"):
+        filmstrip.main(args)
