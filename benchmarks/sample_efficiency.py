@@ -77,6 +77,7 @@ class ThresholdCallback(BaseCallback):
             "return": float(mean_return),
         }
         self.history.append(point)
+        print(f"  {self.label}: " + " ".join(f"{key}={value:.0f}" for key, value in point.items()), flush=True)
         if self.reached is None and mean_return >= self.threshold:
             self.reached = point
         return self.reached is None or self.num_timesteps < self.reached["steps"] + self.after
@@ -125,7 +126,9 @@ def run_one(entry: str, env_id: str, seed: int, options: dict[str, Any]) -> dict
         )
         model, _ = manager.setup_experiment()
         eval_env = manager.create_envs(1, eval_env=True)
-        callback = ThresholdCallback(eval_env, options["threshold"], options["chunk"], options["after"])
+        callback = ThresholdCallback(
+            eval_env, options["threshold"], options["chunk"], options["after"], label=f"{entry} seed={seed}"
+        )
         model.learn(options["max_steps"], callback=callback)
     history = callback.history
     reached = callback.reached
