@@ -21,7 +21,14 @@ import gymnasium as gym
 import numpy as np
 
 import simplepol_envs
-from simplepol_envs.loading import check_spaces, find_vecnormalize, load_model, load_vecnormalize, policy_fn
+from simplepol_envs.loading import (
+    check_spaces,
+    find_vecnormalize,
+    load_model,
+    load_vecnormalize,
+    model_file,
+    policy_fn,
+)
 
 #: ``--start`` -> constructor arguments of the planar tasks (Hopper, Walker2d): a lying start of the Diverse
 #: distribution, a standing one, or the env's own distribution.
@@ -157,13 +164,6 @@ def save_filmstrip(strip: Filmstrip, path: str, title: str | None = None, dpi: i
     plt.close(figure)
 
 
-def _model_file(model: str, env_id: str) -> str:
-    """A zoo run folder (``logs/<algo>/<env>_<n>/``) means the ``<env>.zip`` in it."""
-    if os.path.isdir(model):
-        return os.path.join(model, f"{env_id.split(':')[-1]}.zip")
-    return model
-
-
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """
     Command-line arguments of ``python -m simplepol_envs.filmstrip``.
@@ -210,17 +210,17 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    model_file = _model_file(args.model, args.env)
-    model = load_model(model_file, args.algo)
+    path = model_file(args.model, args.env)
+    model = load_model(path, args.algo)
     start = STARTS[args.start]
     try:
         env = simplepol_envs.make(args.env, render_mode="rgb_array", width=args.width, height=args.height, **start)
     except TypeError as error:
         raise ValueError(f"{args.env} has no lying or standing starts; use --start any ({error})") from error
-    check_spaces(model, env, model_name=model_file, env_name=args.env)
+    check_spaces(model, env, model_name=path, env_name=args.env)
     statistics = args.vecnormalize
     if statistics is None and not args.no_vecnormalize:
-        statistics = find_vecnormalize(model_file, args.env)
+        statistics = find_vecnormalize(path, args.env)
     vec_normalize = load_vecnormalize(statistics, lambda: simplepol_envs.make(args.env)) if statistics else None
     act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
     strip = record_episode(

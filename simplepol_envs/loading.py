@@ -103,6 +103,20 @@ def load_model(model_path: str, algo: str | None = None, device: str = "cpu") ->
     return resolve_algo(algo).load(model_path, device=device)
 
 
+def model_file(model: str, env_id: str) -> str:
+    """
+    The model file meant by a ``--model`` argument: a zoo run folder (``logs/<algo>/<env>_<n>/``)
+    means the ``<env>.zip`` in it; anything else is taken as it is.
+
+    :param model: a model ``.zip`` or a zoo run folder
+    :param env_id: the env id (a ``module:`` prefix is ignored)
+    :return: the path of the model file
+    """
+    if os.path.isdir(model):
+        return os.path.join(model, f"{env_id.split(':')[-1]}.zip")
+    return model
+
+
 def find_vecnormalize(model_path: str, env_id: str) -> str | None:
     """
     VecNormalize statistics saved with a model: ``vecnormalize.pkl`` next to it, or in the ``<env>/``
