@@ -50,11 +50,15 @@ class ThresholdCallback(BaseCallback):
     :param threshold: return to reach
     :param chunk: env steps between evaluations
     :param after: env steps to go on training after the threshold is reached
+    :param label: printed before each evaluation's line
     :param n_eval_episodes: evaluation episodes
     """
 
-    def __init__(self, eval_env: VecEnv, threshold: float, chunk: int, after: int, n_eval_episodes: int = 5) -> None:
+    def __init__(
+        self, eval_env: VecEnv, threshold: float, chunk: int, after: int, label: str, n_eval_episodes: int = 5
+    ) -> None:
         super().__init__()
+        self.label = label
         self.eval_env, self.threshold, self.chunk, self.after = eval_env, threshold, chunk, after
         self.n_eval_episodes = n_eval_episodes
         self.episodes = 0
