@@ -44,14 +44,16 @@ HalfCheetah-v5:
   <<: *rff-defaults
   n_timesteps: !!float 6e6
 
-Walker2d-v5: &rff-large
+# Walker2d-v5 with 4096-sample iterations: the defaults reached the paper's threshold 4390 after 639k steps (seed 0,
+# mean-action evaluation every 50k steps); see the race in docs/results for 3 seeds.
+Walker2d-v5:
   <<: *rff-defaults
   n_timesteps: !!float 2.6e7
-  n_steps: 20000
 
-Ant-v5:
-  <<: *rff-large
+Ant-v5: &rff-large
+  <<: *rff-defaults
   n_timesteps: !!float 3e7
+  n_steps: 20000
 
 Humanoid-v5:
   <<: *rff-large
@@ -73,6 +75,7 @@ SimpleHopperTerminate-v0:
 
 SimpleWalkerDiverse-v0: &rff-simple-walker
   <<: *rff-large
+  n_timesteps: !!float 2.6e7
 SimpleWalkerPeaked-v0:
   <<: *rff-simple-walker
 SimpleWalkerTerminate-v0:
