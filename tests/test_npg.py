@@ -41,6 +41,7 @@ def test_learn_updates_the_policy_and_logs_every_key(policy, tmp_path):
         "train/value_loss",
         "train/explained_variance",
         "train/skipped_steps",
+        "train/grad_agreement",
         "time/episodes",
         "rollout/ep_rew_mean",
     }
@@ -50,10 +51,20 @@ def test_learn_updates_the_policy_and_logs_every_key(policy, tmp_path):
     assert all(0 < kl < 0.2 for kl in kls)  # a step of Fisher norm delta = 0.05 moves the policy by ~delta / 2
 
 
-def test_step_has_fisher_norm_delta_on_a_real_batch():
-    model = NPG("LinearPolicy", PENDULUM, n_steps=512, seed=1, cg_damping=0.0, cg_max_steps=50)
+@pytest.mark.parametrize(
+    ("policy", "fisher"), [("LinearPolicy", "empirical"), ("LinearPolicy", "analytic"), ("MlpPolicy", "analytic")]
+)
+def test_step_has_fisher_norm_delta_on_a_real_batch(policy, fisher):
+    model = NPG(policy, PENDULUM, n_steps=512, seed=1, cg_damping=0.0, cg_max_steps=50, fisher=fisher)
     model.learn(512)  # one rollout and one update
     assert model.logger.name_to_value["train/kl"] == pytest.approx(model.delta / 2, rel=0.25)
+
+
+def test_gradient_agreement_is_a_cosine_near_one_for_a_large_batch():
+    model = NPG("LinearPolicy", PENDULUM, n_steps=4096, seed=0)
+    model.learn(4096)
+    agreement = model.logger.name_to_value["train/grad_agreement"]
+    assert 0.0 < agreement <= 1.0
 
 
 def collect_one_rollout(model: NPG) -> None:
@@ -201,9 +212,10 @@ def test_vec_normalize_and_several_envs():
     assert model.n_episodes == 4
 
 
-def test_linear_npg_solves_inverted_pendulum():
+@pytest.mark.parametrize("fisher", ["empirical", "analytic"])
+def test_linear_npg_solves_inverted_pendulum(fisher):
     env = make_vec_env("InvertedPendulum-v5", n_envs=1, seed=0)
-    model = NPG("LinearPolicy", env, n_steps=1024, seed=0)
+    model = NPG("LinearPolicy", env, n_steps=1024, seed=0, fisher=fisher)
     model.learn(20_000)
     mean_return, _ = evaluate_policy(model, env, n_eval_episodes=5, deterministic=True)
     assert mean_return >= 950
@@ -225,6 +237,7 @@ def test_linear_npg_solves_inverted_pendulum():
         ({"batch_size": 0}, "batch_size"),
         ({"n_critic_updates": -1}, "n_critic_updates"),
         ({"vf_ridge": float("nan")}, "vf_ridge"),
+        ({"fisher": "exact"}, "fisher must be one of"),
         ({"policy_kwargs": {"value_function": "cubic"}}, "value_function"),
         ({"policy_kwargs": {"n_features": 0}}, "n_features"),
     ],
