@@ -3,7 +3,7 @@
 #
 # Where the values come from:
 # - delta 0.05, gae_lambda 0.97: the paper (same values on every task); gamma 0.995, 10 CG steps, damping 1e-4,
-#   log_std_init 0: the authors' public follow-up code (see /work/shared/ANCHORS.md). The value function is NPG's
+#   log_std_init 0: the authors' public follow-up code (mjrl, github.com/aravindr93/mjrl). The value function is NPG's
 #   default MLP, fitted on the previous iteration's data as in the paper.
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), as rl-zoo does for MuJoCo and as
 #   ARS found essential for linear policies; the policy then sees standardized observations.
@@ -15,7 +15,7 @@
 #
 # Expected return of the stochastic policy at the end of the budget (paper Table 1, Gym-v1, 3 seeds; v5 differs
 # slightly): Swimmer 362, Hopper 3466, HalfCheetah 3810, Walker2d 4881, Ant 3980, Humanoid 5873. Simple*-v0: the
-# paper reports curves only; no target. Measured with these files: see the sb3_npg issue note (issue 4).
+# paper reports curves only; no target. Measured with these files: docs/results/README.md.
 
 # Measured (benchmarks/sample_efficiency.py, seed 0, mean-action evaluation every 25k steps): NPG-linear
 # reached Hopper-v5's threshold 3120 after 225k steps (1692 episodes) with n_steps 4096, and Swimmer-v5's

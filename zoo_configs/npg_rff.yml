@@ -5,7 +5,7 @@
 # Where the values come from:
 # - delta 0.05, gae_lambda 0.97, 500 features ("up to 500" in the paper; the bandwidth nu is estimated from the
 #   first batch of observations, as the paper's "mean pairwise distance" rule): the paper. gamma 0.995, 10 CG steps,
-#   damping 1e-4, log_std_init 0: the authors' public follow-up code (see /work/shared/ANCHORS.md).
+#   damping 1e-4, log_std_init 0: the authors' public follow-up code (mjrl, github.com/aravindr93/mjrl).
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
 #   observation dimension.
 # - n_envs * n_steps = 4096 samples per iteration (measured on Hopper and Swimmer, below), 20k for Walker2d, Ant
@@ -16,7 +16,7 @@
 #
 # Expected return of the stochastic policy at the end of the budget (paper Table 1, Gym-v1, 3 seeds; v5 differs
 # slightly): Swimmer 361, Hopper 3590, HalfCheetah 6477, Walker2d 5631, Ant 4297, Humanoid 6237. Simple*-v0: the
-# paper reports curves only; no target. Measured with these files: see the sb3_npg issue note (issue 4).
+# paper reports curves only; no target. Measured with these files: docs/results/README.md.
 
 # Measured (benchmarks/sample_efficiency.py, seed 0, mean-action evaluation every 25k steps): NPG-linear
 # reached Hopper-v5's threshold 3120 after 225k steps (1692 episodes) with n_steps 4096, and Swimmer-v5's

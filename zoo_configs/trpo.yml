@@ -10,7 +10,8 @@
 #
 # Expected return (rl-zoo benchmark, v3 envs, 1M steps): Swimmer 366, Hopper 3618, HalfCheetah 1786, Walker2d 4933,
 # Ant 4982; Humanoid: not benchmarked by rl-zoo (the paper's TRPO+NN reached 6482 with far more samples).
-# Measured here on v5 (ANCHORS.md, seed 0): Swimmer-v5 reached 325 after 351k steps, Hopper-v5 3120 after 201k.
+# Measured on gymnasium v5 (benchmarks/sample_efficiency.py, mean-action evaluation every 25k steps): see the race in
+# docs/results/README.md.
 
 Ant-v5: &mujoco-defaults
   normalize: true
