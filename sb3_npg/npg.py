@@ -1,7 +1,9 @@
 """Natural Policy Gradient (Rajeswaran, Lowrey, Todorov, Kakade 2017), an SB3 ``OnPolicyAlgorithm``."""
 
 import math
+import zipfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -24,6 +26,7 @@ from sb3_npg.natural_gradient import (
     natural_gradient_step,
 )
 from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
+from sb3_npg.sanitize import NonFiniteGuard
 from sb3_npg.value_functions import fit_least_squares, fit_regression
 
 SelfNPG = TypeVar("SelfNPG", bound="NPG")
@@ -107,6 +110,7 @@ class NPG(OnPolicyAlgorithm):
         _init_setup_model: bool = True,
     ) -> None:
         _check_hyperparameters(
+            learning_rate=learning_rate,
             delta=delta,
             cg_max_steps=cg_max_steps,
             cg_damping=cg_damping,
@@ -114,6 +118,7 @@ class NPG(OnPolicyAlgorithm):
             gamma=gamma,
             gae_lambda=gae_lambda,
             n_steps=n_steps,
+            normalize_advantage=normalize_advantage,
             n_critic_updates=n_critic_updates,
             batch_size=batch_size,
             vf_ridge=vf_ridge,
@@ -151,6 +156,7 @@ class NPG(OnPolicyAlgorithm):
         self.vf_ridge = vf_ridge
         self.n_episodes = 0
         self.n_skipped_steps = 0
+        self.non_finite = NonFiniteGuard()
         if _init_setup_model:
             self._setup_model()
 
@@ -194,6 +200,7 @@ class NPG(OnPolicyAlgorithm):
         :param n_rollout_steps: steps per environment
         :return: False if a callback stopped the training
         """
+        env, self._last_obs = self.non_finite.wrap(env, self._last_obs)  # see sb3_npg.sanitize
         mean_action = self.policy.numpy_mean_action()
         if mean_action is None:
             keep_going = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
@@ -278,6 +285,8 @@ class NPG(OnPolicyAlgorithm):
 
     def train(self) -> None:
         """One natural-gradient step of the policy, then the value function fitted on this batch."""
+        if self.non_finite.drop_batch(self.rollout_buffer, self.logger):  # see sb3_npg.sanitize
+            return
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         batch = next(self.rollout_buffer.get(batch_size=None))
@@ -370,25 +379,122 @@ class NPG(OnPolicyAlgorithm):
             progress_bar=progress_bar,
         )
 
+    # -- checks of what load and set_parameters set -----------------------------------------------------------
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfNPG],
+        path: str | Path | Any,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfNPG:
+        """
+        SB3's ``load``, then the hyperparameter checks of the constructor (``custom_objects`` and ``kwargs``
+        bypass it), with a ``ValueError`` naming a truncated or damaged model file.
+
+        :param path: the saved model (zip)
+        :param env: the env to run the model in
+        :param device: PyTorch device
+        :param custom_objects: saved attributes to replace
+        :param print_system_info: print the system info of the save and of this machine
+        :param force_reset: reset the env before the next ``learn``
+        :param kwargs: attributes to set on the loaded model
+        :return: the model
+        """
+        _check_model_file(path)
+        model = super().load(
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
+        _check_hyperparameters(**{name: getattr(model, name) for name in HYPERPARAMETER_RULES})
+        return model
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | dict[str, dict],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """
+        SB3's ``set_parameters``, refusing non-finite policy or value-function weights (the previous ones are kept).
+
+        :param load_path_or_dict: a saved model (zip) or the dict of :meth:`get_parameters`
+        :param exact_match: every module's parameters must be given
+        :param device: PyTorch device
+        """
+        _check_model_file(load_path_or_dict)
+        previous = self.get_parameters()
+        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
+        bad = [name for name, tensor in self.policy.named_parameters() if not bool(th.isfinite(tensor).all())]
+        if bad:
+            super().set_parameters(previous, exact_match=True, device=device)
+            raise ValueError(f"NPG.set_parameters: non-finite values in {', '.join(bad)}; parameters left unchanged")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
+
+
+#: Hyperparameter -> (test, what it must be). Booleans are rejected where a number is asked for (``True == 1``).
+HYPERPARAMETER_RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "learning_rate": (lambda v: callable(v) or (_is_number(v) and math.isfinite(v) and v > 0), "a positive number"),
+    "delta": (lambda v: _is_number(v) and math.isfinite(v) and v > 0, "a positive number"),
+    "cg_max_steps": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
+    "cg_damping": (lambda v: _is_number(v) and math.isfinite(v) and v >= 0, "a number >= 0"),
+    "fixed_step_size": (
+        lambda v: v is None or (_is_number(v) and math.isfinite(v) and v > 0),
+        "None or a positive number",
+    ),
+    "gamma": (lambda v: _is_number(v) and 0 < v <= 1, "in (0, 1]"),
+    "gae_lambda": (lambda v: _is_number(v) and 0 <= v <= 1, "in [0, 1]"),
+    "n_steps": (lambda v: _is_int(v) and v >= 1, "an integer >= 1"),
+    "normalize_advantage": (lambda v: isinstance(v, bool | np.bool_), "True or False"),
+    "n_critic_updates": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
+    "batch_size": (lambda v: _is_int(v) and v >= 1, "an integer >= 1"),
+    "vf_ridge": (lambda v: _is_number(v) and math.isfinite(v) and v >= 0, "a number >= 0"),
+}
+
 
 def _check_hyperparameters(**values: Any) -> None:
     """Raise a ``ValueError`` that names the first invalid hyperparameter."""
-    rules: dict[str, tuple[Callable[[Any], bool], str]] = {
-        "delta": (lambda v: math.isfinite(v) and v > 0, "a positive number"),
-        "cg_max_steps": (lambda v: isinstance(v, int | np.integer) and v >= 0, "an integer >= 0"),
-        "cg_damping": (lambda v: math.isfinite(v) and v >= 0, "a number >= 0"),
-        "fixed_step_size": (lambda v: v is None or (math.isfinite(v) and v > 0), "None or a positive number"),
-        "gamma": (lambda v: 0 < v <= 1, "in (0, 1]"),
-        "gae_lambda": (lambda v: 0 <= v <= 1, "in [0, 1]"),
-        "n_steps": (lambda v: isinstance(v, int | np.integer) and v >= 1, "an integer >= 1"),
-        "n_critic_updates": (lambda v: isinstance(v, int | np.integer) and v >= 0, "an integer >= 0"),
-        "batch_size": (lambda v: isinstance(v, int | np.integer) and v >= 1, "an integer >= 1"),
-        "vf_ridge": (lambda v: math.isfinite(v) and v >= 0, "a number >= 0"),
-    }
     for name, value in values.items():
+        test, expected = HYPERPARAMETER_RULES[name]
         try:
-            valid = rules[name][0](value)
+            valid = test(value)
         except TypeError:
             valid = False
         if not valid:
-            raise ValueError(f"NPG: {name} must be {rules[name][1]}, got {value!r}")
+            raise ValueError(f"NPG: {name} must be {expected}, got {value!r}")
+
+
+def _check_model_file(path: Any) -> None:
+    """Raise a ``ValueError`` naming a model file that is not an intact zip (truncated, damaged)."""
+    if not isinstance(path, str | Path):
+        return  # a file object: SB3 reads it
+    file = Path(path)
+    if not file.is_file() and Path(f"{file}.zip").is_file():
+        file = Path(f"{file}.zip")  # SB3 adds the suffix too
+    if not file.is_file():
+        return  # SB3's FileNotFoundError names it
+    try:
+        with zipfile.ZipFile(file) as archive:
+            damaged = archive.testzip()
+            missing = "data" not in archive.namelist()
+    except (OSError, zipfile.BadZipFile, EOFError) as error:
+        raise ValueError(f"NPG.load: {file} is not an intact model zip (truncated or damaged?): {error}") from error
+    if damaged is not None or missing:
+        problem = f"member {damaged} is damaged" if damaged is not None else "it has no 'data' member"
+        raise ValueError(f"NPG.load: {file} is not an intact model zip: {problem}")

@@ -9,7 +9,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.preprocessing import get_flattened_obs_dim, preprocess_obs
+from stable_baselines3.common.preprocessing import get_flattened_obs_dim, is_image_space, preprocess_obs
 from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
@@ -19,6 +19,26 @@ from sb3_npg.value_functions import StandardizedRegressor
 
 VALUE_FUNCTIONS = ("mlp", "quadratic")
 LOG_2PI = math.log(2.0 * math.pi)
+#: Allowed ``log_std_init``: std from 2e-9 to 7.4, SB3's bounds for a Gaussian's log-std. Outside, the first
+#: rollout is deterministic or pure noise and every natural-gradient step is refused.
+LOG_STD_INIT_RANGE = (-20.0, 2.0)
+
+
+def check_layer_sizes(name: str, sizes: Any) -> list[int]:
+    """
+    :param name: the argument's name, for the error
+    :param sizes: hidden layer sizes
+    :return: them as a list, after checking that they are positive integers
+    """
+    if sizes is None:
+        return []
+    try:
+        sizes = list(sizes)
+    except TypeError:
+        raise ValueError(f"{name} must be a list of positive integers, got {sizes!r}") from None
+    if not all(isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 1 for n in sizes):
+        raise ValueError(f"{name} must be a list of positive integers, got {sizes!r}")
+    return [int(n) for n in sizes]
 
 
 def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:
@@ -114,8 +134,17 @@ class NPGPolicy(BasePolicy):
             raise ValueError("NPG policies do not support gSDE (use_sde=True)")
         if value_function not in VALUE_FUNCTIONS:
             raise ValueError(f"value_function must be one of {VALUE_FUNCTIONS}, got {value_function!r}")
-        if not math.isfinite(log_std_init):
-            raise ValueError(f"log_std_init must be finite, got {log_std_init}")
+        low, high = LOG_STD_INIT_RANGE
+        number = isinstance(log_std_init, int | float | np.number) and not isinstance(log_std_init, bool)
+        if not (number and low <= log_std_init <= high):
+            raise ValueError(f"log_std_init must be a number in [{low}, {high}], got {log_std_init!r}")
+        if is_image_space(observation_space, check_channels=False):
+            raise ValueError(
+                f"{type(self).__name__} takes vector observations, got the image space {observation_space}: "
+                "NPG's policies would flatten raw 0-255 pixels; convert them to float features first"
+            )
+        net_arch = check_layer_sizes("net_arch", net_arch)
+        value_net_arch = None if value_net_arch is None else check_layer_sizes("value_net_arch", value_net_arch)
         super().__init__(
             observation_space,
             action_space,

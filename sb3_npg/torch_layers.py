@@ -43,10 +43,12 @@ class RandomFourierFeatures(nn.Module):
 
     def __init__(self, obs_dim: int, n_features: int = 500, bandwidth: float | None = None) -> None:
         super().__init__()
-        if n_features < 1:
-            raise ValueError(f"n_features must be a positive integer, got {n_features}")
-        if bandwidth is not None and not (math.isfinite(bandwidth) and bandwidth > 0):
-            raise ValueError(f"bandwidth must be a positive finite number or None, got {bandwidth}")
+        if not (isinstance(n_features, int | np.integer) and not isinstance(n_features, bool) and n_features >= 1):
+            raise ValueError(f"n_features must be a positive integer, got {n_features!r}")
+        number = isinstance(bandwidth, int | float | np.number) and not isinstance(bandwidth, bool)
+        if bandwidth is not None and not (number and math.isfinite(bandwidth) and bandwidth > 0):
+            raise ValueError(f"bandwidth must be a positive finite number or None, got {bandwidth!r}")
+        n_features = int(n_features)
         self.obs_dim = obs_dim
         self.n_features = n_features
         self.register_buffer("projection", th.randn(n_features, obs_dim))

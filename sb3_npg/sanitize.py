@@ -1,0 +1,112 @@
+"""
+What NPG does with non-finite (NaN, +-inf) data, decided in one place.
+
+- Observation (also a reset or terminal observation): its non-finite entries are replaced by 0 where the env hands
+  it over, so that the policy acts, and the buffer stores, finite numbers only; the batch it falls in is dropped.
+- Reward, return, advantage, value target (and anything else in the rollout buffer): the batch is dropped.
+- VecNormalize statistics made non-finite by the env below them: ``ValueError`` at the next rollout.
+
+A dropped batch takes no policy step and no value-function fit, so neither the policy nor the value function ever
+sees, or keeps, non-finite numbers; training goes on with the next rollout. The first drop is reported with a
+``RuntimeWarning``; the logger counts drops in ``train/dropped_batches`` and
+repaired observations in ``train/repaired_observations``. On finite data nothing changes.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, unwrap_vec_normalize
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+
+#: The rollout buffer's arrays that must be finite for a batch to be used.
+BUFFER_ARRAYS = ("observations", "actions", "rewards", "returns", "advantages", "values", "log_probs")
+
+
+class NonFiniteGuard:
+    """Counts repaired observations and dropped batches of one model, and reports the first drop."""
+
+    def __init__(self) -> None:
+        self.repaired_observations = 0
+        self.dropped_batches = 0
+        self._repaired_in_rollout = 0
+        self._warned = False
+
+    def repair(self, observations: np.ndarray) -> np.ndarray:
+        """
+        :param observations: a batch of observations
+        :return: the same, with non-finite entries replaced by 0 (the same object when all are finite)
+        """
+        finite = np.isfinite(observations)
+        if finite.all():
+            return observations
+        self._repaired_in_rollout += int((~finite).reshape(len(observations), -1).any(axis=1).sum())
+        return np.where(finite, observations, 0).astype(observations.dtype)
+
+    def wrap(self, env: VecEnv, last_obs: np.ndarray) -> tuple[VecEnv, np.ndarray]:
+        """
+        Start a rollout: repair the observations that ``env`` will return, and ``last_obs``.
+
+        :param env: the training env
+        :param last_obs: the observation the rollout starts from
+        :return: the wrapped env and the repaired ``last_obs``
+        """
+        vec_normalize = unwrap_vec_normalize(env)
+        if vec_normalize is not None:
+            statistics = [vec_normalize.obs_rms.mean, vec_normalize.obs_rms.var, vec_normalize.ret_rms.var]
+            if not all(np.isfinite(array).all() for array in statistics):
+                raise ValueError(
+                    "VecNormalize's running statistics are non-finite: a non-finite observation or reward reached "
+                    "them inside the env (below VecNormalize, where NPG cannot repair it); fix the env"
+                )
+        self._repaired_in_rollout = 0
+        return _RepairObservations(env, self), self.repair(last_obs)
+
+    def drop_batch(self, rollout_buffer: RolloutBuffer, logger: Logger) -> bool:
+        """
+        Decide whether the collected batch is used; log the counters.
+
+        :param rollout_buffer: the full rollout buffer
+        :param logger: the model's logger
+        :return: True if the batch holds non-finite data (or repaired observations) and must not be trained on
+        """
+        bad = [name for name in BUFFER_ARRAYS if not np.isfinite(getattr(rollout_buffer, name)).all()]
+        if self._repaired_in_rollout:
+            bad.insert(0, f"observations ({self._repaired_in_rollout}, repaired to 0 for acting)")
+        self.repaired_observations += self._repaired_in_rollout
+        self._repaired_in_rollout = 0
+        if bad:
+            self.dropped_batches += 1
+            if not self._warned:
+                self._warned = True
+                warnings.warn(
+                    f"NPG: dropped a batch with non-finite data in {', '.join(bad)}: no policy step and no value "
+                    "fit on it; training goes on. Drops are counted in train/dropped_batches; only the first is told.",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+        logger.record("train/dropped_batches", self.dropped_batches)
+        logger.record("train/repaired_observations", self.repaired_observations)
+        return bool(bad)
+
+
+class _RepairObservations(VecEnvWrapper):
+    """Replace the non-finite entries of every observation (terminal ones included) by 0, counting them."""
+
+    def __init__(self, venv: VecEnv, guard: NonFiniteGuard) -> None:
+        super().__init__(venv)
+        self.guard = guard
+
+    def reset(self) -> VecEnvObs:
+        return self.guard.repair(self.venv.reset())
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        if dones.any():
+            for info in infos:
+                if info.get("terminal_observation") is not None:
+                    info["terminal_observation"] = self.guard.repair(info["terminal_observation"][None])[0]
+        return self.guard.repair(observations), rewards, dones, infos
