@@ -185,3 +185,39 @@ def quat_heading(quaternion: np.ndarray) -> float:
     """
     w, x, y, z = np.asarray(quaternion, dtype=np.float64) / np.linalg.norm(quaternion)
     return float(np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
+
+
+def check_arguments(
+    finite: dict[str, float] | None = None,
+    non_negative: dict[str, float] | None = None,
+    ranges: dict[str, tuple[float, float]] | None = None,
+    bounds: dict[str, tuple[float, float]] | None = None,
+) -> None:
+    """
+    Check a task's constructor arguments, so that a bad one fails here and not at a later, random reset.
+
+    :param finite: arguments that must be finite numbers (weights, targets)
+    :param non_negative: arguments that must be finite numbers >= 0 (noise scales, clearances)
+    :param ranges: ``(low, high)`` arguments with finite ``low <= high`` (sampling ranges)
+    :param bounds: ``(low, high)`` arguments with ``low <= high`` that may be infinite (healthy ranges)
+    :raise ValueError: naming the first bad argument
+    """
+    for name, value in (finite or {}).items():
+        if not (_is_number(value) and np.isfinite(value)):
+            raise ValueError(f"{name} must be a finite number, got {value!r}")
+    for name, value in (non_negative or {}).items():
+        if not (_is_number(value) and np.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    for kind, items, allow_inf in (("finite ", ranges, False), ("", bounds, True)):
+        for name, value in (items or {}).items():
+            try:
+                low, high = value
+            except (TypeError, ValueError):
+                raise ValueError(f"{name} must be a pair (low, high), got {value!r}") from None
+            numbers = _is_number(low) and _is_number(high) and not (np.isnan(low) or np.isnan(high))
+            if not (numbers and (allow_inf or np.isfinite([low, high]).all()) and low <= high):
+                raise ValueError(f"{name} must be a pair of {kind}numbers (low, high) with low <= high, got {value!r}")

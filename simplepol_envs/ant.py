@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.ant_v5 import DEFAULT_CAMERA_CONFIG, AntEnv
 
-from simplepol_envs._utils import asset_path, quat_heading, quat_yaw_rotation
+from simplepol_envs._utils import asset_path, check_arguments, quat_heading, quat_yaw_rotation
 
 
 class SimpleAntEnv(AntEnv):
@@ -99,6 +99,18 @@ class SimpleAntEnv(AntEnv):
         include_cfrc_ext_in_observation: bool = False,
         **kwargs: Any,
     ):
+        check_arguments(
+            finite={
+                "forward_reward_weight": forward_reward_weight,
+                "height_cost_weight": height_cost_weight,
+                "desired_height": desired_height,
+                "desired_heading": desired_heading,
+                "ctrl_cost_weight": ctrl_cost_weight,
+            },
+            non_negative={"reset_noise_scale": reset_noise_scale},
+            ranges={"init_heading_range": init_heading_range},
+            bounds={"healthy_z_range": healthy_z_range, "contact_force_range": contact_force_range},
+        )
         super().__init__(
             xml_file=asset_path(xml_file),
             frame_skip=frame_skip,

@@ -9,7 +9,7 @@ from gymnasium import utils
 from gymnasium.envs.mujoco.hopper_v5 import DEFAULT_CAMERA_CONFIG, HopperEnv
 
 from simplepol_envs._planar import PlanarGetUpMixin
-from simplepol_envs._utils import asset_path
+from simplepol_envs._utils import asset_path, check_arguments
 
 
 class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
@@ -98,6 +98,25 @@ class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
     ):
         if not 0.0 <= prone_fraction <= 1.0:
             raise ValueError(f"prone_fraction must be in [0, 1], got {prone_fraction}")
+        check_arguments(
+            finite={
+                "forward_reward_weight": forward_reward_weight,
+                "height_cost_weight": height_cost_weight,
+                "desired_height": desired_height,
+                "ctrl_cost_weight": ctrl_cost_weight,
+            },
+            non_negative={
+                "reset_noise_scale": reset_noise_scale,
+                "prone_joint_noise": prone_joint_noise,
+                "prone_clearance": prone_clearance,
+            },
+            ranges={"prone_pitch_range": prone_pitch_range},
+            bounds={
+                "healthy_state_range": healthy_state_range,
+                "healthy_z_range": healthy_z_range,
+                "healthy_angle_range": healthy_angle_range,
+            },
+        )
         super().__init__(
             xml_file=asset_path(xml_file),
             frame_skip=frame_skip,

@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv
 
-from simplepol_envs._utils import asset_path, wrap_angle
+from simplepol_envs._utils import asset_path, check_arguments, wrap_angle
 
 
 class SimpleSwimmerEnv(SwimmerEnv):
@@ -82,6 +82,16 @@ class SimpleSwimmerEnv(SwimmerEnv):
         exclude_current_positions_from_observation: bool = True,
         **kwargs: Any,
     ):
+        check_arguments(
+            finite={
+                "forward_reward_weight": forward_reward_weight,
+                "heading_cost_weight": heading_cost_weight,
+                "desired_heading": desired_heading,
+                "ctrl_cost_weight": ctrl_cost_weight,
+            },
+            non_negative={"reset_noise_scale": reset_noise_scale},
+            ranges={"init_heading_range": init_heading_range},
+        )
         super().__init__(
             xml_file=asset_path(xml_file),
             frame_skip=frame_skip,
