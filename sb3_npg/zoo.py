@@ -144,6 +144,24 @@ def _no_download(*args: Any, **kwargs: Any) -> None:
     )
 
 
+def _check_n_timesteps(args: Sequence[str]) -> None:
+    """Exit with a usage error when ``-n`` is given but not a positive integer (the zoo would train its config's)."""
+    value = _option_value(args, "-n", "--n-timesteps")
+    if value is None:
+        return
+    try:
+        valid = int(value) >= 1
+    except ValueError:
+        valid = False
+    if not valid:
+        print(
+            f"sb3-npg-zoo train: error: -n/--n-timesteps must be an integer >= 1, got {value!r} "
+            "(leave it out to train the config's n_timesteps)",
+            file=sys.stderr,
+        )
+        raise SystemExit(2)
+
+
 def train(args: Sequence[str]) -> None:
     """
     ``rl_zoo3.train`` (training, ``-optimize`` hyperparameter search), with NPG's search additions.
@@ -151,6 +169,7 @@ def train(args: Sequence[str]) -> None:
     :param args: the zoo's ``train`` flags
     """
     args = list(args)
+    _check_n_timesteps(args)
     algo = _option_value(args, "--algo")
     if algo == ALGO and _option_value(args, "-conf", "--conf-file") is None and DEFAULT_CONFIG.is_file():
         args = ["-conf", str(DEFAULT_CONFIG), *args]

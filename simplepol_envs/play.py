@@ -183,13 +183,16 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    if args.push_duration < 0:
-        raise ValueError(f"--push-duration must be non-negative, got {args.push_duration}")
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
-    for _, when in args.push + args.turn:
-        if when < 0:
-            raise ValueError(f"Perturbation times must be non-negative, got {when}")
+    if not (np.isfinite(args.push_duration) and args.push_duration >= 0):
+        raise ValueError(f"--push-duration must be a finite number >= 0, got {args.push_duration}")
+    if not (np.isfinite(args.fps) and args.fps > 0):
+        raise ValueError(f"--fps must be a finite number > 0, got {args.fps}")
+    for name in ("episodes", "width", "height") + (("steps",) if args.steps is not None else ()):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name} must be at least 1, got {getattr(args, name)}")
+    for magnitude, when in args.push + args.turn:
+        if not (np.isfinite(magnitude) and np.isfinite(when) and when >= 0):
+            raise ValueError(f"Perturbations need a finite magnitude and a finite time >= 0, got {magnitude}@{when}")
     for angle, _ in args.turn:
         if not -np.pi / 2 <= angle <= np.pi / 2:
             raise ValueError(f"Turn angle must be in [-pi/2, pi/2], got {angle}")
@@ -211,6 +214,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     pushes, turns = args.push, args.turn
     if args.record and not (pushes or turns or args.no_perturbation):
         pushes, turns = ([], [(np.pi / 2, 2.0)]) if can_turn(env) else ([(100.0, 2.0)], [])
+    if args.steps is not None:
+        length = args.steps * env.unwrapped.dt
+        events = [("push", when) for _, when in pushes] + [("turn", when) for _, when in turns]
+        late = [f"{name} at {when:g} s" for name, when in events if when >= length]
+        if late:
+            raise ValueError(
+                f"--steps {args.steps} ends an episode after {length:g} s, before the {', '.join(late)}: "
+                "raise --steps or move the perturbation earlier"
+            )
     env = scripted_env(env, pushes, turns, args.push_duration)
     if args.record:
         frames = record(env, act, args.record, args.steps, args.episodes, args.seed, args.fps)
