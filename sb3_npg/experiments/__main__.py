@@ -5,20 +5,54 @@ Command line: ``python -m sb3_npg.experiments {list,run,report,evaluate} ...``; 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
-from sb3_npg.experiments.grid import EXPERIMENTS, build_grid, parse_params
+from sb3_npg.experiments.execution import (
+    RunnerBusy,
+    Stopped,
+    lock_runs,
+    move_aside,
+    run_local,
+    run_ray,
+    run_state,
+    stop_on_signals,
+)
+from sb3_npg.experiments.grid import EXPERIMENTS, RunSpec, build_grid, get_experiment, parse_params
 
 EPILOG = "experiments:\n" + "\n".join(f"  {name:<11} {e.description}" for name, e in EXPERIMENTS.items())
 
 
+def positive_int(text: str) -> int:
+    """:return: ``text`` as an integer >= 1 (for argparse)"""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """:return: ``text`` as a finite number > 0 (for argparse)"""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
 def _grid_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
-    parser.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1 (default: 3, as the paper)")
+    parser.add_argument("--seeds", type=positive_int, default=3, help="seeds 0 .. N-1 (default: 3, as the paper)")
     parser.add_argument(
-        "--budget", type=float, default=1.0, help="fraction of each config's n_timesteps to train (default: 1)"
+        "--budget", type=positive_float, default=1.0, help="fraction of each config's n_timesteps to train (default: 1)"
     )
     parser.add_argument("--out", default="results", help="results folder (default: results/)")
     parser.add_argument("--only", nargs="+", default=[], metavar="PATTERN", help="run ids to keep (shell patterns)")
@@ -29,8 +63,10 @@ def _grid_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY:VALUE",
         help="extra zoo -params for every run (e.g. n_steps:500)",
     )
-    parser.add_argument("--eval-episodes", type=int, default=10, help="final evaluation episodes per action mode")
-    parser.add_argument("--robustness-episodes", type=int, default=5, help="robustness episodes per magnitude")
+    parser.add_argument(
+        "--eval-episodes", type=positive_int, default=10, help="final evaluation episodes per action mode"
+    )
+    parser.add_argument("--robustness-episodes", type=positive_int, default=5, help="robustness episodes per magnitude")
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -47,7 +83,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="train (and evaluate) every run of an experiment that is not done yet")
     _grid_arguments(run)
-    run.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local runs in parallel (default: cores)")
+    run.add_argument(
+        "--redo-damaged",
+        action="store_true",
+        help="move damaged finished runs to <out>/<experiment>/damaged/ and train them again (default: refuse)",
+    )
+    run.add_argument(
+        "--workers", type=positive_int, default=os.cpu_count() or 1, help="local runs in parallel (default: cores)"
+    )
     run.add_argument("--ray-address", help="run as Ray tasks on this cluster ('host:port' or 'auto')")
     show = commands.add_parser("list", help="print the runs of an experiment, their state and commands")
     _grid_arguments(show)
@@ -74,26 +117,49 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "report":
         from sb3_npg.experiments.report import write_report
 
-        for path in write_report(args.name, args.out).values():
+        try:
+            written = write_report(args.name, args.out)
+        except (FileNotFoundError, ValueError) as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        for path in written.values():
             print(f"wrote {path}")
         return 0
 
-    from sb3_npg.experiments.execution import run_local, run_ray, run_state
-
-    specs = build_grid(
-        args.name,
-        seeds=args.seeds,
-        budget=args.budget,
-        only=args.only,
-        extra_params=parse_params(args.params),
-        eval_episodes=args.eval_episodes,
-        robustness_episodes=args.robustness_episodes,
-    )
-    states = {spec.run_id: run_state(spec, args.out) for spec in specs}
+    try:
+        specs = build_grid(
+            args.name,
+            seeds=args.seeds,
+            budget=args.budget,
+            only=args.only,
+            extra_params=parse_params(args.params),
+            eval_episodes=args.eval_episodes,
+            robustness_episodes=args.robustness_episodes,
+        )
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     if args.command == "list":
         for spec in specs:
-            print(f"{states[spec.run_id]:<10} {spec.run_id}: {spec.shell_command(args.out)}")
+            print(f"{run_state(spec, args.out):<10} {spec.run_id}: {spec.shell_command(args.out)}")
         return 0
+    try:
+        with lock_runs(Path(args.out) / get_experiment(args.name).runs_folder):
+            return _run(args, specs)
+    except RunnerBusy as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except Stopped as stop:
+        print(f"stopped by {stop}: finished runs are kept; run the same command again to resume", file=sys.stderr)
+        return 128 + stop.signum
+    except KeyboardInterrupt:
+        print("interrupted: finished runs are kept; run the same command again to resume", file=sys.stderr)
+        return 130
+
+
+def _run(args: argparse.Namespace, specs: list[RunSpec]) -> int:
+    """The ``run`` command, under the runs folder's lock."""
+    states = {spec.run_id: run_state(spec, args.out) for spec in specs}
     different = [spec.folder(args.out) for spec in specs if states[spec.run_id] == "different"]
     if different:
         print(
@@ -102,16 +168,24 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    damaged = [spec for spec in specs if states[spec.run_id] == "damaged"]
+    if damaged and not args.redo_damaged:
+        print(
+            "These run folders hold finished runs whose marker (run.json) or files are damaged; they are kept. "
+            "Repair or remove them, or pass --redo-damaged to move them aside and train them again:\n  "
+            + "\n  ".join(str(spec.folder(args.out)) for spec in damaged),
+            file=sys.stderr,
+        )
+        return 2
+    for spec in damaged:
+        print(f"moved the damaged run {spec.run_id} to {move_aside(spec, args.out)}", file=sys.stderr)
     pending = [spec for spec in specs if states[spec.run_id] != "done"]
     print(f"{args.name}: {len(specs)} runs, {len(specs) - len(pending)} done, {len(pending)} to run", flush=True)
-    try:
+    with stop_on_signals():
         if args.ray_address:
             results = run_ray(pending, args.out, args.ray_address)
         else:
             results = run_local(pending, args.out, args.workers)
-    except KeyboardInterrupt:
-        print("interrupted: finished runs are kept; run the same command again to resume", file=sys.stderr)
-        return 130
     failed = [result for result in results if result.status not in ("done", "skipped")]
     for result in failed:
         print(f"{result.status}: {result.run_id} {result.message}", file=sys.stderr)

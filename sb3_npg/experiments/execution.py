@@ -3,8 +3,14 @@ Running a grid: each run is a zoo training subprocess then an evaluation subproc
 by a completion marker; runs go to a local thread pool (default) or to Ray tasks (``--ray-address``).
 
 Resume: ``run.json``, the marker, is written atomically after the model, the TensorBoard events and the evaluation
-are saved. A run whose marker is present, readable, made by the same spec and whose files are intact is skipped;
-any other existing run folder (interrupted, crashed, corrupt) is deleted and the run starts again.
+are saved. A run whose marker is present, readable, made by the same spec and whose files are intact is skipped.
+A folder that got as far as its evaluation (``evaluation.json`` or ``run.json`` present) but is not intact is
+"damaged": it is never deleted; the runner refuses it, or with ``--redo-damaged`` moves it to
+``<runs folder>/damaged/`` and trains the run again. Any other existing run folder (interrupted or crashed before
+its evaluation) is deleted and the run starts again.
+
+One runner at a time per runs folder (``<out>/<experiment>/.lock``, a ``filelock`` lock); SIGINT, SIGTERM and
+SIGHUP stop the runner and the trainings it started.
 """
 
 from __future__ import annotations
@@ -13,18 +19,22 @@ import json
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import sys
 import threading
 import time
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+from filelock import FileLock, Timeout
 
 from sb3_npg.experiments.evaluation import (
     EVALUATION_FILE,
@@ -39,6 +49,11 @@ from sb3_npg.experiments.grid import RunSpec
 MARKER_FILE = "run.json"
 TRAIN_LOG = "train.log"
 EVALUATE_LOG = "evaluate.log"
+LOCK_FILE = ".lock"
+#: Where ``--redo-damaged`` moves damaged run folders, under the runs folder.
+DAMAGED_FOLDER = "damaged"
+#: The signals that stop the runner (SIGINT too); its exit status is 128 + the signal's number.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 PACKAGES = ("sb3-npg", "stable-baselines3", "sb3-contrib", "rl_zoo3", "gymnasium", "mujoco", "torch", "numpy")
 
 # Local execution: the live subprocesses, so that an interrupt can stop them.
@@ -49,6 +64,62 @@ _stopping = threading.Event()
 
 class RunInterrupted(Exception):
     """The runner was interrupted while this run was in progress."""
+
+
+class Stopped(KeyboardInterrupt):
+    """
+    A stop signal reached the runner.
+
+    :param signum: the signal
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class RunnerBusy(RuntimeError):
+    """Another runner holds the runs folder's lock."""
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """
+    Turn the first of :data:`STOP_SIGNALS` into :class:`Stopped` (a ``KeyboardInterrupt``) in the main thread, so
+    that the runner stops its trainings; later signals are ignored while it does.
+    """
+
+    def handler(signum: int, frame: Any) -> None:
+        for number in STOP_SIGNALS:
+            signal.signal(number, lambda *_: None)  # not SIG_IGN: children would inherit it
+        raise Stopped(signum)
+
+    previous = {number: signal.signal(number, handler) for number in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for number, action in previous.items():
+            signal.signal(number, action)
+
+
+@contextmanager
+def lock_runs(folder: str | Path) -> Iterator[None]:
+    """
+    Hold the lock of a runs folder (created if missing) for the block.
+
+    :param folder: the runs folder, ``<out>/<experiment>``
+    :raise RunnerBusy: if another runner holds it
+    """
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    lock = FileLock(Path(folder) / LOCK_FILE)
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise RunnerBusy(f"Another runner is using {folder} (it holds {lock.lock_file}); wait for it to end") from None
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 @dataclass
@@ -100,29 +171,54 @@ def _intact_zip(path: Path) -> bool:
         return False
 
 
+def _marker_spec(marker: dict[str, Any] | None) -> RunSpec | None:
+    try:
+        return RunSpec.from_dict(marker["spec"])  # type: ignore[index]
+    except (TypeError, ValueError, KeyError, AttributeError):
+        return None
+
+
 def run_state(spec: RunSpec, out: str | Path) -> str:
     """
     Where a run stands.
 
     :param spec: the run
     :param out: the results folder
-    :return: ``"done"`` (finished, intact), ``"missing"`` (no folder), ``"incomplete"`` (a folder without a valid
-        marker or with damaged files: to redo) or ``"different"`` (finished with another spec, e.g. another budget)
+    :return: ``"done"`` (finished, intact), ``"missing"`` (no folder), ``"incomplete"`` (interrupted or failed
+        before its evaluation: to redo), ``"damaged"`` (it got to its evaluation, but the marker or a file is
+        damaged: never deleted) or ``"different"`` (finished with another spec, e.g. another budget)
     """
     run_dir = spec.folder(out)
     if not run_dir.exists():
         return "missing"
-    marker = read_marker(run_dir)
-    if marker is None or "spec" not in marker:
-        return "incomplete"
-    try:
-        finished = RunSpec.from_dict(marker["spec"])
-    except (TypeError, ValueError):
-        return "incomplete"
+    finished = _marker_spec(read_marker(run_dir))
+    if finished is None:
+        evaluated = (run_dir / MARKER_FILE).exists() or (run_dir / EVALUATION_FILE).exists()
+        return "damaged" if evaluated else "incomplete"
     needed = [run_dir / EVALUATION_FILE] + ([run_dir / ROBUSTNESS_FILE] if spec.robustness_env else [])
     if not (_intact_zip(model_path(run_dir, finished)) and event_folder(run_dir) and all(p.is_file() for p in needed)):
-        return "incomplete"
+        return "damaged"
     return "done" if finished == spec else "different"
+
+
+def move_aside(spec: RunSpec, out: str | Path) -> Path:
+    """
+    Move a damaged run folder to ``<runs folder>/damaged/<run id>-<UTC time>`` (nothing is deleted).
+
+    :param spec: the run
+    :param out: the results folder
+    :return: where it is now
+    """
+    run_dir = spec.folder(out)
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S")
+    target = run_dir.parent / DAMAGED_FOLDER / f"{spec.run_id}-{stamp}"
+    index = 1
+    while target.exists():
+        index += 1
+        target = run_dir.parent / DAMAGED_FOLDER / f"{spec.run_id}-{stamp}-{index}"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    run_dir.rename(target)
+    return target
 
 
 def _run_logged(command: Sequence[str], log: Path, env: dict[str, str]) -> int:
@@ -134,6 +230,8 @@ def _run_logged(command: Sequence[str], log: Path, env: dict[str, str]) -> int:
         with _live_lock:
             _live.add(process)
         try:
+            if _stopping.is_set():  # the runner began stopping while this one started: stopped below
+                return -signal.SIGTERM
             return process.wait()
         finally:
             if process.poll() is None:
@@ -161,6 +259,10 @@ def execute_run(spec_data: dict[str, Any], out: str) -> dict[str, Any]:
         return vars(RunResult(spec.run_id, "skipped"))
     if state == "different":
         return vars(RunResult(spec.run_id, "failed", message=f"{spec.folder(out)} holds a run with another spec"))
+    if state == "damaged":
+        return vars(RunResult(spec.run_id, "failed", message=f"{spec.folder(out)} holds a damaged finished run"))
+    if _stopping.is_set():
+        return vars(RunResult(spec.run_id, "interrupted"))
     run_dir = spec.folder(out)
     if run_dir.exists():
         shutil.rmtree(run_dir)
@@ -175,6 +277,8 @@ def execute_run(spec_data: dict[str, Any], out: str) -> dict[str, Any]:
         ([sys.executable, "-m", "sb3_npg.experiments", "evaluate", str(run_dir.resolve())], run_dir / EVALUATE_LOG),
     ]
     for command, log in steps:
+        if _stopping.is_set():
+            return vars(RunResult(spec.run_id, "interrupted", time.time() - start))
         code = _run_logged(command, log, env)
         if _stopping.is_set():
             return vars(RunResult(spec.run_id, "interrupted", time.time() - start))

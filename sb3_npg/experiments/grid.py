@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ast
 import fnmatch
+import math
 import shlex
 import sys
 from collections.abc import Sequence
@@ -367,8 +368,8 @@ def make_spec(
     :param robustness_episodes: robustness episodes per magnitude
     :return: the spec
     """
-    if budget <= 0:
-        raise ValueError(f"budget must be positive, got {budget}")
+    if not (isinstance(budget, int | float) and math.isfinite(budget) and budget > 0):
+        raise ValueError(f"budget must be a finite number > 0, got {budget!r}")
     entry = hyperparameters(variant.config, env_id)
     params: dict[str, str] = {key: repr(value) for key, value in variant.params.items()}
     if variant.policy_kwargs:
@@ -412,8 +413,13 @@ def build_grid(
     :return: the runs, env by env, variant by variant, seed by seed
     """
     experiment = get_experiment(name)
-    if seeds < 1:
-        raise ValueError(f"seeds must be at least 1, got {seeds}")
+    for argument, value in (
+        ("seeds", seeds),
+        ("eval_episodes", eval_episodes),
+        ("robustness_episodes", robustness_episodes),
+    ):
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+            raise ValueError(f"{argument} must be an integer >= 1, got {value!r}")
     specs = [
         make_spec(experiment, variant, env_id, seed, budget, extra_params, eval_episodes, robustness_episodes)
         for env_id in experiment.envs
@@ -421,6 +427,12 @@ def build_grid(
         for seed in range(seeds)
     ]
     if only:
+        unmatched = [p for p in only if not any(fnmatch.fnmatchcase(spec.run_id, p) for spec in specs)]
+        if unmatched:
+            raise ValueError(
+                f"--only pattern(s) {', '.join(map(repr, unmatched))} match no run of {name} "
+                f"(run ids look like {specs[0].run_id!r}; `list {name}` prints them)"
+            )
         specs = [spec for spec in specs if any(fnmatch.fnmatchcase(spec.run_id, pattern) for pattern in only)]
     return specs
 

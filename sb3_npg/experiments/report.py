@@ -16,6 +16,7 @@ What the numbers are:
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,13 +86,18 @@ def load_runs(out: str | Path, name: str) -> list[Run]:
     :return: the runs, in grid order (env, variant, seed)
     """
     experiment = get_experiment(name)
+    folder = Path(out) / experiment.runs_folder
+    if not folder.is_dir():
+        raise FileNotFoundError(f"No runs folder {folder}: run `python -m sb3_npg.experiments run {name}` first")
     runs = []
-    for marker_file in sorted((Path(out) / experiment.runs_folder).glob(f"*/{MARKER_FILE}")):
-        marker = read_marker(marker_file.parent)
-        if marker is None:
+    for marker_file in sorted(folder.glob(f"*/{MARKER_FILE}")):
+        try:
+            spec = RunSpec.from_dict((read_marker(marker_file.parent) or {})["spec"])
+        except (TypeError, ValueError, KeyError, AttributeError):
+            warnings.warn(f"{marker_file} is damaged (not a run marker): its run is left out", stacklevel=2)
             continue
-        spec = RunSpec.from_dict(marker["spec"])
-        if run_state(spec, out) != "done":
+        if marker_file.parent.name != spec.run_id or run_state(spec, out) != "done":
+            warnings.warn(f"{marker_file.parent} is not a finished, intact run: it is left out", stacklevel=2)
             continue
         runs.append(Run(spec, marker_file.parent, read_scalars(event_folder(marker_file.parent))))
     order = {(env, variant.name): i for i, (env, variant) in enumerate(_cells(experiment))}
@@ -496,6 +502,8 @@ def write_report(name: str, out: str | Path) -> dict[str, Path]:
     """
     experiment = get_experiment(name)
     runs = load_runs(out, name)
+    if not runs:
+        raise ValueError(f"No finished runs of {name} in {Path(out) / experiment.runs_folder}: nothing to report")
     folder = Path(out) / "report"
     folder.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
