@@ -1,5 +1,6 @@
 """Natural Policy Gradient (Rajeswaran, Lowrey, Todorov, Kakade 2017), an SB3 ``OnPolicyAlgorithm``."""
 
+import copy
 import math
 import zipfile
 from collections.abc import Callable
@@ -432,7 +433,7 @@ class NPG(OnPolicyAlgorithm):
         :param device: PyTorch device
         """
         _check_model_file(load_path_or_dict)
-        previous = self.get_parameters()
+        previous = copy.deepcopy(self.get_parameters())  # the state dicts share the live tensors
         super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
         bad = [name for name, tensor in self.policy.named_parameters() if not bool(th.isfinite(tensor).all())]
         if bad:

@@ -22,6 +22,17 @@ import nbclient
 import nbformat
 import pandas as pd
 import pytest
+from runner_helpers import (
+    FAST,
+    ROOT,
+    TABLE1_ARGS,
+    TABLE1_RUNS,
+    cli,
+    hold_env,
+    is_alive,
+    start_runner,
+    wait_for_held_training,
+)
 from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
 
 from sb3_npg.experiments import EXPERIMENTS, build_grid, report
@@ -30,19 +41,8 @@ from sb3_npg.experiments.evaluation import model_path
 from sb3_npg.experiments.execution import MARKER_FILE, run_state
 from sb3_npg.experiments.grid import CONFIG_FOLDER, hyperparameters, parse_params, parse_policy_kwargs
 
-ROOT = Path(__file__).resolve().parent.parent
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-# 1e-4 of the configs' budgets with 1000-step iterations: one or two iterations per run.
-FAST = ["--seeds", "1", "--budget", "1e-4", "--params", "n_steps:1000", "--eval-episodes", "2"]
-TABLE1_RUNS = ("linear__Hopper-v5__seed0", "rff__Hopper-v5__seed0")
-TABLE1_ARGS = ["table1", *FAST, "--only", *TABLE1_RUNS]
 ROBUSTNESS_ARGS = ["robustness", *FAST, "--robustness-episodes", "1", "--only", "linear__SimpleSwimmer*"]
-
-
-def cli(*args: str, env: dict[str, str] | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
-    """Run ``python -m sb3_npg.experiments`` in a subprocess."""
-    command = [sys.executable, "-m", "sb3_npg.experiments", *args]
-    return subprocess.run(command, capture_output=True, text=True, env=env, timeout=timeout, cwd=ROOT)
 
 
 def scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
@@ -51,16 +51,6 @@ def scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
     accumulator = EventAccumulator(str(folder), size_guidance={SCALARS: 0})
     accumulator.Reload()
     return {tag: [(e.step, e.value) for e in accumulator.Scalars(tag)] for tag in accumulator.Tags()[SCALARS]}
-
-
-@pytest.fixture(scope="module")
-def table1_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Two tiny table1 runs (NPG linear and RFF on Hopper-v5), reported as table1 and table2."""
-    out = tmp_path_factory.mktemp("results")
-    assert main(["run", *TABLE1_ARGS, "--workers", "2", "--out", str(out)]) == 0
-    assert main(["report", "table1", "--out", str(out)]) == 0
-    assert main(["report", "table2", "--out", str(out)]) == 0
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -235,17 +225,16 @@ def test_interrupted_grid_resumes_and_finishes_only_the_rest(table1_out: Path, t
     shutil.rmtree(redo)
     kept = {path: path.stat().st_mtime_ns for path in done.rglob("*") if path.is_file()}
 
-    # Interrupt (Ctrl-C) the grid while the second run trains: it is left half-written.
-    command = [sys.executable, "-m", "sb3_npg.experiments", "run", *TABLE1_ARGS, "--workers", "1", "--out", str(out)]
-    runner = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    deadline = time.time() + 60
-    while not (redo / "train.log").is_file() and time.time() < deadline:
-        time.sleep(0.2)
-    time.sleep(1.0)
+    # Interrupt (Ctrl-C) the grid while the second run trains: it is left half-written. Its training blocks
+    # until signalled and says when it started, so the interrupt always arrives while it runs.
+    hold = tmp_path / "hold"
+    runner = start_runner("run", *TABLE1_ARGS, "--workers", "1", "--out", str(out), env=hold_env(hold))
+    training = wait_for_held_training(hold, runner)
     runner.send_signal(signal.SIGINT)
-    output, _ = runner.communicate(timeout=60)
+    output, _ = runner.communicate(timeout=120)
     assert runner.returncode == 130, output
     assert "1 done, 1 to run" in output and "run the same command again" in output
+    assert not is_alive(training)  # the runner stopped its training before it ended
     assert redo.is_dir() and not (redo / MARKER_FILE).exists()
     assert not (redo / "npg" / "Hopper-v5_1" / "Hopper-v5.zip").exists()
 
@@ -286,8 +275,9 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
             (run_dir / "evaluation.json").unlink()
         return run_state(spec, out)
 
+    # A finished run with a damaged marker or file is "damaged": kept, never redone without --redo-damaged.
     for damage in ("truncated-marker", "truncated-model", "no-events", "no-evaluation"):
-        assert damaged(damage) == "incomplete", damage
+        assert damaged(damage) == "damaged", damage
     assert run_state(spec, tmp_path / "empty") == "missing"
     # The same folder with another budget: finished, but not this run; `run` refuses instead of deleting it.
     (other,) = build_grid("table1", budget=2e-4, **fast)

@@ -149,11 +149,25 @@ def test_predict_deterministic_is_the_mean_action():
     np.testing.assert_allclose(model.predict(observations, deterministic=True)[0], np.clip(mean.detach(), low, high))
 
 
-def test_non_finite_advantages_skip_the_step_and_keep_the_parameters():
+def test_non_finite_advantages_drop_the_batch_and_keep_the_parameters():
     model = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=0)
     collect_one_rollout(model)
     before = actor_vector(model)
+    values = [p.detach().clone() for p in model.policy.value_net.parameters()]
     model.rollout_buffer.advantages[5, 0] = np.nan
+    with pytest.warns(RuntimeWarning, match="dropped a batch with non-finite data in advantages"):
+        model.train()
+    assert th.equal(before, actor_vector(model))
+    assert all(th.equal(a, b) for a, b in zip(values, model.policy.value_net.parameters(), strict=True))
+    assert model.non_finite.dropped_batches == 1 and model.n_skipped_steps == 0
+    assert model.logger.name_to_value["train/dropped_batches"] == 1
+
+
+def test_a_step_with_non_finite_natural_gradient_is_skipped():
+    model = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=0)
+    collect_one_rollout(model)
+    before = actor_vector(model)
+    model.cg_damping = float("nan")  # finite data, but F + damping I is not: the step is refused
     model.train()
     assert th.equal(before, actor_vector(model))
     assert model.n_skipped_steps == 1
