@@ -93,6 +93,13 @@ def load_model(model_path: str, algo: str | None = None, device: str = "cpu") ->
         model_path += ".zip"
     if not os.path.isfile(model_path):
         raise ValueError(f"Model file {model_path!r} does not exist")
+    try:
+        with zipfile.ZipFile(model_path) as archive:
+            intact = archive.testzip() is None and "data" in archive.namelist()
+    except (OSError, zipfile.BadZipFile, EOFError):
+        intact = False
+    if not intact:
+        raise ValueError(f"Model file {model_path!r} is not an intact SB3 model zip (truncated or damaged?)")
     if algo is None:
         algo = detect_algo(model_path)
         if algo is None:

@@ -26,6 +26,7 @@ from runner_helpers import (
     wait_for_held_training,
 )
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from torch.nn.utils import parameters_to_vector
 
 import simplepol_envs
@@ -136,6 +137,15 @@ def test_non_finite_reset_observation_is_repaired(tmp_path: Path) -> None:
     )
     assert model.non_finite.dropped_batches == 1 and model.non_finite.repaired_observations == 1
     assert len(told) == 1 and all_finite(model.policy)
+
+
+def test_non_finite_observation_below_vec_normalize_stops_with_a_clear_error() -> None:
+    # Inside the env, below VecNormalize, a NaN observation poisons the running statistics: NPG cannot repair that.
+    env = VecNormalize(DummyVecEnv([lambda: InjectFault(gym.make(PENDULUM), "observation")]))
+    model = NPG("LinearPolicy", env, n_steps=512, seed=0)
+    with pytest.raises(ValueError, match="VecNormalize's running statistics are non-finite"):
+        model.learn(4 * 512)
+    assert model.num_timesteps == 512  # stopped at the next rollout
 
 
 def test_finite_data_drops_nothing(tmp_path: Path) -> None:
@@ -323,6 +333,10 @@ def test_play_numbers_are_checked(tmp_path: Path) -> None:
         play.main([*base, "--steps", "0"])
     with pytest.raises(ValueError, match="finite magnitude"):
         play.main([*base, "--push", "nan@1"])
+    truncated = tmp_path / "truncated.zip"
+    truncated.write_bytes(model.read_bytes()[:1000])
+    with pytest.raises(ValueError, match="not an intact SB3 model zip"):
+        play.main([*base[:1], str(truncated), *base[2:]])
     # 10 steps of 0.04 s end before the default turn at 2 s: said, not recorded.
     with pytest.raises(ValueError, match=r"--steps 10 ends an episode after 0.4 s, before the turn at 2 s"):
         play.main([*base, "--steps", "10"])
