@@ -451,7 +451,8 @@ def _is_number(value: Any) -> bool:
 
 #: Hyperparameter -> (test, what it must be). Booleans are rejected where a number is asked for (``True == 1``).
 HYPERPARAMETER_RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
-    "learning_rate": (lambda v: callable(v) or (_is_number(v) and math.isfinite(v) and v > 0), "a positive number"),
+    # 0 is what rl-zoo's enjoy loads with: no value-function updates.
+    "learning_rate": (lambda v: callable(v) or (_is_number(v) and math.isfinite(v) and v >= 0), "a number >= 0"),
     "delta": (lambda v: _is_number(v) and math.isfinite(v) and v > 0, "a positive number"),
     "cg_max_steps": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
     "cg_damping": (lambda v: _is_number(v) and math.isfinite(v) and v >= 0, "a number >= 0"),

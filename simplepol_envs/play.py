@@ -184,15 +184,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     torch.set_num_threads(1)
     args = parse_args(argv)
     if not (np.isfinite(args.push_duration) and args.push_duration >= 0):
-        raise ValueError(f"--push-duration must be a finite number >= 0, got {args.push_duration}")
+        raise ValueError(f"--push-duration must be non-negative and finite, got {args.push_duration}")
     if not (np.isfinite(args.fps) and args.fps > 0):
         raise ValueError(f"--fps must be a finite number > 0, got {args.fps}")
     for name in ("episodes", "width", "height") + (("steps",) if args.steps is not None else ()):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name} must be at least 1, got {getattr(args, name)}")
     for magnitude, when in args.push + args.turn:
-        if not (np.isfinite(magnitude) and np.isfinite(when) and when >= 0):
-            raise ValueError(f"Perturbations need a finite magnitude and a finite time >= 0, got {magnitude}@{when}")
+        if not (np.isfinite(when) and when >= 0):
+            raise ValueError(f"Perturbation times must be non-negative and finite, got {when}")
+        if not np.isfinite(magnitude):
+            raise ValueError(f"Perturbation magnitudes must be finite, got {magnitude}")
     for angle, _ in args.turn:
         if not -np.pi / 2 <= angle <= np.pi / 2:
             raise ValueError(f"Turn angle must be in [-pi/2, pi/2], got {angle}")

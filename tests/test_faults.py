@@ -331,7 +331,7 @@ def test_play_numbers_are_checked(tmp_path: Path) -> None:
         play.main([*base, "--fps", "0"])
     with pytest.raises(ValueError, match="--steps"):
         play.main([*base, "--steps", "0"])
-    with pytest.raises(ValueError, match="finite magnitude"):
+    with pytest.raises(ValueError, match="magnitudes must be finite"):
         play.main([*base, "--push", "nan@1"])
     truncated = tmp_path / "truncated.zip"
     truncated.write_bytes(model.read_bytes()[:1000])

@@ -43,9 +43,9 @@ def test_record_command_writes_a_playable_mp4(swimmer_model, tmp_path):
 def test_record_in_process_with_default_script(swimmer_model, tmp_path, capsys):
     video = tmp_path / "default.mp4"
     args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--record", str(video)]
-    play.main([*args, "--steps", "10", "--width", "32", "--height", "32"])
+    play.main([*args, "--steps", "60", "--width", "32", "--height", "32"])  # 2.4 s: the default turn at 2 s happens
     assert "turns [(1.5707963267948966, 2.0)]" in capsys.readouterr().out  # a body that turns gets a turn
-    assert iio.imread(video).shape[0] == 11  # first frame + 10 steps (25 fps render, no frame dropped)
+    assert iio.imread(video).shape[0] == 61  # first frame + 60 steps (25 fps render, no frame dropped)
 
 
 def test_record_function_drops_frames_to_the_target_rate(tmp_path):
