@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from simplepol_envs._utils import prone_qpos
+from simplepol_envs._utils import check_arguments, prone_qpos
 
 
 class PlanarGetUpMixin:
@@ -17,11 +17,63 @@ class PlanarGetUpMixin:
     ``prone_fraction`` of starts lying on the ground.
 
     Put it before the stock gymnasium env in the bases (``class SimpleHopperEnv(PlanarGetUpMixin,
-    HopperEnv)``); the constructor must set ``_height_cost_weight``, ``_desired_height``,
-    ``_prone_fraction``, ``_prone_pitch_range``, ``_prone_joint_noise`` and ``_prone_clearance``. The
+    HopperEnv)``); the constructor calls :meth:`_init_get_up` before the stock env's. The
     rest (``_forward_reward_weight``, ``_terminate_when_unhealthy``, ``_reset_noise_scale``,
     ``control_cost``, ``healthy_reward``, ``is_healthy``, ``_get_obs``) comes from the stock env.
     """
+
+    def _init_get_up(
+        self,
+        forward_reward_weight: float,
+        height_cost_weight: float,
+        desired_height: float,
+        ctrl_cost_weight: float,
+        reset_noise_scale: float,
+        prone_fraction: float,
+        prone_pitch_range: tuple[float, float],
+        prone_joint_noise: float,
+        prone_clearance: float,
+        healthy_ranges: dict[str, tuple[float, float]],
+    ) -> None:
+        """
+        Check the constructor's arguments, so that a bad one fails before the model is loaded and not
+        at a later, random reset, and keep those of the reward and the lying starts.
+
+        :param forward_reward_weight: weight of the forward velocity
+        :param height_cost_weight: $w_h$
+        :param desired_height: $p_z^{des}$ (m)
+        :param ctrl_cost_weight: $w_c$
+        :param reset_noise_scale: noise on every start
+        :param prone_fraction: share of episodes starting on the ground, in [0, 1]
+        :param prone_pitch_range: absolute torso pitch of a lying start (rad)
+        :param prone_joint_noise: hinge noise of a lying start (rad)
+        :param prone_clearance: gap under the lowest point of a lying start (m)
+        :param healthy_ranges: the stock env's ``healthy_*_range`` arguments by name
+        :raise ValueError: naming the first bad argument
+        """
+        if not 0.0 <= prone_fraction <= 1.0:
+            raise ValueError(f"prone_fraction must be in [0, 1], got {prone_fraction}")
+        check_arguments(
+            finite={
+                "forward_reward_weight": forward_reward_weight,
+                "height_cost_weight": height_cost_weight,
+                "desired_height": desired_height,
+                "ctrl_cost_weight": ctrl_cost_weight,
+            },
+            non_negative={
+                "reset_noise_scale": reset_noise_scale,
+                "prone_joint_noise": prone_joint_noise,
+                "prone_clearance": prone_clearance,
+            },
+            ranges={"prone_pitch_range": prone_pitch_range},
+            bounds=healthy_ranges,
+        )
+        self._height_cost_weight = height_cost_weight
+        self._desired_height = desired_height
+        self._prone_fraction = prone_fraction
+        self._prone_pitch_range = prone_pitch_range
+        self._prone_joint_noise = prone_joint_noise
+        self._prone_clearance = prone_clearance
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         x_position_before = self.data.qpos[0]

@@ -9,7 +9,7 @@ from gymnasium import utils
 from gymnasium.envs.mujoco.hopper_v5 import DEFAULT_CAMERA_CONFIG, HopperEnv
 
 from simplepol_envs._planar import PlanarGetUpMixin
-from simplepol_envs._utils import asset_path, check_arguments
+from simplepol_envs._utils import asset_path
 
 
 class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
@@ -102,22 +102,17 @@ class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
         exclude_current_positions_from_observation: bool = True,
         **kwargs: Any,
     ):
-        if not 0.0 <= prone_fraction <= 1.0:
-            raise ValueError(f"prone_fraction must be in [0, 1], got {prone_fraction}")
-        check_arguments(
-            finite={
-                "forward_reward_weight": forward_reward_weight,
-                "height_cost_weight": height_cost_weight,
-                "desired_height": desired_height,
-                "ctrl_cost_weight": ctrl_cost_weight,
-            },
-            non_negative={
-                "reset_noise_scale": reset_noise_scale,
-                "prone_joint_noise": prone_joint_noise,
-                "prone_clearance": prone_clearance,
-            },
-            ranges={"prone_pitch_range": prone_pitch_range},
-            bounds={
+        self._init_get_up(
+            forward_reward_weight=forward_reward_weight,
+            height_cost_weight=height_cost_weight,
+            desired_height=desired_height,
+            ctrl_cost_weight=ctrl_cost_weight,
+            reset_noise_scale=reset_noise_scale,
+            prone_fraction=prone_fraction,
+            prone_pitch_range=prone_pitch_range,
+            prone_joint_noise=prone_joint_noise,
+            prone_clearance=prone_clearance,
+            healthy_ranges={
                 "healthy_state_range": healthy_state_range,
                 "healthy_z_range": healthy_z_range,
                 "healthy_angle_range": healthy_angle_range,
@@ -160,9 +155,3 @@ class SimpleHopperEnv(PlanarGetUpMixin, HopperEnv):
             exclude_current_positions_from_observation=exclude_current_positions_from_observation,
             **kwargs,
         )
-        self._height_cost_weight = height_cost_weight
-        self._desired_height = desired_height
-        self._prone_fraction = prone_fraction
-        self._prone_pitch_range = prone_pitch_range
-        self._prone_joint_noise = prone_joint_noise
-        self._prone_clearance = prone_clearance

@@ -9,7 +9,7 @@ from gymnasium import utils
 from gymnasium.envs.mujoco.walker2d_v5 import DEFAULT_CAMERA_CONFIG, Walker2dEnv
 
 from simplepol_envs._planar import PlanarGetUpMixin
-from simplepol_envs._utils import asset_path, check_arguments
+from simplepol_envs._utils import asset_path
 
 
 class SimpleWalker2dEnv(PlanarGetUpMixin, Walker2dEnv):
@@ -101,25 +101,17 @@ class SimpleWalker2dEnv(PlanarGetUpMixin, Walker2dEnv):
         exclude_current_positions_from_observation: bool = True,
         **kwargs: Any,
     ):
-        if not 0.0 <= prone_fraction <= 1.0:
-            raise ValueError(f"prone_fraction must be in [0, 1], got {prone_fraction}")
-        check_arguments(
-            finite={
-                "forward_reward_weight": forward_reward_weight,
-                "height_cost_weight": height_cost_weight,
-                "desired_height": desired_height,
-                "ctrl_cost_weight": ctrl_cost_weight,
-            },
-            non_negative={
-                "reset_noise_scale": reset_noise_scale,
-                "prone_joint_noise": prone_joint_noise,
-                "prone_clearance": prone_clearance,
-            },
-            ranges={"prone_pitch_range": prone_pitch_range},
-            bounds={
-                "healthy_z_range": healthy_z_range,
-                "healthy_angle_range": healthy_angle_range,
-            },
+        self._init_get_up(
+            forward_reward_weight=forward_reward_weight,
+            height_cost_weight=height_cost_weight,
+            desired_height=desired_height,
+            ctrl_cost_weight=ctrl_cost_weight,
+            reset_noise_scale=reset_noise_scale,
+            prone_fraction=prone_fraction,
+            prone_pitch_range=prone_pitch_range,
+            prone_joint_noise=prone_joint_noise,
+            prone_clearance=prone_clearance,
+            healthy_ranges={"healthy_z_range": healthy_z_range, "healthy_angle_range": healthy_angle_range},
         )
         super().__init__(
             xml_file=asset_path(xml_file),
@@ -156,9 +148,3 @@ class SimpleWalker2dEnv(PlanarGetUpMixin, Walker2dEnv):
             exclude_current_positions_from_observation=exclude_current_positions_from_observation,
             **kwargs,
         )
-        self._height_cost_weight = height_cost_weight
-        self._desired_height = desired_height
-        self._prone_fraction = prone_fraction
-        self._prone_pitch_range = prone_pitch_range
-        self._prone_joint_noise = prone_joint_noise
-        self._prone_clearance = prone_clearance
