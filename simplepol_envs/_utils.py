@@ -7,9 +7,13 @@ perturbations and the robustness evaluation also run on the stock v5 envs.
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
+
+if TYPE_CHECKING:
+    from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 ASSETS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "assets")
 
@@ -133,6 +137,24 @@ def forward_direction(env) -> np.ndarray:
     if direction is None:
         return np.array([1.0, 0.0])
     return np.asarray(direction, dtype=np.float64)
+
+
+def step_along_direction(env: MujocoEnv, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """
+    Simulate one step of a task rewarded for moving along its ``desired_direction`` (Simple Swimmer
+    and Ant), measuring the body from ``qpos[0:2]``, which is current after the step (unlike
+    ``data.xpos``, which is one substep behind).
+
+    :param env: the unwrapped task
+    :param action: the action
+    :return: the position (x, y) after the step, the velocity (x, y) over it and the velocity along
+        ``desired_direction``
+    """
+    xy_position_before = env.data.qpos[0:2].copy()
+    env.do_simulation(action, env.frame_skip)
+    xy_position_after = env.data.qpos[0:2].copy()
+    xy_velocity = (xy_position_after - xy_position_before) / env.dt
+    return xy_position_after, xy_velocity, float(xy_velocity @ env.desired_direction)
 
 
 def prone_qpos(

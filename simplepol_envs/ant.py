@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.ant_v5 import DEFAULT_CAMERA_CONFIG, AntEnv
 
-from simplepol_envs._utils import asset_path, check_arguments, quat_heading, quat_yaw_rotation
+from simplepol_envs._utils import asset_path, check_arguments, quat_heading, quat_yaw_rotation, step_along_direction
 
 
 class SimpleAntEnv(AntEnv):
@@ -163,13 +163,10 @@ class SimpleAntEnv(AntEnv):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         # The torso's free joint: qpos[0:3] position, qpos[3:7] orientation (current after the step,
         # unlike data.xpos, which is one substep behind).
-        xy_position_before = self.data.qpos[0:2].copy()
-        self.do_simulation(action, self.frame_skip)
-        xy_position_after = self.data.qpos[0:2].copy()
-        xy_velocity = (xy_position_after - xy_position_before) / self.dt
+        xy_position_after, xy_velocity, velocity = step_along_direction(self, action)
         height = self.data.qpos[2]
 
-        forward_reward = self._forward_reward_weight * float(xy_velocity @ self.desired_direction)
+        forward_reward = self._forward_reward_weight * velocity
         height_cost = self._height_cost_weight * (height - self._desired_height) ** 2
         ctrl_cost = float(self.control_cost(action))
         healthy_reward = float(self.healthy_reward)

@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv
 
-from simplepol_envs._utils import asset_path, check_arguments, wrap_angle
+from simplepol_envs._utils import asset_path, check_arguments, step_along_direction, wrap_angle
 
 
 class SimpleSwimmerEnv(SwimmerEnv):
@@ -122,13 +122,10 @@ class SimpleSwimmerEnv(SwimmerEnv):
         self.desired_direction = np.array([np.cos(desired_heading), np.sin(desired_heading)])
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        xy_position_before = self.data.qpos[0:2].copy()
-        self.do_simulation(action, self.frame_skip)
-        xy_position_after = self.data.qpos[0:2].copy()
-        xy_velocity = (xy_position_after - xy_position_before) / self.dt
+        xy_position_after, xy_velocity, velocity = step_along_direction(self, action)
         theta = float(wrap_angle(self.data.qpos[2]))  # the front link's angle (root hinge)
 
-        forward_reward = self._forward_reward_weight * float(xy_velocity @ self.desired_direction)
+        forward_reward = self._forward_reward_weight * velocity
         heading_cost = self._heading_cost_weight * abs(float(wrap_angle(theta - self._desired_heading)))
         ctrl_cost = float(self.control_cost(action))
         reward = forward_reward - heading_cost - ctrl_cost
