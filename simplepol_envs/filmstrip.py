@@ -22,12 +22,12 @@ import numpy as np
 
 import simplepol_envs
 from simplepol_envs.loading import (
+    add_model_arguments,
     check_spaces,
-    find_vecnormalize,
     load_model,
-    load_vecnormalize,
     model_file,
     policy_fn,
+    resolve_vecnormalize,
 )
 
 #: ``--start`` -> constructor arguments of the planar tasks (Hopper, Walker2d): a lying start of the Diverse
@@ -180,9 +180,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--out", required=True, metavar="OUT.png", help="the filmstrip image")
     parser.add_argument("--video", metavar="OUT.mp4", help="also write the episode as an mp4")
     parser.add_argument("--video-steps", type=int, help="steps in the video (default: to the last frame)")
-    parser.add_argument("--algo", help="ppo, sac, ... or module:Class such as sb3_npg:NPG (default: detected)")
-    parser.add_argument("--vecnormalize", help="VecNormalize .pkl (default: found beside the model)")
-    parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
+    add_model_arguments(parser)
     parser.add_argument(
         "--start",
         choices=sorted(STARTS),
@@ -218,10 +216,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     except TypeError as error:
         raise ValueError(f"{args.env} has no lying or standing starts; use --start any ({error})") from error
     check_spaces(model, env, model_name=path, env_name=args.env)
-    statistics = args.vecnormalize
-    if statistics is None and not args.no_vecnormalize:
-        statistics = find_vecnormalize(path, args.env)
-    vec_normalize = load_vecnormalize(statistics, lambda: simplepol_envs.make(args.env)) if statistics else None
+    statistics, vec_normalize = resolve_vecnormalize(
+        path, args.env, lambda: simplepol_envs.make(args.env), args.vecnormalize, search=not args.no_vecnormalize
+    )
     act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
     strip = record_episode(
         env, act, args.frames, args.every, args.seed, args.video, args.video_steps, target_fps=args.fps

@@ -29,12 +29,12 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
 from simplepol_envs.loading import (
+    add_model_arguments,
     check_spaces,
-    find_vecnormalize,
     load_model,
-    load_vecnormalize,
     model_file,
     policy_fn,
+    resolve_vecnormalize,
 )
 
 #: start name -> constructor arguments of the planar tasks: lying starts of the Diverse distribution, standing ones.
@@ -235,8 +235,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--model", nargs="+", required=True, help="saved SB3 model(s) (.zip) or zoo run folders holding <env>.zip"
     )
     parser.add_argument("--env", required=True, help="gymnasium id (SimpleHopperDiverse-v0, SimpleWalkerDiverse-v0)")
-    parser.add_argument("--algo", help="ppo, sac, ... or module:Class such as sb3_npg:NPG (default: detected)")
-    parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
+    add_model_arguments(parser, vecnormalize=False)
     parser.add_argument("--episodes", type=int, default=20, help="episodes per start (default: 20)")
     parser.add_argument("--within", type=float, default=2.0, help="seconds to get up (default: 2)")
     parser.add_argument("--seed", type=int, default=0, help="episode i is reset with seed + i (default: 0)")
@@ -269,10 +268,9 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
     for given in args.model:
         path = model_file(given, args.env)
         model = load_model(path, args.algo)
-        statistics = None if args.no_vecnormalize else find_vecnormalize(path, args.env)
-        vec_normalize = None
-        if statistics is not None:
-            vec_normalize = load_vecnormalize(statistics, lambda: simplepol_envs.make(args.env, **args.env_kwargs))
+        statistics, vec_normalize = resolve_vecnormalize(
+            path, args.env, lambda: simplepol_envs.make(args.env, **args.env_kwargs), search=not args.no_vecnormalize
+        )
         print(f"{given}: {path} ({type(model).__name__}), VecNormalize: {statistics}")
         episodes = evaluate_getup(
             model,

@@ -6,6 +6,7 @@ VecNormalize statistics that an rl-zoo run saves next to its model.
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import json
 import os
@@ -157,6 +158,44 @@ def load_vecnormalize(path: str, make_env: Callable[[], gym.Env]) -> VecNormaliz
     vec_normalize.training = False
     vec_normalize.norm_reward = False
     return vec_normalize
+
+
+def resolve_vecnormalize(
+    model_path: str,
+    env_id: str,
+    make_env: Callable[[], gym.Env],
+    path: str | None = None,
+    search: bool = True,
+) -> tuple[str | None, VecNormalize | None]:
+    """
+    The VecNormalize statistics to evaluate a model with: the file ``path`` when given, else the one
+    found beside the model (see :func:`find_vecnormalize`) unless ``search`` is off.
+
+    :param model_path: path of the model's ``.zip``
+    :param env_id: the env id
+    :param make_env: builds the env the statistics belong to (see :func:`load_vecnormalize`)
+    :param path: a ``.pkl`` file named on the command line, or ``None``
+    :param search: look beside the model when ``path`` is ``None`` (``--no-vecnormalize`` turns it off)
+    :return: the file (``None`` when there is none) and its statistics (``None`` likewise)
+    """
+    if path is None and search:
+        path = find_vecnormalize(model_path, env_id)
+    if path is None:
+        return None, None
+    return path, load_vecnormalize(path, make_env)
+
+
+def add_model_arguments(parser: argparse.ArgumentParser, vecnormalize: bool = True) -> None:
+    """
+    Add the options that say how to load a model: ``--algo``, ``--vecnormalize`` and ``--no-vecnormalize``.
+
+    :param parser: a command line's parser
+    :param vecnormalize: add ``--vecnormalize`` (a command that takes several models may leave it out)
+    """
+    parser.add_argument("--algo", help="ppo, sac, ... or module:Class such as sb3_npg:NPG (default: detected)")
+    if vecnormalize:
+        parser.add_argument("--vecnormalize", help="VecNormalize .pkl (default: found beside the model)")
+    parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
 
 
 def check_spaces(model: BaseAlgorithm, env: gym.Env, model_name: str = "model", env_name: str = "env") -> None:

@@ -26,7 +26,7 @@ import gymnasium as gym
 import numpy as np
 
 import simplepol_envs
-from simplepol_envs.loading import check_spaces, find_vecnormalize, load_model, load_vecnormalize, policy_fn
+from simplepol_envs.loading import add_model_arguments, check_spaces, load_model, policy_fn, resolve_vecnormalize
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
 
 
@@ -155,9 +155,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--model", required=True, help="saved SB3 model, .zip")
     parser.add_argument("--env", required=True, help="gymnasium id")
-    parser.add_argument("--algo", help="ppo, sac, ... or module:Class such as sb3_npg:NPG (default: detected)")
-    parser.add_argument("--vecnormalize", help="VecNormalize .pkl (default: found beside the model)")
-    parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
+    add_model_arguments(parser)
     parser.add_argument("--record", metavar="OUT.mp4", help="record a video headless instead of viewing")
     parser.add_argument("--push", type=parse_event, action="append", default=[], metavar="FORCE@TIME")
     parser.add_argument("--turn", type=parse_event, action="append", default=[], metavar="ANGLE@TIME")
@@ -205,12 +203,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         render_kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}
     env = simplepol_envs.make(args.env, **render_kwargs)
     check_spaces(model, env, model_name=args.model, env_name=args.env)
-    vecnormalize_path = args.vecnormalize
-    if vecnormalize_path is None and not args.no_vecnormalize:
-        vecnormalize_path = find_vecnormalize(args.model, args.env)
-    vec_normalize = None
-    if vecnormalize_path is not None:
-        vec_normalize = load_vecnormalize(vecnormalize_path, lambda: simplepol_envs.make(args.env))
+    _, vec_normalize = resolve_vecnormalize(
+        args.model, args.env, lambda: simplepol_envs.make(args.env), args.vecnormalize, search=not args.no_vecnormalize
+    )
     act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
 
     pushes, turns = args.push, args.turn

@@ -30,13 +30,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
 from simplepol_envs._utils import forward_direction, torso_id
-from simplepol_envs.loading import (
-    check_spaces,
-    find_vecnormalize,
-    load_model,
-    load_vecnormalize,
-    policy_fn,
-)
+from simplepol_envs.loading import check_spaces, load_model, policy_fn, resolve_vecnormalize
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
 
 matplotlib.use("Agg")
@@ -261,13 +255,13 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
     tables = []
     for path, label, algo, vecnormalize_path in zip(args.model, labels, algos, vecnormalize_paths, strict=True):
         model = load_model(path, algo)
-        if vecnormalize_path is None and not args.no_vecnormalize:
-            vecnormalize_path = find_vecnormalize(path, args.env)
-        vec_normalize = None
-        if vecnormalize_path is not None:
-            vec_normalize = load_vecnormalize(
-                vecnormalize_path, lambda: simplepol_envs.make(args.env, **args.env_kwargs)
-            )
+        vecnormalize_path, vec_normalize = resolve_vecnormalize(
+            path,
+            args.env,
+            lambda: simplepol_envs.make(args.env, **args.env_kwargs),
+            vecnormalize_path,
+            search=not args.no_vecnormalize,
+        )
         print(f"{label}: {path} ({type(model).__name__}), VecNormalize: {vecnormalize_path}")
         episodes = evaluate_robustness(
             model,
