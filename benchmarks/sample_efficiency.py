@@ -20,23 +20,30 @@ Prints, per entry, the median over seeds of steps, episodes and seconds to the t
 ``zoo_configs/CONFIG.yml`` and the algorithm is the part before the first underscore (``npg_rff`` -> ``npg``).
 """
 
-import argparse
-import ast
-import json
-import math
-import multiprocessing
-import statistics
-import time
-from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
-from tempfile import TemporaryDirectory
-from typing import Any
+import os
 
-import numpy as np
-import torch as th
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
+# One BLAS/OpenMP thread per run, set before NumPy loads (the spawned workers inherit it): the runs go side by side
+# on the cores, and a second thread per run only oversubscribes them.
+for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
+import argparse  # noqa: E402
+import ast  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import multiprocessing  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from pathlib import Path  # noqa: E402
+from tempfile import TemporaryDirectory  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+import torch as th  # noqa: E402
+from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
+from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
+from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization  # noqa: E402
 
 CONFIG_FOLDER = Path(__file__).resolve().parent.parent / "zoo_configs"
 
