@@ -52,6 +52,9 @@ Ant-v5:
   <<: *npg-large
   n_timesteps: !!float 4e7
 
+# Humanoid-v5 measured for 750k steps only (seed 0, mean-action evaluation every 50k steps): the return stayed at
+# 300-410 (falls after 60-85 steps) against the threshold 5280; the budget below (the paper's) is untested here.
+# Ant-v5: not measured with the linear policy; the RFF policy needed log_std_init -1 there (see npg_rff.yml).
 Humanoid-v5:
   <<: *npg-large
   n_timesteps: !!float 8e7

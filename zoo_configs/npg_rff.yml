@@ -50,14 +50,19 @@ Walker2d-v5:
   <<: *rff-defaults
   n_timesteps: !!float 2.6e7
 
-Ant-v5: &rff-large
+Humanoid-v5: &rff-large
   <<: *rff-defaults
-  n_timesteps: !!float 3e7
+  n_timesteps: !!float 1e8
   n_steps: 20000
 
-Humanoid-v5:
+# Ant-v5 starts with log-std -1 (std 0.37): at log-std 0 the expected control cost of the exploration noise
+# (0.5 E|a|^2, about 2.1 per step) exceeds the survival bonus (1 per step), so ending episodes early paid and the
+# mean-action return fell to 7 after 1M steps (seed 0); from log-std -1 it reached 1489 after 1M steps (threshold
+# 3580 not reached; the paper's RBF budget is 30,000 episodes). Commands in docs/results/README.md.
+Ant-v5:
   <<: *rff-large
-  n_timesteps: !!float 1e8
+  n_timesteps: !!float 3e7
+  policy_kwargs: "dict(n_features=500, log_std_init=-1.0)"
 
 # === simplepol_envs (paper Section 4) ===
 SimpleSwimmerDiverse-v0:
