@@ -40,6 +40,8 @@ Swimmer-v5: &rff-swimmer
   n_timesteps: !!float 1e6
   gamma: 0.9999
 
+# HalfCheetah-v5, measured at 700k steps (3 seeds, mean-action evaluation every 50k steps): the threshold 3430 was
+# reached by one seed (550k steps); the others evaluated at 2565 and 3105 at 700k. See the race in docs/results.
 HalfCheetah-v5:
   <<: *rff-defaults
   n_timesteps: !!float 6e6
