@@ -46,8 +46,8 @@ HalfCheetah-v5:
   <<: *rff-defaults
   n_timesteps: !!float 6e6
 
-# Walker2d-v5 with 4096-sample iterations: the defaults reached the paper's threshold 4390 after 639k steps (seed 0,
-# mean-action evaluation every 50k steps); see the race in docs/results for 3 seeds.
+# Walker2d-v5 with 4096-sample iterations: the mean action reached the paper's threshold 4390 on 2 of 3 seeds (650k
+# and 800k steps; the third evaluated at 1394 after 1M), evaluated every 50k steps. See the race in docs/results.
 Walker2d-v5:
   <<: *rff-defaults
   n_timesteps: !!float 2.6e7
