@@ -339,7 +339,7 @@ class NPG(OnPolicyAlgorithm):
         else:
             fisher = EmpiricalFisher(log_likelihood, params, damping=self.cg_damping)
         gradient = fisher.transpose_product(advantages / fisher.n_samples)
-        self._record_gradient_agreement(fisher, advantages)
+        self._record_gradient_agreement(fisher, advantages, gradient)
         step = natural_gradient_step(fisher, gradient, self.delta, self.cg_max_steps, self.fixed_step_size)
 
         old_vector = parameters_to_vector(actor.parameters()).detach()
@@ -363,18 +363,19 @@ class NPG(OnPolicyAlgorithm):
         self.logger.record("train/std", th.exp(actor.log_std).mean().item())
         self.logger.record("train/skipped_steps", self.n_skipped_steps)
 
-    def _record_gradient_agreement(self, fisher: FisherProducts, advantages: th.Tensor) -> None:
+    def _record_gradient_agreement(self, fisher: FisherProducts, advantages: th.Tensor, gradient: th.Tensor) -> None:
         """
         Log ``train/grad_agreement``: the cosine between the policy gradients of the batch's first and second
         half, a measure of the gradient's signal against its sampling noise (near 1: the batch agrees on the
-        direction; near 0: the step follows noise).
+        direction; near 0: the step follows noise). One extra product: the halves' sums make ``N * gradient``.
         """
         half = advantages.shape[0] // 2
         if half == 0:
             return
-        first, second = advantages.clone(), advantages.clone()
-        first[half:], second[:half] = 0.0, 0.0
-        first_gradient, second_gradient = fisher.transpose_product(first), fisher.transpose_product(second)
+        first_half = advantages.clone()
+        first_half[half:] = 0.0
+        first_gradient = fisher.transpose_product(first_half)
+        second_gradient = gradient * fisher.n_samples - first_gradient
         cosine = th.nn.functional.cosine_similarity(first_gradient, second_gradient, dim=0).item()
         self.logger.record("train/grad_agreement", cosine)
 
