@@ -51,7 +51,9 @@ CONFIG_FOLDER = Path(__file__).resolve().parent.parent / "zoo_configs"
 class ThresholdCallback(BaseCallback):
     """
     Count finished training episodes; every ``chunk`` steps evaluate the mean action; note when the threshold is
-    first reached and stop ``after`` steps later.
+    first reached and stop ``after`` steps later. Written here rather than SB3's ``EvalCallback`` with
+    ``StopTrainingOnRewardThreshold`` because the race needs the training episodes and wall-clock at each evaluation
+    and the evaluations after the threshold; the evaluation itself is SB3's ``evaluate_policy``.
 
     :param eval_env: evaluation env (its normalization statistics are synced from the training env)
     :param threshold: return to reach
