@@ -72,9 +72,13 @@ SimpleSwimmerDiverse-v0:
 SimpleSwimmerPeaked-v0:
   <<: *rff-swimmer
 
+# The Simple Hopper tasks have no termination (except Terminate), so an iteration of 4096 samples is 4 episodes: the
+# Diverse hopper then learned to get up but to stand still (0.07 m/s from standing, 1M steps, seed 0). With 16384
+# samples per iteration it got up from 100% of lying starts and moved at 1.05 m/s (same budget and seed).
 SimpleHopperDiverse-v0: &rff-simple-hopper
   <<: *rff-defaults
-  n_timesteps: !!float 9e6
+  n_timesteps: !!float 2e6
+  n_steps: 16384
 SimpleHopperPeaked-v0:
   <<: *rff-simple-hopper
 SimpleHopperTerminate-v0:
