@@ -9,13 +9,15 @@ import pytest
 import yaml
 from rl_zoo3.exp_manager import ExperimentManager
 from sb3_contrib import TRPO
+from stable_baselines3 import PPO
 
 import simplepol_envs
 from sb3_npg import NPG, LinearPolicy, RFFPolicy
 from sb3_npg import zoo as _zoo  # noqa: F401  (registers npg in rl_zoo3.ALGOS)
 
 CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
-FILES = {"npg_linear.yml": "npg", "npg_rff.yml": "npg", "trpo.yml": "trpo"}
+FILES = {"npg_linear.yml": "npg", "npg_rff.yml": "npg", "trpo.yml": "trpo", "ppo.yml": "ppo"}
+MODEL_CLASSES = {"npg": NPG, "trpo": TRPO, "ppo": PPO}
 STOCK_IDS = ["Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5"]
 SIMPLE_IDS = [
     simplepol_envs.env_id(task, configuration)
@@ -89,7 +91,7 @@ def test_every_entry_builds_and_trains(name: str, env_id: str, tmp_path: Path) -
     entry = load(name)[env_id]
     # The entry as shipped: zoo preprocessing (normalization, policy_kwargs, ...) and the model's constructor.
     model, _ = make_manager(algo, env_id, name, tmp_path).setup_experiment()
-    assert isinstance(model, NPG if algo == "npg" else TRPO)
+    assert isinstance(model, MODEL_CLASSES[algo])
     assert model.n_steps == entry["n_steps"]
     assert model.env.num_envs == entry["n_envs"]
     assert model.gamma == entry["gamma"]
