@@ -139,7 +139,22 @@ def forward_direction(env) -> np.ndarray:
     return np.asarray(direction, dtype=np.float64)
 
 
-def step_along_direction(env: MujocoEnv, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+def set_desired_heading(env: MujocoEnv, desired_heading: float, init_heading_range: tuple[float, float]) -> None:
+    """
+    Keep the headings of a task rewarded for moving along a direction (Simple Swimmer and Ant): the
+    rewarded one, as ``desired_direction`` (read by :func:`step_along_direction` and
+    :func:`forward_direction`), and the range of the initial rotation.
+
+    :param env: the unwrapped task
+    :param desired_heading: the rewarded direction's angle (rad)
+    :param init_heading_range: range of the initial rotation (rad)
+    """
+    env._desired_heading = desired_heading
+    env._init_heading_range = init_heading_range
+    env.desired_direction = np.array([np.cos(desired_heading), np.sin(desired_heading)])
+
+
+def step_along_direction(env: MujocoEnv, action: np.ndarray) -> tuple[float, dict[str, float]]:
     """
     Simulate one step of a task rewarded for moving along its ``desired_direction`` (Simple Swimmer
     and Ant), measuring the body from ``qpos[0:2]``, which is current after the step (unlike
@@ -147,14 +162,50 @@ def step_along_direction(env: MujocoEnv, action: np.ndarray) -> tuple[np.ndarray
 
     :param env: the unwrapped task
     :param action: the action
-    :return: the position (x, y) after the step, the velocity (x, y) over it and the velocity along
-        ``desired_direction``
+    :return: the velocity along ``desired_direction`` over the step, and the step's ``info`` entries
+        ``x_position``, ``y_position``, ``distance_from_origin`` (after the step), ``x_velocity`` and
+        ``y_velocity`` (over it)
     """
     xy_position_before = env.data.qpos[0:2].copy()
     env.do_simulation(action, env.frame_skip)
     xy_position_after = env.data.qpos[0:2].copy()
     xy_velocity = (xy_position_after - xy_position_before) / env.dt
-    return xy_position_after, xy_velocity, float(xy_velocity @ env.desired_direction)
+    info = {
+        "x_position": xy_position_after[0],
+        "y_position": xy_position_after[1],
+        "distance_from_origin": np.linalg.norm(xy_position_after, ord=2),
+        "x_velocity": xy_velocity[0],
+        "y_velocity": xy_velocity[1],
+    }
+    return float(xy_velocity @ env.desired_direction), info
+
+
+def height_reward(env: MujocoEnv, velocity: float, height: float, action: np.ndarray) -> tuple[float, dict[str, float]]:
+    r"""
+    The Table 3 reward of the Hopper, Walker2d and Ant, $v - w_h (p_z - p_z^{des})^2 - w_c \|a\|^2$,
+    plus the stock survival bonus ``healthy_reward`` (0 unless set), and its terms for ``info``.
+
+    :param env: the unwrapped task (its ``_forward_reward_weight``, ``_height_cost_weight``,
+        ``_desired_height``, ``control_cost`` and ``healthy_reward``)
+    :param velocity: $v$, the torso's velocity in the rewarded direction over the step
+    :param height: $p_z$, the torso's height after the step
+    :param action: the action
+    :return: the reward and ``z_position``, ``reward_forward``, ``reward_height``, ``reward_ctrl``,
+        ``reward_survive``
+    """
+    forward_reward = env._forward_reward_weight * velocity
+    height_cost = env._height_cost_weight * (height - env._desired_height) ** 2
+    ctrl_cost = float(env.control_cost(action))
+    healthy_reward = float(env.healthy_reward)
+    reward = forward_reward + healthy_reward - height_cost - ctrl_cost
+    terms = {
+        "z_position": height,
+        "reward_forward": forward_reward,
+        "reward_height": -height_cost,
+        "reward_ctrl": -ctrl_cost,
+        "reward_survive": healthy_reward,
+    }
+    return float(reward), terms
 
 
 def prone_qpos(

@@ -9,7 +9,15 @@ import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.ant_v5 import DEFAULT_CAMERA_CONFIG, AntEnv
 
-from simplepol_envs._utils import asset_path, check_arguments, quat_heading, quat_yaw_rotation, step_along_direction
+from simplepol_envs._utils import (
+    asset_path,
+    check_arguments,
+    height_reward,
+    quat_heading,
+    quat_yaw_rotation,
+    set_desired_heading,
+    step_along_direction,
+)
 
 
 class SimpleAntEnv(AntEnv):
@@ -156,39 +164,18 @@ class SimpleAntEnv(AntEnv):
         )
         self._height_cost_weight = height_cost_weight
         self._desired_height = desired_height
-        self._desired_heading = desired_heading
-        self._init_heading_range = init_heading_range
-        self.desired_direction = np.array([np.cos(desired_heading), np.sin(desired_heading)])
+        set_desired_heading(self, desired_heading, init_heading_range)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         # The torso's free joint: qpos[0:3] position, qpos[3:7] orientation (current after the step,
         # unlike data.xpos, which is one substep behind).
-        xy_position_after, xy_velocity, velocity = step_along_direction(self, action)
-        height = self.data.qpos[2]
-
-        forward_reward = self._forward_reward_weight * velocity
-        height_cost = self._height_cost_weight * (height - self._desired_height) ** 2
-        ctrl_cost = float(self.control_cost(action))
-        healthy_reward = float(self.healthy_reward)
-        reward = forward_reward + healthy_reward - height_cost - ctrl_cost
-
+        velocity, info = step_along_direction(self, action)
+        reward, terms = height_reward(self, velocity, self.data.qpos[2], action)
         terminated = self._terminate_when_unhealthy and not self.is_healthy
-        info = {
-            "x_position": xy_position_after[0],
-            "y_position": xy_position_after[1],
-            "z_position": height,
-            "distance_from_origin": np.linalg.norm(xy_position_after, ord=2),
-            "x_velocity": xy_velocity[0],
-            "y_velocity": xy_velocity[1],
-            "heading": quat_heading(self.data.qpos[3:7]),
-            "reward_forward": forward_reward,
-            "reward_height": -height_cost,
-            "reward_ctrl": -ctrl_cost,
-            "reward_survive": healthy_reward,
-        }
+        info = {**info, "heading": quat_heading(self.data.qpos[3:7]), **terms}
         if self.render_mode == "human":
             self.render()
-        return self._get_obs(), float(reward), bool(terminated), False, info
+        return self._get_obs(), reward, bool(terminated), False, info
 
     def reset_model(self) -> np.ndarray:
         noise = self._reset_noise_scale

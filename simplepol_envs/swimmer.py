@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv
 
-from simplepol_envs._utils import asset_path, check_arguments, step_along_direction, wrap_angle
+from simplepol_envs._utils import asset_path, check_arguments, set_desired_heading, step_along_direction, wrap_angle
 
 
 class SimpleSwimmerEnv(SwimmerEnv):
@@ -117,12 +117,10 @@ class SimpleSwimmerEnv(SwimmerEnv):
             **kwargs,
         )
         self._heading_cost_weight = heading_cost_weight
-        self._desired_heading = desired_heading
-        self._init_heading_range = init_heading_range
-        self.desired_direction = np.array([np.cos(desired_heading), np.sin(desired_heading)])
+        set_desired_heading(self, desired_heading, init_heading_range)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        xy_position_after, xy_velocity, velocity = step_along_direction(self, action)
+        velocity, info = step_along_direction(self, action)
         theta = float(wrap_angle(self.data.qpos[2]))  # the front link's angle (root hinge)
 
         forward_reward = self._forward_reward_weight * velocity
@@ -131,11 +129,7 @@ class SimpleSwimmerEnv(SwimmerEnv):
         reward = forward_reward - heading_cost - ctrl_cost
 
         info = {
-            "x_position": xy_position_after[0],
-            "y_position": xy_position_after[1],
-            "distance_from_origin": np.linalg.norm(xy_position_after, ord=2),
-            "x_velocity": xy_velocity[0],
-            "y_velocity": xy_velocity[1],
+            **info,
             "heading": theta,
             "reward_forward": forward_reward,
             "reward_heading": -heading_cost,

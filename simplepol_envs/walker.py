@@ -5,11 +5,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import utils
 from gymnasium.envs.mujoco.walker2d_v5 import DEFAULT_CAMERA_CONFIG, Walker2dEnv
 
 from simplepol_envs._planar import PlanarGetUpMixin
-from simplepol_envs._utils import asset_path
 
 
 class SimpleWalker2dEnv(PlanarGetUpMixin, Walker2dEnv):
@@ -101,50 +99,22 @@ class SimpleWalker2dEnv(PlanarGetUpMixin, Walker2dEnv):
         exclude_current_positions_from_observation: bool = True,
         **kwargs: Any,
     ):
-        self._init_get_up(
-            forward_reward_weight=forward_reward_weight,
+        super().__init__(
+            xml_file=xml_file,
             height_cost_weight=height_cost_weight,
             desired_height=desired_height,
-            ctrl_cost_weight=ctrl_cost_weight,
-            reset_noise_scale=reset_noise_scale,
             prone_fraction=prone_fraction,
             prone_pitch_range=prone_pitch_range,
             prone_joint_noise=prone_joint_noise,
             prone_clearance=prone_clearance,
             healthy_ranges={"healthy_z_range": healthy_z_range, "healthy_angle_range": healthy_angle_range},
-        )
-        super().__init__(
-            xml_file=asset_path(xml_file),
             frame_skip=frame_skip,
             default_camera_config=default_camera_config,
             forward_reward_weight=forward_reward_weight,
             ctrl_cost_weight=ctrl_cost_weight,
             healthy_reward=healthy_reward,
             terminate_when_unhealthy=terminate_when_unhealthy,
-            healthy_z_range=healthy_z_range,
-            healthy_angle_range=healthy_angle_range,
             reset_noise_scale=reset_noise_scale,
-            exclude_current_positions_from_observation=exclude_current_positions_from_observation,
-            **kwargs,
-        )
-        utils.EzPickle.__init__(
-            self,
-            xml_file=xml_file,
-            frame_skip=frame_skip,
-            default_camera_config=default_camera_config,
-            forward_reward_weight=forward_reward_weight,
-            height_cost_weight=height_cost_weight,
-            desired_height=desired_height,
-            ctrl_cost_weight=ctrl_cost_weight,
-            healthy_reward=healthy_reward,
-            terminate_when_unhealthy=terminate_when_unhealthy,
-            healthy_z_range=healthy_z_range,
-            healthy_angle_range=healthy_angle_range,
-            reset_noise_scale=reset_noise_scale,
-            prone_fraction=prone_fraction,
-            prone_pitch_range=prone_pitch_range,
-            prone_joint_noise=prone_joint_noise,
-            prone_clearance=prone_clearance,
             exclude_current_positions_from_observation=exclude_current_positions_from_observation,
             **kwargs,
         )
