@@ -45,7 +45,7 @@ from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
 from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization  # noqa: E402
 
-CONFIG_FOLDER = Path(__file__).resolve().parent.parent / "zoo_configs"
+from sb3_npg.configs import config_file  # noqa: E402
 
 
 class ThresholdCallback(BaseCallback):
@@ -102,8 +102,10 @@ def parse_entry(entry: str) -> tuple[str, str, dict[str, Any]]:
     :return: the algorithm, the config file name and the hyperparameter overrides
     """
     config, _, overrides = entry.partition(":")
-    if not (CONFIG_FOLDER / f"{config}.yml").is_file():
-        raise SystemExit(f"entry {entry!r}: no config {CONFIG_FOLDER / (config + '.yml')}")
+    try:
+        config_file(f"{config}.yml")
+    except ValueError as error:
+        raise SystemExit(f"entry {entry!r}: {error}") from None
     hyperparameters = {}
     for item in filter(None, overrides.split(",")):
         key, sep, value = item.partition("=")
@@ -135,7 +137,7 @@ def run_one(entry: str, env_id: str, seed: int, options: dict[str, Any]) -> dict
             seed=seed,
             verbose=0,
             device="cpu",
-            config=str(CONFIG_FOLDER / f"{config}.yml"),
+            config=str(config_file(f"{config}.yml")),
         )
         model, _ = manager.setup_experiment()
         eval_env = manager.create_envs(1, eval_env=True)

@@ -8,7 +8,8 @@ registry. rl_zoo3 has no plugin mechanism; extending its registries from a wrapp
 
 Differences from ``python -m rl_zoo3.<command>``:
 
-- ``train --algo npg`` without ``-conf`` reads ``zoo_configs/npg_linear.yml`` (rl_zoo3 has no ``npg.yml``);
+- ``train --algo npg`` without ``-conf`` reads the shipped ``npg_linear.yml`` (:mod:`sb3_npg.configs`; rl_zoo3 has
+  no ``npg.yml``);
 - ``enjoy``, ``record_video`` and ``record_training`` read ``logs/`` by default instead of
   ``rl-trained-agents/``, and never download from the Hugging Face hub;
 - ``record_training`` runs this module's ``record_video`` (so that ``npg`` is known) and uses the ffmpeg of
@@ -37,7 +38,6 @@ import tempfile
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
-from pathlib import Path
 from typing import Any
 from unittest import mock
 
@@ -52,13 +52,11 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 import simplepol_envs  # noqa: F401  (registers the Simple*-v0 tasks)
+from sb3_npg.configs import DEFAULT_CONFIG, config_file
 from sb3_npg.hyperparams_opt import convert_npg_params, current_context, sample_npg_params, search_context
 from sb3_npg.npg import NPG
 
 ALGO = "npg"
-#: The shipped configs; ``train --algo npg`` reads the linear one when no ``-conf`` is given.
-CONFIG_FOLDER = Path(__file__).resolve().parent.parent / "zoo_configs"
-DEFAULT_CONFIG = CONFIG_FOLDER / "npg_linear.yml"
 #: Where ``enjoy``/``record_video``/``record_training`` look for agents unless ``-f/--folder`` says otherwise.
 DEFAULT_FOLDER = "logs"
 
@@ -205,8 +203,8 @@ def train(args: Sequence[str]) -> None:
     args = list(args)
     _check_n_timesteps(args)
     algo = _option_value(args, "--algo")
-    if algo == ALGO and _option_value(args, "-conf", "--conf-file") is None and DEFAULT_CONFIG.is_file():
-        args = ["-conf", str(DEFAULT_CONFIG), *args]
+    if algo == ALGO and _option_value(args, "-conf", "--conf-file") is None:
+        args = ["-conf", str(config_file(DEFAULT_CONFIG)), *args]
     with _argv("train", args), _patched(rl_zoo3.train, "ExperimentManager", ExperimentManager):
         rl_zoo3.train.train()
 

@@ -41,7 +41,7 @@ from sb3_npg.experiments import EXPERIMENTS, build_grid, report
 from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.evaluation import SPEC_FILE, model_path, write_json
 from sb3_npg.experiments.execution import MARKER_FILE, checkpoint_freq, newest_checkpoint, run_state
-from sb3_npg.experiments.grid import CONFIG_FOLDER, hyperparameters, parse_params, parse_policy_kwargs
+from sb3_npg.experiments.grid import hyperparameters, parse_params, parse_policy_kwargs
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 ROBUSTNESS_ARGS = ["robustness", *FAST, "--robustness-episodes", "1", "--only", "linear__SimpleSwimmer*"]
@@ -121,7 +121,6 @@ def test_grid_errors() -> None:
     assert parse_policy_kwargs("{'a': [1, 2]}") == {"a": [1, 2]}
     with pytest.raises(ValueError):
         parse_policy_kwargs("dict(a=os.system('x'))")
-    assert CONFIG_FOLDER == ROOT / "zoo_configs"
 
 
 # -- run and report ------------------------------------------------------------------------------------------------

@@ -18,8 +18,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_npg import zoo
+from sb3_npg.configs import config_file
 
-CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 STEPS = 3000
 # Small budgets: one env, 1000-step iterations (a full episode of the Simple tasks, which never terminate).
 FAST = ["-n", str(STEPS), "--num-threads", "1", "--seed", "0", "-params", "n_envs:1", "n_steps:1000", "batch_size:200"]
@@ -32,7 +32,7 @@ RUNS = {
     "trpo-Hopper": ("trpo", "trpo.yml", "Hopper-v5"),
     "trpo-Simple": ("trpo", "trpo.yml", "SimpleHopperDiverse-v0"),
 }
-RFF_HOPPER = ["train", "--algo", "npg", "--env", "Hopper-v5", "-conf", str(CONFIGS / "npg_rff.yml")]
+RFF_HOPPER = ["train", "--algo", "npg", "--env", "Hopper-v5", "-conf", str(config_file("npg_rff.yml"))]
 # The run that is also evaluated during training, for all_plots.
 EVALUATED = "npg_linear-Hopper"
 
@@ -56,7 +56,9 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         folder = tmp_path_factory.mktemp(name)
         evaluation = ["--eval-freq", "1000", "--eval-episodes", "2"] if name == EVALUATED else ["--eval-freq", "-1"]
         logs = ["-f", str(folder / "logs"), "-tb", str(folder / "runs")]
-        zoo.main(["train", "--algo", algo, "--env", env_id, "-conf", str(CONFIGS / config), *FAST, *evaluation, *logs])
+        zoo.main(
+            ["train", "--algo", algo, "--env", env_id, "-conf", str(config_file(config)), *FAST, *evaluation, *logs]
+        )
         folders[name] = folder
     return folders
 

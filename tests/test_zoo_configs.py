@@ -6,15 +6,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import yaml
 from rl_zoo3.exp_manager import ExperimentManager
 from sb3_contrib import TRPO
 
 import simplepol_envs
 from sb3_npg import NPG, LinearPolicy, RFFPolicy
 from sb3_npg import zoo as _zoo  # noqa: F401  (registers npg in rl_zoo3.ALGOS)
+from sb3_npg.configs import config_file, read_config
 
-CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 FILES = {"npg_linear.yml": "npg", "npg_rff.yml": "npg", "trpo.yml": "trpo"}
 STOCK_IDS = ["Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5"]
 SIMPLE_IDS = [
@@ -26,8 +25,7 @@ ENV_IDS = STOCK_IDS + SIMPLE_IDS
 
 
 def load(name: str) -> dict[str, Any]:
-    with open(CONFIGS / name) as f:
-        return yaml.safe_load(f)
+    return read_config(name)
 
 
 def test_simple_ids_are_the_registered_ones() -> None:
@@ -45,7 +43,7 @@ def test_every_env_has_its_own_entry(name: str) -> None:
 
 @pytest.mark.parametrize("name", FILES)
 def test_files_start_with_their_provenance(name: str) -> None:
-    text = (CONFIGS / name).read_text()
+    text = config_file(name).read_text()
     header = text[: text.index("\n\n")]
     assert all(line.startswith("#") for line in header.splitlines())
     assert "come from" in header
@@ -76,7 +74,7 @@ def make_manager(algo: str, env_id: str, config: str, log_folder: Path, **custom
         hyperparams=custom or None,
         verbose=0,
         device="cpu",
-        config=str(CONFIGS / config),
+        config=str(config_file(config)),
         seed=0,
         log_interval=-1,
     )

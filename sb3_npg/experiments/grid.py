@@ -15,14 +15,11 @@ import shlex
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from functools import cache
 from pathlib import Path
 from typing import Any
 
-import yaml
+from sb3_npg.configs import config_file, read_config
 
-#: The shipped rl-zoo configs (``zoo_configs/`` beside the package).
-CONFIG_FOLDER = Path(__file__).resolve().parents[2] / "zoo_configs"
 STOCK_ENVS = ("Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5")
 #: Task and configuration names of the ``Simple*-v0`` ids (as in :data:`simplepol_envs.TASKS`).
 SIMPLE_CONFIGURATIONS = ("Terminate", "Peaked", "Diverse")
@@ -126,7 +123,7 @@ class RunSpec:
         self,
         out: str | Path,
         python: str = sys.executable,
-        config_folder: str | Path = CONFIG_FOLDER,
+        config_folder: str | Path | None = None,
         save_freq: int = -1,
         continue_from: tuple[str | Path, int] | None = None,
     ) -> list[str]:
@@ -135,14 +132,15 @@ class RunSpec:
 
         :param out: the results folder (absolute for a subprocess in another working directory)
         :param python: the Python interpreter
-        :param config_folder: the folder of the config files
+        :param config_folder: the folder of the config files (``None``: the shipped ones, :mod:`sb3_npg.configs`)
         :param save_freq: the zoo's ``--save-freq``: a checkpoint every this many steps (not positive: none)
         :param continue_from: ``(model.zip, its step count)``: continue that model (``-i``) for the steps left
         :return: the argument list
         """
         folder = self.folder(out)
         command = [python, "-m", "sb3_npg.zoo", "train", "--algo", self.algo, "--env", self.env_id]
-        command += ["-conf", str(Path(config_folder) / self.config), "--seed", str(self.seed)]
+        config = config_file(self.config) if config_folder is None else Path(config_folder) / self.config
+        command += ["-conf", str(config), "--seed", str(self.seed)]
         if continue_from is None:
             command += ["-n", str(self.n_timesteps)]
         else:
@@ -301,19 +299,9 @@ EXPERIMENTS: dict[str, Experiment] = {
 }
 
 
-@cache
-def read_config(config: str) -> dict[str, dict[str, Any]]:
-    """
-    :param config: file name in ``zoo_configs/``
-    :return: the YAML file, env id -> hyperparameters
-    """
-    with open(CONFIG_FOLDER / config) as file:
-        return yaml.safe_load(file)
-
-
 def hyperparameters(config: str, env_id: str) -> dict[str, Any]:
     """
-    :param config: file name in ``zoo_configs/``
+    :param config: a shipped config's file name (see :mod:`sb3_npg.configs`)
     :param env_id: the env id
     :return: the config's entry for ``env_id``
     """

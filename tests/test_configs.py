@@ -1,0 +1,84 @@
+"""The shipped rl-zoo configs as package data (``sb3_npg/configs.py``), from the source tree and from a built wheel."""
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+import yaml
+from runner_helpers import ROOT
+
+from sb3_npg.configs import CONFIGS, DEFAULT_CONFIG, config_file, config_names, read_config
+
+SHIPPED = ["npg_linear.yml", "npg_rff.yml", "trpo.yml"]
+
+
+def test_the_configs_are_package_data() -> None:
+    assert config_names() == SHIPPED
+    assert DEFAULT_CONFIG in SHIPPED
+    for name in SHIPPED:
+        path = config_file(name)
+        assert path.is_file() and path.read_text() == (CONFIGS / name).read_text()
+        assert yaml.safe_load(path.read_text()) == read_config(name)
+    # The repository's zoo_configs/ is the package's folder, not a copy.
+    assert (ROOT / "zoo_configs").resolve() == config_file(DEFAULT_CONFIG).parent.resolve()
+
+
+def test_unknown_config() -> None:
+    for call in (config_file, read_config):
+        with pytest.raises(ValueError, match=r"ships no config 'npg\.yml': expected one of npg_linear\.yml"):
+            call("npg.yml")
+
+
+def _run(command: list[str | Path], cwd: Path, env: dict[str, str]) -> str:
+    result = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, f"{command}\n{result.stdout}\n{result.stderr}"
+    return result.stdout
+
+
+@pytest.mark.slow
+def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> None:
+    # Build from a copy of what the build reads, so that no build/ or *.egg-info lands in the source tree.
+    source = tmp_path / "source"
+    source.mkdir()
+    for name in ("setup.cfg", "pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, source / name)
+    for package in ("sb3_npg", "simplepol_envs"):
+        shutil.copytree(ROOT / package, source / package, ignore=shutil.ignore_patterns("__pycache__"))
+    env = {key: value for key, value in os.environ.items() if key != "PYTHONPATH"}
+    env.update(MUJOCO_GL="egl", OMP_NUM_THREADS="1", PIP_NO_INDEX="1", PIP_DISABLE_PIP_VERSION_CHECK="1")
+    _run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", tmp_path, source],
+        tmp_path,
+        env,
+    )
+    (wheel,) = tmp_path.glob("sb3_npg-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert {f"sb3_npg/zoo_configs/{name}" for name in SHIPPED} <= set(names)
+
+    # A venv that sees this environment's torch, SB3, ... but has sb3-npg itself from the wheel.
+    venv = tmp_path / "venv"
+    _run([sys.executable, "-m", "venv", "--system-site-packages", venv], tmp_path, env)
+    python, zoo = venv / "bin" / "python", venv / "bin" / "sb3-npg-zoo"
+    _run([python, "-m", "pip", "install", "--no-deps", "--force-reinstall", wheel], tmp_path, env)
+    work = tmp_path / "work"
+    work.mkdir()
+    imported = _run(
+        [python, "-c", "import sb3_npg, simplepol_envs; print(sb3_npg.__file__, simplepol_envs.__file__)"], work, env
+    )
+    assert all(Path(path).is_relative_to(venv) for path in imported.split()), imported
+
+    # train --algo npg without -conf reads the shipped npg_linear.yml.
+    _run([zoo, "train", "--algo", "npg", "--env", "Hopper-v5", "-n", "8192"], work, env)
+    saved = work / "logs" / "npg" / "Hopper-v5_1" / "Hopper-v5"
+    args = dict(yaml.load((saved / "args.yml").read_text(), Loader=yaml.UnsafeLoader))
+    assert Path(args["conf_file"]).is_relative_to(venv) and Path(args["conf_file"]).name == DEFAULT_CONFIG
+    config = dict(yaml.load((saved / "config.yml").read_text(), Loader=yaml.UnsafeLoader))
+    shipped = read_config(DEFAULT_CONFIG)["Hopper-v5"]
+    assert config["n_steps"] == shipped["n_steps"] and config["policy"] == shipped["policy"]
+
+    listed = _run([python, "-m", "sb3_npg.experiments", "list", "table1"], work, env)
+    assert len(listed.splitlines()) == 6 * 3 * 3 and "linear__Hopper-v5__seed0" in listed
