@@ -86,6 +86,22 @@ def env_id(task: str, configuration: str = "Diverse") -> str:
 ENV_IDS: tuple[str, ...] = tuple(env_id(task, config) for task in TASKS for config in TASKS[task][1])
 
 
+def split_env_id(name: str) -> tuple[str, str]:
+    """
+    The task and configuration of a registered id (the inverse of :func:`env_id`), e.g.
+    ``split_env_id("SimpleHopperPeaked-v0")`` is ``("Hopper", "Peaked")``.
+
+    :param name: a gymnasium id
+    :return: ``(task, configuration)``
+    :raise ValueError: when ``name`` is not one of :data:`ENV_IDS`
+    """
+    for task, (_, configurations) in TASKS.items():
+        for configuration in configurations:
+            if env_id(task, configuration) == name:
+                return task, configuration
+    raise ValueError(f"{name!r} is not a simplepol_envs id: expected one of {', '.join(ENV_IDS)}")
+
+
 def _register() -> None:
     for task, (entry_point, configurations) in TASKS.items():
         for configuration, kwargs in configurations.items():
@@ -123,4 +139,5 @@ __all__ = [
     "TurnPerturbation",
     "env_id",
     "make",
+    "split_env_id",
 ]

@@ -16,25 +16,30 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
-import matplotlib
 import mujoco
 import numpy as np
-import pandas as pd
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
 from simplepol_envs._utils import forward_direction, torso_id
+from simplepol_envs.extras import missing_extra
 from simplepol_envs.loading import check_spaces, load_model, policy_fn, resolve_vecnormalize
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+try:
+    import pandas as pd
+except ImportError as error:
+    raise missing_extra("pandas", "plots", "the robustness evaluation") from error
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DEFAULT_PUSHES = (-150.0, -100.0, -50.0, 0.0, 50.0, 100.0, 150.0)
 DEFAULT_TURNS = tuple(np.round(np.linspace(-np.pi / 2, np.pi / 2, 7), 6))
@@ -153,34 +158,68 @@ def summarize(episodes: pd.DataFrame) -> pd.DataFrame:
     return summary.reset_index()
 
 
-def plot_robustness(summary: pd.DataFrame, path: str, title: str = "", xlabel: str | None = None) -> None:
+#: The x axis labels by perturbation kind.
+XLABELS = {"turn": "turn angle (rad)", "push": "push force (N)"}
+
+
+def plot_robustness(
+    summary: pd.DataFrame,
+    path: str | None = None,
+    title: str = "",
+    xlabel: str | dict[str, str] | None = None,
+    panels: Sequence[str] = (),
+    lines: str = "model",
+    panel_size: tuple[float, float] = (6.0, 4.0),
+    legend_fontsize: float | None = None,
+) -> Figure:
     """
-    Distance travelled against perturbation magnitude (mean, with a +-1 std band), one line per model.
+    Distance travelled against perturbation magnitude (mean, with a +-1 std band), one line per value of the
+    ``lines`` column (one line when there is no such column), in one panel or, with ``panels``, in one panel per
+    combination of those columns (up to three a row, each titled by its values).
 
     :param summary: output of :func:`summarize`
-    :param path: PNG file to write
-    :param title: plot title
-    :param xlabel: x axis label; ``None`` names the perturbation
+    :param path: PNG file to write, or ``None``
+    :param title: title of the single panel
+    :param xlabel: the x axis label, or one per perturbation kind; ``None``: :data:`XLABELS`
+    :param panels: the columns whose values make a panel (none: a single panel)
+    :param lines: the column whose values make a line
+    :param panel_size: width and height of a panel (inches)
+    :param legend_fontsize: the legend's font size (``None``: matplotlib's)
+    :return: the figure
     """
-    figure, axes = plt.subplots(figsize=(6, 4))
-    groups = summary.groupby("model", sort=False) if "model" in summary else [("", summary)]
-    for name, group in groups:
-        group = group.sort_values("magnitude")
-        x, mean, std = group["magnitude"], group["distance_mean"], group["distance_std"]
-        axes.plot(x, mean, marker="o", label=str(name) or None)
-        axes.fill_between(x, mean - std, mean + std, alpha=0.2)
-    if xlabel is None:
-        kind = summary["perturbation"].iloc[0] if len(summary) else "push"
-        xlabel = "turn angle (rad)" if kind == "turn" else "push force (N)"
-    axes.set_xlabel(xlabel)
-    axes.set_ylabel("distance travelled (m)")
-    axes.set_title(title)
-    axes.grid(alpha=0.3)
-    if "model" in summary:
-        axes.legend()
+    try:
+        from matplotlib.figure import Figure
+    except ImportError as error:
+        raise missing_extra("matplotlib", "plots", "the robustness plot") from error
+
+    if panels:
+        groups = list(summary.groupby(list(panels), sort=False)) if len(summary) else []
+    else:
+        groups = [((title,), summary)]
+    labels = XLABELS if xlabel is None else xlabel
+    columns = max(1, min(3, len(groups)))
+    rows = max(1, math.ceil(len(groups) / columns))
+    figure = Figure(figsize=(panel_size[0] * columns, panel_size[1] * rows))
+    axes = figure.subplots(rows, columns, squeeze=False)
+    for axis, (key, group) in zip(axes.flat, groups, strict=False):
+        for name, line in group.groupby(lines, sort=False) if lines in group else [("", group)]:
+            line = line.sort_values("magnitude")
+            x, mean, std = line["magnitude"], line["distance_mean"], line["distance_std"]
+            axis.plot(x, mean, marker="o", label=str(name) or None)
+            axis.fill_between(x, mean - std, mean + std, alpha=0.2)
+        kind = group["perturbation"].iloc[0] if len(group) else "push"
+        axis.set_xlabel(labels if isinstance(labels, str) else labels[kind])
+        axis.set_ylabel("distance travelled (m)")
+        axis.set_title(", ".join(str(value) for value in key))
+        axis.grid(alpha=0.3)
+        if lines in group:
+            axis.legend(fontsize=legend_fontsize)
+    for axis in list(axes.flat)[len(groups) :]:
+        axis.set_visible(False)
     figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    if path is not None:
+        figure.savefig(path, dpi=120)
+    return figure
 
 
 def _per_model(values: Sequence[str] | None, n_models: int, flag: str) -> list[str | None]:

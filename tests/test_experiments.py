@@ -37,11 +37,12 @@ from runner_helpers import (
 )
 from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
 
-from sb3_npg.experiments import EXPERIMENTS, build_grid, report
+from sb3_npg.experiments import EXPERIMENTS, build_grid, paper, results
 from sb3_npg.experiments.__main__ import main
-from sb3_npg.experiments.evaluation import SPEC_FILE, model_path, write_json
-from sb3_npg.experiments.execution import MARKER_FILE, checkpoint_freq, newest_checkpoint, run_state
-from sb3_npg.experiments.grid import hyperparameters, parse_params, parse_policy_kwargs
+from sb3_npg.experiments.execution import checkpoint_freq, newest_checkpoint, run_state
+from sb3_npg.experiments.grid import hyperparameters, parse_params, parse_policy_kwargs, robustness_env
+from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, model_path, write_json
+from sb3_npg.experiments.report import REPORTS, get_report, write_report
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 ROBUSTNESS_ARGS = ["robustness", *FAST, "--robustness-episodes", "1", "--only", "linear__SimpleSwimmer*"]
@@ -121,6 +122,20 @@ def test_grid_errors() -> None:
     assert parse_policy_kwargs("{'a': [1, 2]}") == {"a": [1, 2]}
     with pytest.raises(ValueError):
         parse_policy_kwargs("dict(a=os.system('x'))")
+    with pytest.raises(ValueError, match="is not a simplepol_envs id"):
+        robustness_env("Hopper-v5")
+
+
+def test_every_experiment_names_a_report(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert {name: get_report(experiment) for name, experiment in EXPERIMENTS.items()} == {
+        "table1": REPORTS["table1"],
+        "table2": REPORTS["table2"],
+        **{name: REPORTS["finals"] for name in ("capacity", "cg", "robustness", "step_size", "gae")},
+    }
+    # A report nobody wrote is named before any run is read.
+    monkeypatch.setitem(EXPERIMENTS, "gae", dataclasses.replace(EXPERIMENTS["gae"], report="table9"))
+    with pytest.raises(ValueError, match="'gae' names the report 'table9': expected one of table1, table2, finals"):
+        write_report("gae", tmp_path)
 
 
 # -- run and report ------------------------------------------------------------------------------------------------
@@ -160,8 +175,8 @@ def test_report_numbers_come_from_the_event_files(table1_out: Path) -> None:
             assert row["mean"] == pytest.approx(evaluation[metric]["return_mean"], rel=1e-6)
             assert row["seeds"] == 1
         assert table1[table1["variant"] == variant]["paper"].tolist() == [
-            report.paper.TABLE1["Hopper-v5"][f"{variant}_stoc"],
-            report.paper.TABLE1["Hopper-v5"][f"{variant}_mean"],
+            paper.TABLE1["Hopper-v5"][f"{variant}_stoc"],
+            paper.TABLE1["Hopper-v5"][f"{variant}_mean"],
         ]
         curve = curves[curves["variant"] == variant]
         assert curve["step"].tolist() == [step for step, _ in tags["rollout/ep_rew_mean"]]
@@ -170,15 +185,13 @@ def test_report_numbers_come_from_the_event_files(table1_out: Path) -> None:
         # The tiny runs stay below the paper's threshold; a threshold they reach gives the logged episode count.
         row = table2[table2["variant"] == variant].iloc[0]
         assert (
-            row["reached"] == 0
-            and math.isnan(row["episodes"])
-            and row["paper"] == report.paper.TABLE2["Hopper-v5"][variant]
+            row["reached"] == 0 and math.isnan(row["episodes"]) and row["paper"] == paper.TABLE2["Hopper-v5"][variant]
         )
         _, best = max(tags["rollout/ep_rew_mean"], key=lambda item: item[1])
         first_step = next(step for step, value in tags["rollout/ep_rew_mean"] if value >= best)
-        episodes, steps = report.first_reach(curve, best)
+        episodes, steps = results.first_reach(curve, best)
         assert steps == first_step and episodes == dict(tags["time/episodes"])[first_step]
-        assert math.isnan(report.first_reach(curve, best + 1)[0])
+        assert math.isnan(results.first_reach(curve, best + 1)[0])
     markdown = (folder / "table1.md").read_text()
     assert "| Hopper-v5 |" in markdown and "3466" in markdown and "not run" in markdown
     linear = table1[(table1["variant"] == "linear") & (table1["metric"] == "stoc")]["mean"].iloc[0]
@@ -191,10 +204,10 @@ def test_report_numbers_come_from_the_event_files(table1_out: Path) -> None:
 def test_trpo_episodes_come_from_the_monitor_files(table1_out: Path) -> None:
     # TRPO logs no time/episodes: the report counts Monitor episodes; check that against NPG's own count.
     run_dir = table1_out / "table1" / TABLE1_RUNS[0]
-    (run,) = [run for run in report.load_runs(table1_out, "table1") if run.spec.run_id == TABLE1_RUNS[0]]
-    logged = report.learning_curve(run)
+    (run,) = [run for run in results.load_runs(table1_out, "table1") if run.spec.run_id == TABLE1_RUNS[0]]
+    logged = results.learning_curve(run)
     del run.scalars["time/episodes"]
-    counted = report.learning_curve(run)
+    counted = results.learning_curve(run)
     assert counted["episodes"].tolist() == logged["episodes"].tolist()
     assert model_path(run_dir, run.spec).is_file()
 
@@ -329,14 +342,14 @@ def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: P
     assert events[0] == first_events and _rollout_steps(events[1]) == [3000, 4000]
     tags = scalars(run_dir)
     assert sorted({step for step, _ in tags["rollout/ep_rew_mean"]}) == [1000, 2000, 3000, 4000]
-    (run,) = report.load_runs(tmp_path, "table1")
-    curve = report.learning_curve(run)
+    (run,) = results.load_runs(tmp_path, "table1")
+    curve = results.learning_curve(run)
     assert curve["step"].tolist() == [1000, 2000, 3000, 4000]
     assert curve["return"].iloc[2] == pytest.approx(tags["rollout/ep_rew_mean"][-2][1])  # the continuation's
     # The episode count goes on from the checkpoint's; counted from both parts' Monitor files it is the same.
     assert curve["episodes"].is_monotonic_increasing
     del run.scalars["time/episodes"]
-    assert report.learning_curve(run)["episodes"].tolist() == curve["episodes"].tolist()
+    assert results.learning_curve(run)["episodes"].tolist() == curve["episodes"].tolist()
     # The continuation checkpoints too: a later interruption would go on from its newest checkpoint.
     assert newest_checkpoint(spec, run_dir)[0] == run_dir / "npg" / "Hopper-v5_2" / "rl_model_3000_steps.zip"
 

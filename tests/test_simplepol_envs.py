@@ -90,6 +90,15 @@ def test_env_id_and_unknown_names():
         simplepol_envs.make("SimpleCheetahDiverse-v0")
 
 
+def test_split_env_id_inverts_env_id():
+    for env_id in simplepol_envs.ENV_IDS:
+        assert simplepol_envs.env_id(*simplepol_envs.split_env_id(env_id)) == env_id
+    assert simplepol_envs.split_env_id("SimpleHopperPeaked-v0") == ("Hopper", "Peaked")
+    for name in ("Hopper-v5", "SimpleSwimmerTerminate-v0", "SimpleHopperpeaked-v0"):
+        with pytest.raises(ValueError, match=f"'{name}' is not a simplepol_envs id: expected one of"):
+            simplepol_envs.split_env_id(name)
+
+
 def test_physics_changes_against_stock():
     pairs = {
         "SimpleHopperDiverse-v0": ("Hopper-v5", {"gear": 100.0}),

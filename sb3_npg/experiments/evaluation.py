@@ -12,79 +12,27 @@ the last training step, into the run's TensorBoard folder, where the report read
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from sb3_npg.experiments.grid import RunSpec
+from sb3_npg.experiments.layout import (
+    EVALUATION_FILE,
+    ROBUSTNESS_FILE,
+    SPEC_FILE,
+    TENSORBOARD_FOLDER,
+    event_folder,
+    model_path,
+    vecnormalize_path,
+    write_json,
+)
 
-SPEC_FILE = "spec.json"
-EVALUATION_FILE = "evaluation.json"
-ROBUSTNESS_FILE = "robustness.csv"
-#: Written by the runner when it continues a run from a checkpoint (see :func:`training_parts`).
-CONTINUATIONS_FILE = "continuations.json"
 #: Seed of the first evaluation episode is ``EVAL_SEED + run seed`` (training episodes use other seeds).
 EVAL_SEED = 10_000
-
-
-def training_parts(run_dir: Path, spec: RunSpec) -> list[tuple[Path, int]]:
-    """
-    The zoo folders of a run's training: ``<run>/<algo>/<env>_1`` and, for a run continued from checkpoints, one
-    more folder per continuation (``<env>_2``, ...; listed in ``continuations.json`` by the runner).
-
-    :param run_dir: the run's folder
-    :param spec: the run
-    :return: ``(folder, step it started from)``, first to last
-    """
-    parts = [(run_dir / spec.algo / f"{spec.env_id}_1", 0)]
-    for entry in read_continuations(run_dir):
-        parts.append((run_dir / spec.algo / entry["folder"], int(entry["from_step"])))
-    return parts
-
-
-def read_continuations(run_dir: Path) -> list[dict[str, Any]]:
-    """
-    :param run_dir: the run's folder
-    :return: the continuations of its training, ``{"folder", "from_step", "checkpoint"}`` each, oldest first
-        (none when the file is missing or unreadable)
-    """
-    try:
-        with open(run_dir / CONTINUATIONS_FILE) as file:
-            entries = json.load(file)
-    except (OSError, ValueError):
-        return []
-    return entries if isinstance(entries, list) else []
-
-
-def model_path(run_dir: Path, spec: RunSpec) -> Path:
-    """
-    :param run_dir: the run's folder
-    :param spec: the run
-    :return: the saved model, ``<run>/<algo>/<env>_1/<env>.zip`` (the zoo's layout), or that of the last
-        continuation's folder
-    """
-    return training_parts(run_dir, spec)[-1][0] / f"{spec.env_id}.zip"
-
-
-def vecnormalize_path(run_dir: Path, spec: RunSpec) -> Path | None:
-    """
-    :param run_dir: the run's folder
-    :param spec: the run
-    :return: the saved VecNormalize statistics, or ``None`` when the run has none
-    """
-    path = model_path(run_dir, spec).parent / spec.env_id / "vecnormalize.pkl"
-    return path if path.is_file() else None
-
-
-def event_folder(run_dir: Path) -> Path | None:
-    """
-    :param run_dir: the run's folder
-    :return: the TensorBoard folder of the training (``<run>/tb/<env>/<ALGO>_1``), or ``None``
-    """
-    files = sorted((run_dir / "tb").glob("*/*/events.out.tfevents.*"))
-    return files[0].parent if files else None
+#: The classes of the runs' algorithms, as :func:`simplepol_envs.loading.load_model` names them.
+ALGO_CLASSES = {"npg": "sb3_npg:NPG", "trpo": "trpo"}
 
 
 def load_spec(run_dir: Path) -> RunSpec:
@@ -96,21 +44,6 @@ def load_spec(run_dir: Path) -> RunSpec:
         return RunSpec.from_dict(json.load(file))
 
 
-def write_json(path: Path, data: Any) -> None:
-    """
-    Write JSON atomically: to a temporary file in the same folder, then renamed.
-
-    :param path: the file
-    :param data: JSON-compatible data
-    """
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(temporary, "w") as file:
-        json.dump(data, file, indent=2)
-        file.flush()
-        os.fsync(file.fileno())
-    os.replace(temporary, path)
-
-
 def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
     """
     Evaluate the trained model of a run folder and write ``evaluation.json``, TensorBoard ``final/*`` scalars and,
@@ -120,14 +53,13 @@ def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
     :return: the evaluation
     """
     import torch as th
-    from sb3_contrib import TRPO
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     import simplepol_envs
-    from sb3_npg import NPG
+    from simplepol_envs.loading import load_model, load_vecnormalize
     from simplepol_envs.robustness import evaluate_robustness
 
     th.set_num_threads(1)
@@ -136,7 +68,7 @@ def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
     path = model_path(run_dir, spec)
     if not path.is_file():
         raise FileNotFoundError(f"No saved model at {path}")
-    model = {"npg": NPG, "trpo": TRPO}[spec.algo].load(path, device="cpu")
+    model = load_model(str(path), ALGO_CLASSES[spec.algo], device="cpu")
     if model.num_timesteps < spec.n_timesteps:
         raise RuntimeError(
             f"{path} was trained for {model.num_timesteps} steps, fewer than the {spec.n_timesteps} asked for "
@@ -145,13 +77,10 @@ def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
     statistics = vecnormalize_path(run_dir, spec)
 
     def make_env(env_id: str) -> DummyVecEnv | VecNormalize:
-        env = DummyVecEnv([lambda: Monitor(simplepol_envs.make(env_id))])
-        if statistics is None:
-            return env
-        normalized = VecNormalize.load(str(statistics), env)
-        normalized.training = False
-        normalized.norm_reward = False
-        return normalized
+        def make() -> Monitor:
+            return Monitor(simplepol_envs.make(env_id))
+
+        return DummyVecEnv([make]) if statistics is None else load_vecnormalize(str(statistics), make)
 
     evaluation: dict[str, Any] = {"num_timesteps": int(model.num_timesteps), "vecnormalize": statistics is not None}
     env = make_env(spec.env_id)
@@ -182,7 +111,7 @@ def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
 
     folder = event_folder(run_dir)
     if folder is None:
-        raise FileNotFoundError(f"No TensorBoard events under {run_dir / 'tb'}")
+        raise FileNotFoundError(f"No TensorBoard events under {run_dir / TENSORBOARD_FOLDER}")
     logger = configure(str(folder), ["tensorboard"])
     for mode in ("stoc", "mean"):
         logger.record(f"final/return_{mode}", evaluation[mode]["return_mean"])

@@ -27,7 +27,6 @@ import json
 import os
 import pickle
 import platform
-import re
 import shutil
 import signal
 import subprocess
@@ -46,28 +45,29 @@ from typing import Any
 
 from filelock import FileLock, Timeout
 
-from sb3_npg.experiments.evaluation import (
+from sb3_npg.experiments.grid import RunSpec
+from sb3_npg.experiments.layout import (
     CONTINUATIONS_FILE,
+    DAMAGED_FOLDER,
+    EVALUATE_LOG,
     EVALUATION_FILE,
+    LOCK_FILE,
+    MARKER_FILE,
+    RESUME_FOLDER,
     ROBUSTNESS_FILE,
     SPEC_FILE,
+    checkpoints,
     event_folder,
     model_path,
+    next_zoo_folder,
     read_continuations,
+    read_marker,
+    training_log,
     write_json,
 )
-from sb3_npg.experiments.grid import RunSpec
 
-MARKER_FILE = "run.json"
-TRAIN_LOG = "train.log"
 #: Default checkpoint frequency of the runner, in environment steps (a few minutes of one core's training).
 SAVE_FREQ = 500_000
-RESUME_FOLDER = "resume"
-_CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip")
-EVALUATE_LOG = "evaluate.log"
-LOCK_FILE = ".lock"
-#: Where ``--redo-damaged`` moves damaged run folders, under the runs folder.
-DAMAGED_FOLDER = "damaged"
 #: The signals that stop the runner (SIGINT too); its exit status is 128 + the signal's number.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 PACKAGES = ("sb3-npg", "stable-baselines3", "sb3-contrib", "rl_zoo3", "gymnasium", "mujoco", "torch", "numpy")
@@ -166,19 +166,6 @@ def versions() -> dict[str, str]:
     return found
 
 
-def read_marker(run_dir: Path) -> dict[str, Any] | None:
-    """
-    :param run_dir: the run's folder
-    :return: the completion marker, or ``None`` when missing or unreadable
-    """
-    try:
-        with open(run_dir / MARKER_FILE) as file:
-            marker = json.load(file)
-    except (OSError, ValueError):
-        return None
-    return marker if isinstance(marker, dict) else None
-
-
 def _intact_zip(path: Path) -> bool:
     try:
         with zipfile.ZipFile(path) as archive:
@@ -230,30 +217,14 @@ def newest_checkpoint(spec: RunSpec, run_dir: Path) -> tuple[Path, Path | None, 
     :param run_dir: the run's folder
     :return: ``(model, VecNormalize statistics or None, steps)``, or ``None`` when there is none
     """
-    found = []
-    for path in (run_dir / spec.algo).glob(f"{spec.env_id}_*/rl_model_*_steps.zip"):
-        match = _CHECKPOINT.fullmatch(path.name)
-        if match and 0 < int(match.group(1)) < spec.n_timesteps:
-            found.append((int(match.group(1)), path))
-    for steps, path in sorted(found, key=lambda item: item[0], reverse=True):
-        if _saved_num_timesteps(path) != steps:
+    for steps, path, statistics in checkpoints(run_dir, spec):
+        if not 0 < steps < spec.n_timesteps or _saved_num_timesteps(path) != steps:
             continue
-        statistics = path.with_name(f"rl_model_vecnormalize_{steps}_steps.pkl")
         if not spec.normalized():
             return path, None, steps
         if _loadable_pickle(statistics):
             return path, statistics, steps
     return None
-
-
-def _next_zoo_folder(spec: RunSpec, run_dir: Path) -> str:
-    """The folder the zoo creates for its next training in this run (as ``rl_zoo3.utils.get_latest_run_id``)."""
-    numbers = [0]
-    for folder in (run_dir / spec.algo).glob(f"{spec.env_id}_*"):
-        suffix = folder.name[len(spec.env_id) + 1 :]
-        if folder.is_dir() and suffix.isdigit():
-            numbers.append(int(suffix))
-    return f"{spec.env_id}_{max(numbers) + 1}"
 
 
 def prepare_continuation(spec: RunSpec, run_dir: Path, checkpoint: tuple[Path, Path | None, int]) -> Path:
@@ -275,7 +246,7 @@ def prepare_continuation(spec: RunSpec, run_dir: Path, checkpoint: tuple[Path, P
     shutil.copyfile(model, staging / model.name)
     if statistics is not None:
         shutil.copyfile(statistics, staging / spec.env_id / "vecnormalize.pkl")
-    folder = _next_zoo_folder(spec, run_dir)
+    folder = next_zoo_folder(run_dir, spec)
     # A continuation that failed before the zoo made its folder is replaced by this one.
     entries = [entry for entry in read_continuations(run_dir) if entry["folder"] != folder]
     entries.append({"folder": folder, "from_step": steps, "checkpoint": str(model.relative_to(run_dir))})
@@ -379,13 +350,13 @@ def _training_command(spec: RunSpec, out: str, run_dir: Path, save_freq: int) ->
         checkpoint = newest_checkpoint(spec, run_dir)
         if checkpoint is not None:
             agent = prepare_continuation(spec, run_dir, checkpoint)
-            log = run_dir / f"train.from{checkpoint[2]}.log"
+            log = training_log(run_dir, checkpoint[2])
             return spec.command(out, save_freq=save_freq, continue_from=(agent, checkpoint[2])), log
     if run_dir.exists():
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)
     write_json(run_dir / SPEC_FILE, spec.to_dict())
-    return spec.command(out, save_freq=save_freq), run_dir / TRAIN_LOG
+    return spec.command(out, save_freq=save_freq), training_log(run_dir)
 
 
 def execute_run(spec_data: dict[str, Any], out: str, save_freq: int = SAVE_FREQ) -> dict[str, Any]:

@@ -18,11 +18,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import simplepol_envs
 from sb3_npg.configs import config_file, read_config
+from sb3_npg.experiments.layout import TENSORBOARD_FOLDER, run_folder
 
 STOCK_ENVS = ("Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5")
-#: Task and configuration names of the ``Simple*-v0`` ids (as in :data:`simplepol_envs.TASKS`).
-SIMPLE_CONFIGURATIONS = ("Terminate", "Peaked", "Diverse")
+#: The training configurations of Figure 5 (:data:`simplepol_envs.TASKS`), in the order of its legends.
+ROBUSTNESS_CONFIGURATIONS = ("Terminate", "Peaked", "Diverse")
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,8 @@ class Experiment:
     :param variants: the variants
     :param folder: the folder of its runs under ``--out`` (experiments sharing runs share it)
     :param robustness: evaluate each trained policy under perturbations (on the task's Peaked configuration)
+    :param report: its report's main table, a key of :data:`sb3_npg.experiments.report.REPORTS` (``"finals"``:
+        final returns; ``"table1"`` and ``"table2"``: the paper's tables beside its numbers)
     """
 
     name: str
@@ -70,6 +74,7 @@ class Experiment:
     variants: tuple[Variant, ...]
     folder: str = ""
     robustness: bool = False
+    report: str = "finals"
 
     @property
     def runs_folder(self) -> str:
@@ -117,7 +122,7 @@ class RunSpec:
         :param out: the results folder
         :return: the run's folder, ``<out>/<experiment>/<run id>``
         """
-        return Path(out) / self.experiment / self.run_id
+        return run_folder(out, self.experiment, self.run_id)
 
     def command(
         self,
@@ -148,7 +153,8 @@ class RunSpec:
             if not 0 < steps < self.n_timesteps:
                 raise ValueError(f"Cannot continue from step {steps} of a {self.n_timesteps}-step run")
             command += ["-i", str(path), "-n", str(self.n_timesteps - steps)]
-        command += ["-f", str(folder), "-tb", str(folder / "tb"), "--num-threads", "1", "--eval-freq", "-1"]
+        command += ["-f", str(folder), "-tb", str(folder / TENSORBOARD_FOLDER)]
+        command += ["--num-threads", "1", "--eval-freq", "-1"]
         if save_freq > 0:
             command += ["--save-freq", str(save_freq)]
         if self.params:
@@ -214,13 +220,14 @@ RFF = _npg("rff", "npg_rff.yml", label="NPG RFF (500)")
 TRPO = Variant("trpo", "trpo", "trpo.yml", label="TRPO MLP")
 #: The paper's Figure 4b policy: 300 Fourier features.
 RFF300 = {"policy_kwargs": {"n_features": 300}}
-SIMPLE_WALKER = "SimpleWalkerDiverse-v0"
+SIMPLE_WALKER = simplepol_envs.env_id("Walker")
 
 _TABLE1 = Experiment(
     "table1",
     "Table 1: final return (sampled and mean actions) on the six v5 tasks, NPG linear/RFF and TRPO+MLP",
     STOCK_ENVS,
     (LINEAR, RFF, TRPO),
+    report="table1",
 )
 
 EXPERIMENTS: dict[str, Experiment] = {
@@ -233,6 +240,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             STOCK_ENVS,
             (LINEAR, RFF, TRPO),
             folder="table1",
+            report="table2",
         ),
         Experiment(
             "capacity",
@@ -266,10 +274,10 @@ EXPERIMENTS: dict[str, Experiment] = {
             "robustness",
             "Figure 5: distance travelled under pushes/turns after training with termination, peaked or diverse starts",
             tuple(
-                f"Simple{task}{configuration}-v0"
+                simplepol_envs.env_id(task, configuration)
                 for task in ("Swimmer", "Hopper", "Walker")
-                for configuration in SIMPLE_CONFIGURATIONS
-                if not (task == "Swimmer" and configuration == "Terminate")
+                for configuration in ROBUSTNESS_CONFIGURATIONS
+                if configuration in simplepol_envs.TASKS[task][1]  # the Swimmer has no Terminate
             ),
             (LINEAR, RFF),
             robustness=True,
@@ -277,7 +285,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         Experiment(
             "step_size",
             "Appendix A: normalized step delta against a fixed step alpha on the Diverse Swimmer, Hopper, Walker (RFF)",
-            ("SimpleSwimmerDiverse-v0", "SimpleHopperDiverse-v0", SIMPLE_WALKER),
+            tuple(simplepol_envs.env_id(task) for task in ("Swimmer", "Hopper", "Walker")),
             (
                 *(_npg(f"delta{delta}", "npg_rff.yml", f"delta={delta}", delta=delta) for delta in (0.05, 0.1)),
                 *(
@@ -355,21 +363,8 @@ def robustness_env(env_id: str) -> str:
     :return: the env every configuration of the task is evaluated on: its Peaked configuration (stock starting
         states, no termination), so that all policies start from the same states
     """
-    for configuration in SIMPLE_CONFIGURATIONS:
-        suffix = f"{configuration}-v0"
-        if env_id.startswith("Simple") and env_id.endswith(suffix):
-            return env_id[: -len(suffix)] + "Peaked-v0"
-    raise ValueError(f"{env_id} is not a Simple<Task><Configuration>-v0 id")
-
-
-def split_simple_id(env_id: str) -> tuple[str, str]:
-    """
-    :param env_id: a ``Simple<Task><Configuration>-v0`` id
-    :return: ``(task, configuration)``, e.g. ``("Hopper", "Peaked")``
-    """
-    peaked = robustness_env(env_id)
-    task = peaked[len("Simple") : -len("Peaked-v0")]
-    return task, env_id[len("Simple") + len(task) : -len("-v0")]
+    task, _ = simplepol_envs.split_env_id(env_id)
+    return simplepol_envs.env_id(task, "Peaked")
 
 
 def make_spec(

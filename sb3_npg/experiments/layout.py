@@ -1,0 +1,191 @@
+"""
+The layout of a results folder, the one place that knows it::
+
+    <out>/<runs folder>/.lock                         one runner at a time (execution)
+    <out>/<runs folder>/damaged/<run id>-<time>/      damaged runs moved aside by --redo-damaged
+    <out>/<runs folder>/<run id>/                     one run (see RunSpec.run_id)
+        spec.json                                     the spec, written when the run starts
+        train.log, train.from<steps>.log, evaluate.log
+        <algo>/<env>_1/                               the zoo's folder: <env>.zip, <env>/vecnormalize.pkl,
+                                                      *.monitor.csv, rl_model_<steps>_steps.zip checkpoints
+        <algo>/<env>_2/, ...                          continuations from a checkpoint (continuations.json)
+        resume/                                       the checkpoint a continuation reads (-i)
+        tb/<env>/<ALGO>_1/events.out.tfevents.*       TensorBoard events (final/* scalars added by the evaluation)
+        evaluation.json, robustness.csv               the evaluation
+        run.json                                      the completion marker, written last
+    <out>/report/                                     the reports
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from sb3_npg.experiments.grid import RunSpec
+
+SPEC_FILE = "spec.json"
+EVALUATION_FILE = "evaluation.json"
+ROBUSTNESS_FILE = "robustness.csv"
+#: Written by the runner when it continues a run from a checkpoint (see :func:`training_parts`).
+CONTINUATIONS_FILE = "continuations.json"
+MARKER_FILE = "run.json"
+TRAIN_LOG = "train.log"
+EVALUATE_LOG = "evaluate.log"
+TENSORBOARD_FOLDER = "tb"
+RESUME_FOLDER = "resume"
+LOCK_FILE = ".lock"
+#: Where ``--redo-damaged`` moves damaged run folders, under the runs folder.
+DAMAGED_FOLDER = "damaged"
+REPORT_FOLDER = "report"
+#: The zoo's ``--save-freq`` checkpoints (``CheckpointCallback``'s names).
+CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip")
+
+
+def run_folder(out: str | Path, runs_folder: str, run_id: str) -> Path:
+    """
+    :param out: the results folder
+    :param runs_folder: the experiment's runs folder
+    :param run_id: the run's id
+    :return: the run's folder
+    """
+    return Path(out) / runs_folder / run_id
+
+
+def training_log(run_dir: Path, from_step: int | None = None) -> Path:
+    """
+    :param run_dir: the run's folder
+    :param from_step: the checkpoint a continuation starts from (``None``: the first training)
+    :return: the log of that training
+    """
+    return run_dir / (TRAIN_LOG if from_step is None else f"train.from{from_step}.log")
+
+
+def read_continuations(run_dir: Path) -> list[dict[str, Any]]:
+    """
+    :param run_dir: the run's folder
+    :return: the continuations of its training, ``{"folder", "from_step", "checkpoint"}`` each, oldest first
+        (none when the file is missing or unreadable)
+    """
+    try:
+        with open(run_dir / CONTINUATIONS_FILE) as file:
+            entries = json.load(file)
+    except (OSError, ValueError):
+        return []
+    return entries if isinstance(entries, list) else []
+
+
+def training_parts(run_dir: Path, spec: RunSpec) -> list[tuple[Path, int]]:
+    """
+    The zoo folders of a run's training: ``<run>/<algo>/<env>_1`` and, for a run continued from checkpoints, one
+    more folder per continuation (``<env>_2``, ...; listed in ``continuations.json`` by the runner).
+
+    :param run_dir: the run's folder
+    :param spec: the run
+    :return: ``(folder, step it started from)``, first to last
+    """
+    parts = [(run_dir / spec.algo / f"{spec.env_id}_1", 0)]
+    for entry in read_continuations(run_dir):
+        parts.append((run_dir / spec.algo / entry["folder"], int(entry["from_step"])))
+    return parts
+
+
+def next_zoo_folder(run_dir: Path, spec: RunSpec) -> str:
+    """
+    :param run_dir: the run's folder
+    :param spec: the run
+    :return: the folder the zoo creates for its next training in this run (as ``rl_zoo3.utils.get_latest_run_id``)
+    """
+    numbers = [0]
+    for folder in (run_dir / spec.algo).glob(f"{spec.env_id}_*"):
+        suffix = folder.name[len(spec.env_id) + 1 :]
+        if folder.is_dir() and suffix.isdigit():
+            numbers.append(int(suffix))
+    return f"{spec.env_id}_{max(numbers) + 1}"
+
+
+def model_path(run_dir: Path, spec: RunSpec) -> Path:
+    """
+    :param run_dir: the run's folder
+    :param spec: the run
+    :return: the saved model, ``<run>/<algo>/<env>_1/<env>.zip`` (the zoo's layout), or that of the last
+        continuation's folder
+    """
+    return training_parts(run_dir, spec)[-1][0] / f"{spec.env_id}.zip"
+
+
+def vecnormalize_path(run_dir: Path, spec: RunSpec) -> Path | None:
+    """
+    :param run_dir: the run's folder
+    :param spec: the run
+    :return: the VecNormalize statistics saved with the model (see
+        :func:`simplepol_envs.loading.find_vecnormalize`), or ``None`` when the run has none
+    """
+    from simplepol_envs.loading import find_vecnormalize  # imports SB3: not for every reader of the layout
+
+    path = find_vecnormalize(str(model_path(run_dir, spec)), spec.env_id)
+    return None if path is None else Path(path)
+
+
+def checkpoints(run_dir: Path, spec: RunSpec) -> list[tuple[int, Path, Path]]:
+    """
+    :param run_dir: the run's folder
+    :param spec: the run
+    :return: the zoo's checkpoints in all of the run's zoo folders, ``(steps, model, VecNormalize statistics)``
+        each (the statistics file may be missing), newest first
+    """
+    found = []
+    for path in (run_dir / spec.algo).glob(f"{spec.env_id}_*/rl_model_*_steps.zip"):
+        match = CHECKPOINT.fullmatch(path.name)
+        if match:
+            steps = int(match.group(1))
+            found.append((steps, path, path.with_name(f"rl_model_vecnormalize_{steps}_steps.pkl")))
+    return sorted(found, key=lambda item: item[0], reverse=True)
+
+
+def event_folder(run_dir: Path) -> Path | None:
+    """
+    :param run_dir: the run's folder
+    :return: the TensorBoard folder of the training (``<run>/tb/<env>/<ALGO>_1``), or ``None``
+    """
+    files = sorted((run_dir / TENSORBOARD_FOLDER).glob("*/*/events.out.tfevents.*"))
+    return files[0].parent if files else None
+
+
+def monitor_files(zoo_folder: Path) -> list[Path]:
+    """
+    :param zoo_folder: a zoo folder of the run (see :func:`training_parts`)
+    :return: its Monitor files, one per env
+    """
+    return sorted(zoo_folder.glob("*.monitor.csv"))
+
+
+def read_marker(run_dir: Path) -> dict[str, Any] | None:
+    """
+    :param run_dir: the run's folder
+    :return: the completion marker, or ``None`` when missing or unreadable
+    """
+    try:
+        with open(run_dir / MARKER_FILE) as file:
+            marker = json.load(file)
+    except (OSError, ValueError):
+        return None
+    return marker if isinstance(marker, dict) else None
+
+
+def write_json(path: Path, data: Any) -> None:
+    """
+    Write JSON atomically: to a temporary file in the same folder, then renamed.
+
+    :param path: the file
+    :param data: JSON-compatible data
+    """
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(temporary, "w") as file:
+        json.dump(data, file, indent=2)
+        file.flush()
+        os.fsync(file.fileno())
+    os.replace(temporary, path)

@@ -1,0 +1,154 @@
+"""The reports' markdown: the tables of :mod:`~sb3_npg.experiments.tables` as GitHub tables, and the provenance."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+from sb3_npg.experiments import paper
+from sb3_npg.experiments.grid import Experiment, hyperparameters
+from sb3_npg.experiments.layout import read_marker
+from sb3_npg.experiments.results import Run
+from simplepol_envs.extras import missing_extra
+
+try:
+    import pandas as pd
+except ImportError as error:
+    raise missing_extra("pandas", "plots", "the experiments' reports") from error
+
+
+def _number(value: float, digits: int = 0) -> str:
+    return "" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+def markdown_table(table: pd.DataFrame) -> str:
+    """
+    :param table: any table (cells are formatted with ``str``)
+    :return: a GitHub markdown table
+    """
+    header = "| " + " | ".join(str(column) for column in table.columns) + " |"
+    rule = "|" + "|".join("---" for _ in table.columns) + "|"
+    lines = ["| " + " | ".join(str(value) for value in row) + " |" for row in table.itertuples(index=False)]
+    return "\n".join([header, rule, *lines])
+
+
+def _with_spread(mean: float, std: float, count: int) -> str:
+    if count == 0 or math.isnan(mean):
+        return "n/a"
+    return f"{mean:.0f} ± {std:.0f}" if count > 1 else f"{mean:.0f}"
+
+
+def table1_markdown(table: pd.DataFrame, experiment: Experiment) -> str:
+    """
+    :param table: output of :func:`sb3_npg.experiments.tables.table1`
+    :param experiment: the experiment (row and column order)
+    :return: Table 1 as markdown, ours (mean ± std over seeds) beside the paper's
+    """
+    rows = []
+    for env in experiment.envs:
+        row = {"task": env}
+        for variant in experiment.variants:
+            for metric in ("stoc", "mean"):
+                cell = table[(table["env"] == env) & (table["variant"] == variant.name) & (table["metric"] == metric)]
+                ours = _with_spread(*cell[["mean", "std", "seeds"]].iloc[0]) if len(cell) else "not run"
+                key = "trpo" if variant.name == "trpo" else f"{variant.name}_{metric}"
+                row[f"{variant.name} {metric}"] = ours
+                if variant.name != "trpo" or metric == "stoc":
+                    row[f"{variant.name} {metric} (paper)"] = _number(paper.TABLE1.get(env, {}).get(key, math.nan))
+        rows.append(row)
+    return markdown_table(pd.DataFrame(rows))
+
+
+def table2_markdown(table: pd.DataFrame, experiment: Experiment) -> str:
+    """
+    :param table: output of :func:`sb3_npg.experiments.tables.table2`
+    :param experiment: the experiment (row and column order)
+    :return: Table 2 as markdown, ours (mean over the seeds that reached the threshold, and how many did) beside
+        the paper's
+    """
+    rows = []
+    for env in experiment.envs:
+        row = {"task": env, "threshold": _number(paper.THRESHOLDS.get(env, math.nan))}
+        for variant in experiment.variants:
+            cell = table[(table["env"] == env) & (table["variant"] == variant.name)]
+            if cell.empty:
+                ours = "not run"
+            else:
+                cell = cell.iloc[0]
+                budget = f"not reached in {int(cell['budget_steps'])} steps"
+                spread = _with_spread(cell["episodes"], cell["episodes_std"], int(cell["reached"]))
+                ours = budget if cell["reached"] == 0 else f"{spread} ({int(cell['reached'])}/{int(cell['seeds'])})"
+            reported = paper.TABLE2.get(env, {}).get(variant.name)
+            row[variant.name] = ours
+            row[f"{variant.name} (paper)"] = "n/a" if reported is None else _number(float(reported))
+        rows.append(row)
+    return markdown_table(pd.DataFrame(rows))
+
+
+def finals_markdown(table: pd.DataFrame, experiment: Experiment) -> str:
+    """
+    :param table: output of :func:`sb3_npg.experiments.tables.final_returns`
+    :param experiment: the experiment (row order, labels)
+    :return: final returns per env and variant as markdown
+    """
+    rows = []
+    for env in experiment.envs:
+        for variant in experiment.variants:
+            cells = table[(table["env"] == env) & (table["variant"] == variant.name)].set_index("metric")
+            if cells.empty:
+                continue
+            row = {"env": env, "variant": variant.display, "seeds": int(cells["seeds"].max())}
+            for metric in ("stoc", "mean", "train"):
+                row[metric] = (
+                    _with_spread(*cells.loc[metric, ["mean", "std", "seeds"]]) if metric in cells.index else ""
+                )
+            rows.append(row)
+    return markdown_table(pd.DataFrame(rows, columns=["env", "variant", "seeds", "stoc", "mean", "train"]))
+
+
+def robustness_markdown(summary: pd.DataFrame) -> str:
+    """
+    :param summary: the summary of :func:`sb3_npg.experiments.tables.robustness`
+    :return: one table per perturbation kind: a row per task, policy and training configuration, a column per
+        magnitude
+    """
+    cells = summary.assign(
+        cell=[
+            f"{mean:.2f} ± {std:.2f}"
+            for mean, std in zip(summary["distance_mean"], summary["distance_std"], strict=True)
+        ],
+        column=[f"{magnitude:g}" for magnitude in summary["magnitude"].round(3)],
+    )
+    keys = ["task", "policy", "configuration", "perturbation", "seeds"]
+    tables = []
+    for _, group in cells.groupby("perturbation", sort=False):
+        table = group.pivot_table(index=keys, columns="column", values="cell", aggfunc="first", sort=False)
+        tables.append(markdown_table(table[sorted(table.columns, key=float)].fillna("").reset_index()))
+    return "\n\n".join(tables)
+
+
+def provenance(runs: Sequence[Run], out: str | Path) -> str:
+    """
+    :param runs: the reported runs
+    :param out: the results folder
+    :return: how many runs, their seeds and budgets, an example command and the package versions, as markdown
+    """
+    if not runs:
+        return "No finished runs."
+    marker = read_marker(runs[0].folder) or {}
+    budgets = sorted({run.spec.n_timesteps for run in runs})
+    fractions = sorted(
+        {
+            f"{run.spec.n_timesteps / float(hyperparameters(run.spec.config, run.spec.env_id)['n_timesteps']):.3g}"
+            for run in runs
+        }
+    )
+    lines = [
+        f"Finished runs: {len(runs)}; seeds: {sorted({run.spec.seed for run in runs})}; "
+        f"steps per run: {', '.join(str(b) for b in budgets)} (budget: {', '.join(fractions)} of the configs' "
+        "n_timesteps).",
+        f"Example run: `{runs[0].spec.shell_command(out)}`",
+        "Versions: " + ", ".join(f"{k} {v}" for k, v in marker.get("versions", {}).items()),
+    ]
+    return "\n\n".join(lines)

@@ -1,0 +1,167 @@
+"""
+The results of finished runs: their TensorBoard scalars (tensorboard's ``EventAccumulator``) and learning curves.
+
+- learning curve: ``rollout/ep_rew_mean`` (mean return of the last 100 training episodes, actions sampled) against
+  ``time/total_timesteps``, and against the cumulative episode count (``time/episodes``, logged by NPG; for TRPO,
+  which does not log it, counted from the run's Monitor files);
+- final returns: the final evaluation's ``final/return_stoc`` and ``final/return_mean`` scalars.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sb3_npg.experiments.execution import run_state
+from sb3_npg.experiments.grid import Experiment, RunSpec, Variant, get_experiment
+from sb3_npg.experiments.layout import MARKER_FILE, event_folder, monitor_files, read_marker, training_parts
+from simplepol_envs.extras import missing_extra
+
+try:
+    import pandas as pd
+except ImportError as error:
+    raise missing_extra("pandas", "plots", "the experiments' reports") from error
+
+RETURN_TAG = "rollout/ep_rew_mean"
+EPISODES_TAG = "time/episodes"
+FINAL_TAGS = ("final/return_stoc", "final/return_mean", "final/return_stoc_std", "final/return_mean_std")
+
+
+@dataclass
+class Run:
+    """
+    A finished run and its TensorBoard scalars.
+
+    :param spec: the run
+    :param folder: its folder
+    :param scalars: tag -> table with columns ``step``, ``value``
+    """
+
+    spec: RunSpec
+    folder: Path
+    scalars: dict[str, pd.DataFrame]
+
+    def final(self, tag: str) -> float:
+        """
+        :param tag: a scalar tag
+        :return: its last value (NaN when not logged)
+        """
+        table = self.scalars.get(tag)
+        return float(table["value"].iloc[-1]) if table is not None and len(table) else math.nan
+
+
+def read_scalars(folder: str | Path) -> dict[str, pd.DataFrame]:
+    """
+    All scalars of a TensorBoard run folder (every event file in it).
+
+    :param folder: the folder holding ``events.out.tfevents.*`` files
+    :return: tag -> table with columns ``step``, ``value``, sorted by step (the last value of a repeated step)
+    """
+    from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
+
+    accumulator = EventAccumulator(str(folder), size_guidance={SCALARS: 0})
+    accumulator.Reload()
+    tables = {}
+    for tag in accumulator.Tags()[SCALARS]:
+        events = accumulator.Scalars(tag)
+        table = pd.DataFrame({"step": [e.step for e in events], "value": [float(e.value) for e in events]})
+        tables[tag] = table.drop_duplicates("step", keep="last").sort_values("step", ignore_index=True)
+    return tables
+
+
+def cells(experiment: Experiment) -> list[tuple[str, Variant]]:
+    """
+    :param experiment: an experiment
+    :return: its ``(env, variant)`` pairs, in grid order
+    """
+    return [(env, variant) for env in experiment.envs for variant in experiment.variants]
+
+
+def load_runs(out: str | Path, name: str) -> list[Run]:
+    """
+    The finished runs of an experiment (unfinished or damaged run folders are left out).
+
+    :param out: the results folder
+    :param name: the experiment
+    :return: the runs, in grid order (env, variant, seed)
+    """
+    experiment = get_experiment(name)
+    folder = Path(out) / experiment.runs_folder
+    if not folder.is_dir():
+        raise FileNotFoundError(f"No runs folder {folder}: run `python -m sb3_npg.experiments run {name}` first")
+    runs = []
+    for marker_file in sorted(folder.glob(f"*/{MARKER_FILE}")):
+        try:
+            spec = RunSpec.from_dict((read_marker(marker_file.parent) or {})["spec"])
+        except (TypeError, ValueError, KeyError, AttributeError):
+            warnings.warn(f"{marker_file} is damaged (not a run marker): its run is left out", stacklevel=2)
+            continue
+        if marker_file.parent.name != spec.run_id or run_state(spec, out) != "done":
+            warnings.warn(f"{marker_file.parent} is not a finished, intact run: it is left out", stacklevel=2)
+            continue
+        runs.append(Run(spec, marker_file.parent, read_scalars(event_folder(marker_file.parent))))
+    order = {(env, variant.name): i for i, (env, variant) in enumerate(cells(experiment))}
+    runs = [run for run in runs if (run.spec.env_id, run.spec.variant) in order]
+    return sorted(runs, key=lambda run: (order[run.spec.env_id, run.spec.variant], run.spec.seed))
+
+
+def _monitor_episodes(run: Run, steps: np.ndarray) -> np.ndarray:
+    """
+    Episodes finished by each global step, from the Monitor files (envs step in lockstep). A run continued from
+    a checkpoint has one zoo folder per part: a part's episodes count from the step it started from up to the
+    step the next part started from (what a part did after that checkpoint was thrown away).
+    """
+    parts = training_parts(run.folder, run.spec)
+    ends = []
+    for index, (folder, start) in enumerate(parts):
+        stop = parts[index + 1][1] if index + 1 < len(parts) else np.inf
+        files = monitor_files(folder)
+        for path in files:
+            part_ends = start + np.cumsum(pd.read_csv(path, skiprows=1)["l"].to_numpy()) * len(files)
+            ends.append(part_ends[part_ends <= stop])
+    ends_all = np.sort(np.concatenate(ends)) if ends else np.zeros(0)
+    return np.searchsorted(ends_all, steps, side="right").astype(float)
+
+
+def learning_curve(run: Run) -> pd.DataFrame:
+    """
+    :param run: a finished run
+    :return: columns ``step``, ``episodes``, ``return`` (one row per training iteration)
+    """
+    returns = run.scalars.get(RETURN_TAG, pd.DataFrame({"step": [], "value": []}))
+    curve = pd.DataFrame({"step": returns["step"].to_numpy(), "return": returns["value"].to_numpy()})
+    if EPISODES_TAG in run.scalars:
+        episodes = run.scalars[EPISODES_TAG].set_index("step")["value"]
+        curve["episodes"] = episodes.reindex(curve["step"]).to_numpy()
+    else:
+        curve["episodes"] = _monitor_episodes(run, curve["step"].to_numpy())
+    return curve[["step", "episodes", "return"]]
+
+
+def curves(runs: Sequence[Run]) -> pd.DataFrame:
+    """
+    :param runs: finished runs
+    :return: every run's :func:`learning_curve` with columns ``env``, ``variant``, ``seed`` added
+    """
+    tables = [
+        learning_curve(run).assign(env=run.spec.env_id, variant=run.spec.variant, seed=run.spec.seed) for run in runs
+    ]
+    columns = ["env", "variant", "seed", "step", "episodes", "return"]
+    return pd.concat(tables, ignore_index=True)[columns] if tables else pd.DataFrame(columns=columns)
+
+
+def first_reach(curve: pd.DataFrame, threshold: float) -> tuple[float, float]:
+    """
+    :param curve: a :func:`learning_curve`
+    :param threshold: the return to reach
+    :return: ``(episodes, steps)`` at the first row whose return is at least ``threshold`` (NaN, NaN if none)
+    """
+    reached = curve[curve["return"] >= threshold]
+    if reached.empty:
+        return math.nan, math.nan
+    return float(reached["episodes"].iloc[0]), float(reached["step"].iloc[0])
