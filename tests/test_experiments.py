@@ -141,6 +141,7 @@ def test_every_experiment_names_a_report(tmp_path: Path, monkeypatch: pytest.Mon
 # -- run and report ------------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_runs_are_ordinary_zoo_runs(table1_out: Path) -> None:
     for run_id in TABLE1_RUNS:
         run_dir = table1_out / "table1" / run_id
@@ -159,6 +160,7 @@ def test_runs_are_ordinary_zoo_runs(table1_out: Path) -> None:
         assert ("train/kl" in tags) == (len(tags["rollout/ep_rew_mean"]) > 1)
 
 
+@pytest.mark.slow
 def test_report_numbers_come_from_the_event_files(table1_out: Path) -> None:
     folder = table1_out / "report"
     table1 = pd.read_csv(folder / "table1.csv")
@@ -201,6 +203,7 @@ def test_report_numbers_come_from_the_event_files(table1_out: Path) -> None:
         assert (folder / png).read_bytes()[:8] == PNG_SIGNATURE
 
 
+@pytest.mark.slow
 def test_trpo_episodes_come_from_the_monitor_files(table1_out: Path) -> None:
     # TRPO logs no time/episodes: the report counts Monitor episodes; check that against NPG's own count.
     run_dir = table1_out / "table1" / TABLE1_RUNS[0]
@@ -212,6 +215,7 @@ def test_trpo_episodes_come_from_the_monitor_files(table1_out: Path) -> None:
     assert model_path(run_dir, run.spec).is_file()
 
 
+@pytest.mark.slow
 def test_robustness_report(robustness_out: Path) -> None:
     folder = robustness_out / "report"
     summary = pd.read_csv(folder / "robustness_distance.csv")
@@ -232,6 +236,7 @@ def test_robustness_report(robustness_out: Path) -> None:
 # -- resume --------------------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_interrupted_grid_resumes_and_finishes_only_the_rest(table1_out: Path, tmp_path: Path) -> None:
     out = tmp_path / "results"
     shutil.copytree(table1_out / "table1", out / "table1")
@@ -289,6 +294,7 @@ def test_checkpoint_frequency_is_whole_iterations() -> None:
     assert not dataclasses.replace(npg, params=(("normalize", "False"),)).normalized()
 
 
+@pytest.mark.slow
 def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: Path) -> None:
     # NPG linear on Hopper-v5, iterations of 1000 steps, a 4000-step budget (4e-3 of the config's 1e6).
     args = ["table1", "--seeds", "1", "--budget", "4e-3", "--params", "n_steps:1000", "--eval-episodes", "2"]
@@ -362,6 +368,7 @@ def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: P
     assert sorted(path.name for path in run_dir.glob("train*.log")) == ["train.from2000.log"]
 
 
+@pytest.mark.slow
 def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
     fast = {"seeds": 1, "only": TABLE1_RUNS[:1], "extra_params": {"n_steps": "1000"}, "eval_episodes": 2}
     (spec,) = build_grid("table1", budget=1e-4, **fast)
@@ -453,6 +460,7 @@ def ray_head() -> tuple[str, dict[str, str]]:
         shutil.rmtree(temp, ignore_errors=True)
 
 
+@pytest.mark.slow
 def test_ray_gives_the_same_report_as_the_local_path(
     ray_head: tuple[str, dict[str, str]], table1_out: Path, tmp_path: Path
 ) -> None:
@@ -471,6 +479,7 @@ def test_ray_gives_the_same_report_as_the_local_path(
 # -- notebooks -----------------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("notebook", "fixture"), [("learning_curves", "table1_out"), ("robustness", "robustness_out")])
 def test_notebook_executes(notebook: str, fixture: str, request: pytest.FixtureRequest, monkeypatch) -> None:
     out = request.getfixturevalue(fixture)

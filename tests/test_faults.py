@@ -123,7 +123,7 @@ def test_non_finite_batch_is_dropped_and_training_goes_on(
         assert model.non_finite.repaired_observations == 20 and log["train/repaired_observations"].max() == 20
 
 
-@pytest.mark.parametrize("policy", ["MlpPolicy", "RFFPolicy"])
+@pytest.mark.parametrize("policy", [pytest.param("MlpPolicy", marks=pytest.mark.slow), "RFFPolicy"])
 def test_non_finite_observations_do_not_crash_the_other_policies(tmp_path: Path, policy: str) -> None:
     # MlpPolicy acts through SB3's loop, where a NaN observation used to fail torch's distribution check.
     model, _, told = train_with_fault(tmp_path, policy, InjectFault(gym.make(PENDULUM), "observation", start=10))
@@ -346,6 +346,7 @@ def test_play_numbers_are_checked(tmp_path: Path) -> None:
 # -- the experiment runner: a lock, signals that stop the trainings, damaged runs kept -------------------------------
 
 
+@pytest.mark.slow
 def test_second_runner_is_refused_and_sigterm_stops_the_training(tmp_path: Path) -> None:
     out, hold = tmp_path / "results", tmp_path / "hold"
     args = ["run", *TABLE1_ARGS, "--workers", "1", "--out", str(out)]
@@ -372,6 +373,7 @@ def _copy_run(table1_out: Path, out: Path, run_id: str) -> Path:
     return out / "table1" / run_id
 
 
+@pytest.mark.slow
 def test_damaged_marker_keeps_the_finished_run(table1_out: Path, tmp_path: Path) -> None:
     out = tmp_path / "results"
     run_dir = _copy_run(table1_out, out, TABLE1_RUNS[0])
@@ -398,6 +400,7 @@ def test_damaged_marker_keeps_the_finished_run(table1_out: Path, tmp_path: Path)
     assert run_state(spec, out) == "incomplete"
 
 
+@pytest.mark.slow
 def test_report_leaves_out_a_marker_with_unexpected_content(table1_out: Path, tmp_path: Path) -> None:
     out = tmp_path / "results"
     for run_id in TABLE1_RUNS:

@@ -157,7 +157,8 @@ def test_predict_deterministic_is_the_mean_action():
     observations = np.random.default_rng(1).normal(size=(8, 3)).astype(np.float32)
     mean, _ = model.policy.mean_and_log_std(th.as_tensor(observations))
     low, high = model.action_space.low, model.action_space.high
-    np.testing.assert_allclose(model.predict(observations, deterministic=True)[0], np.clip(mean.detach(), low, high))
+    expected = np.clip(mean.detach().numpy(), low, high)
+    np.testing.assert_allclose(model.predict(observations, deterministic=True)[0], expected)
 
 
 def test_non_finite_advantages_drop_the_batch_and_keep_the_parameters():
@@ -226,6 +227,7 @@ def test_vec_normalize_and_several_envs():
     assert model.n_episodes == 4
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fisher", ["empirical", "analytic"])
 def test_linear_npg_solves_inverted_pendulum(fisher):
     env = make_vec_env("InvertedPendulum-v5", n_envs=1, seed=0)

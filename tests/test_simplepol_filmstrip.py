@@ -39,6 +39,7 @@ def zoo_run(tmp_path_factory):
     return folder
 
 
+@pytest.mark.slow
 def test_record_episode_from_a_lying_start(tmp_path):
     env = simplepol_envs.make(ENV_ID, render_mode="rgb_array", width=64, height=48, **filmstrip.STARTS["lying"])
     video = tmp_path / "hopper.mp4"

@@ -25,6 +25,7 @@ def swimmer_model(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_record_command_writes_a_playable_mp4(swimmer_model, tmp_path):
     video = tmp_path / "videos" / "swimmer.mp4"
     command = [sys.executable, "-m", "simplepol_envs.play", "--model", swimmer_model]
@@ -40,6 +41,7 @@ def test_record_command_writes_a_playable_mp4(swimmer_model, tmp_path):
     assert frames.std() > 0
 
 
+@pytest.mark.slow
 def test_record_in_process_with_default_script(swimmer_model, tmp_path, capsys):
     video = tmp_path / "default.mp4"
     args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--record", str(video)]

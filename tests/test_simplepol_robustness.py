@@ -64,6 +64,7 @@ def test_cli_writes_csv_and_png(hopper_model, tmp_path):
     assert distance[-300.0] < distance[0.0] < distance[300.0]
 
 
+@pytest.mark.slow
 def test_module_command_exits_cleanly(hopper_model, tmp_path):
     command = [sys.executable, "-m", "simplepol_envs.robustness", "--model", hopper_model]
     command += ["--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "50", "--episodes", "1", "--max-steps", "10"]

@@ -70,6 +70,7 @@ def scalar_tags(folder: Path) -> set[str]:
     return set(accumulator.Tags()["scalars"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", RUNS)
 def test_train_writes_the_zoo_logs_folder(trained: dict[str, Path], name: str) -> None:
     algo, _, env_id = RUNS[name]
@@ -85,6 +86,7 @@ def test_train_writes_the_zoo_logs_folder(trained: dict[str, Path], name: str) -
         assert {"train/step_size", "train/explained_variance", "time/episodes"} <= tags
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", RUNS)
 def test_enjoy_runs_the_trained_agent_headless(
     trained: dict[str, Path], name: str, capsys: pytest.CaptureFixture[str]
@@ -97,6 +99,7 @@ def test_enjoy_runs_the_trained_agent_headless(
     assert "Episode Reward" in out
 
 
+@pytest.mark.slow
 def test_enjoy_reads_logs_by_default(
     trained: dict[str, Path], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -115,6 +118,7 @@ def test_enjoy_never_downloads(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
         zoo.main(["enjoy", "--algo", "npg", "--env", "Hopper-v5", "--no-render", "-f", "rl-trained-agents"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["npg_linear-Hopper", "npg_rff-Simple"])
 def test_record_video_writes_an_mp4(trained: dict[str, Path], name: str) -> None:
     algo, _, env_id = RUNS[name]
@@ -126,6 +130,7 @@ def test_record_video_writes_an_mp4(trained: dict[str, Path], name: str) -> None
     assert video.stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_record_training_joins_the_videos(trained: dict[str, Path]) -> None:
     logs = trained["npg_linear-Hopper"] / "logs"
     output = trained["npg_linear-Hopper"] / "training-video"
@@ -134,6 +139,7 @@ def test_record_training_joins_the_videos(trained: dict[str, Path]) -> None:
     assert any(path.name.startswith("best-model") for path in output.glob("*.mp4"))
 
 
+@pytest.mark.slow
 def test_plots(trained: dict[str, Path], tmp_path: Path) -> None:
     logs = tmp_path / "logs"
     # Two runs (the zoo's tables need more than one): the evaluated one and a copy of it.
@@ -153,6 +159,7 @@ def test_plots(trained: dict[str, Path], tmp_path: Path) -> None:
     plt.close("all")
 
 
+@pytest.mark.slow
 def test_optimize_into_sqlite_and_resume(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     storage = f"sqlite:///{tmp_path / 'npg.db'}"
@@ -225,6 +232,7 @@ def test_unknown_command(capsys: pytest.CaptureFixture[str]) -> None:
     assert "unknown command 'trian'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_command_line() -> None:
     """``python -m sb3_npg.zoo`` is the same program, with npg among the zoo's algorithms."""
     result = subprocess.run(

@@ -80,6 +80,7 @@ def make_manager(algo: str, env_id: str, config: str, log_folder: Path, **custom
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", ENV_IDS)
 @pytest.mark.parametrize("name", FILES)
 def test_every_entry_builds_and_trains(name: str, env_id: str, tmp_path: Path) -> None:
