@@ -55,6 +55,7 @@ import simplepol_envs  # noqa: F401  (registers the Simple*-v0 tasks)
 from sb3_npg.configs import DEFAULT_CONFIG, config_file
 from sb3_npg.hyperparams_opt import convert_npg_params, current_context, sample_npg_params, search_context
 from sb3_npg.npg import NPG
+from simplepol_envs.extras import missing_extra
 
 ALGO = "npg"
 #: Where ``enjoy``/``record_video``/``record_training`` look for agents unless ``-f/--folder`` says otherwise.
@@ -219,12 +220,21 @@ def enjoy(args: Sequence[str]) -> None:
         rl_zoo3.enjoy.enjoy()
 
 
+def _require_moviepy(command: str) -> None:
+    """Fail with the extra to install when moviepy (with which SB3's ``VecVideoRecorder`` writes) is missing."""
+    try:
+        import moviepy  # noqa: F401
+    except ImportError as error:
+        raise missing_extra("moviepy", "video", f"sb3-npg-zoo {command}") from error
+
+
 def record_video(args: Sequence[str]) -> None:
     """
     ``rl_zoo3.record_video``: record an mp4 of a trained agent (``logs/`` by default).
 
     :param args: the zoo's ``record_video`` flags
     """
+    _require_moviepy("record_video")
     with _argv("record_video", _with_default_folder(args)):
         runpy.run_module("rl_zoo3.record_video", run_name="__main__")
 
@@ -235,7 +245,10 @@ def _ffmpeg_on_path() -> Iterator[None]:
     if shutil.which("ffmpeg") is not None:
         yield
         return
-    import imageio_ffmpeg
+    try:
+        import imageio_ffmpeg
+    except ImportError as error:
+        raise missing_extra("imageio-ffmpeg", "video", "sb3-npg-zoo record_training (without an ffmpeg)") from error
 
     path = os.environ.get("PATH")
     with tempfile.TemporaryDirectory() as folder:
@@ -268,6 +281,7 @@ def record_training(args: Sequence[str]) -> None:
 
     :param args: the zoo's ``record_training`` flags
     """
+    _require_moviepy("record_training")
     with ExitStack() as stack:
         stack.enter_context(_argv("record_training", _with_default_folder(args)))
         stack.enter_context(_patched(subprocess, "call", _call_with_npg(subprocess.call)))

@@ -7,10 +7,12 @@ perturbations and the robustness evaluation also run on the stock v5 envs.
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
+
+from simplepol_envs.extras import missing_extra
 
 if TYPE_CHECKING:
     from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
@@ -294,3 +296,21 @@ def check_arguments(
             numbers = _is_number(low) and _is_number(high) and not (np.isnan(low) or np.isnan(high))
             if not (numbers and (allow_inf or np.isfinite([low, high]).all()) and low <= high):
                 raise ValueError(f"{name} must be a pair of {kind}numbers (low, high) with low <= high, got {value!r}")
+
+
+def video_writer(path: str, fps: float) -> Any:
+    """
+    An mp4 writer (imageio with its ffmpeg plugin, ``imageio-ffmpeg``), in a folder created if missing.
+
+    :param path: the video file
+    :param fps: frames per second
+    :return: the writer: ``append_data(frame)``, then ``close()`` (or use it as a context manager)
+    :raise ImportError: naming the ``video`` extra when imageio or imageio-ffmpeg is missing
+    """
+    try:
+        import imageio
+        import imageio_ffmpeg  # noqa: F401  (the plugin that writes mp4)
+    except ImportError as error:
+        raise missing_extra(error.name or "imageio", "video", "writing a video") from error
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    return imageio.get_writer(path, fps=fps, macro_block_size=1)

@@ -21,6 +21,8 @@ import gymnasium as gym
 import numpy as np
 
 import simplepol_envs
+from simplepol_envs._utils import video_writer
+from simplepol_envs.extras import missing_extra
 from simplepol_envs.loading import (
     add_model_arguments,
     check_spaces,
@@ -89,12 +91,9 @@ def record_episode(
     strip = Filmstrip(dt=float(env.unwrapped.dt))
     writer, video_every = None, 1
     if video is not None:
-        import imageio
-
         render_fps = float(env.metadata.get("render_fps") or 1.0 / strip.dt)
         video_every = max(1, round(render_fps / target_fps))
-        os.makedirs(os.path.dirname(os.path.abspath(video)), exist_ok=True)
-        writer = imageio.get_writer(video, fps=render_fps / video_every, macro_block_size=1)
+        writer = video_writer(video, render_fps / video_every)
     try:
         obs, _ = env.reset(seed=seed)
         step, done = 0, False
@@ -141,7 +140,10 @@ def save_filmstrip(strip: Filmstrip, path: str, title: str | None = None, dpi: i
     :param title: a title above the row
     :param dpi: resolution (a frame is shown at its pixel size at this dpi)
     """
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError as error:
+        raise missing_extra("matplotlib", "plots", "the filmstrip") from error
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

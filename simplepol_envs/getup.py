@@ -24,10 +24,10 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
-import pandas as pd
 from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
+from simplepol_envs.extras import missing_extra
 from simplepol_envs.loading import (
     add_model_arguments,
     check_spaces,
@@ -36,6 +36,11 @@ from simplepol_envs.loading import (
     policy_fn,
     resolve_vecnormalize,
 )
+
+try:
+    import pandas as pd
+except ImportError as error:
+    raise missing_extra("pandas", "plots", "the get-up evaluation") from error
 
 #: start name -> constructor arguments of the planar tasks: lying starts of the Diverse distribution, standing ones.
 STARTS: dict[str, dict[str, Any]] = {"lying": {"prone_fraction": 1.0}, "standing": {"prone_fraction": 0.0}}

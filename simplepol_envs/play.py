@@ -26,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 
 import simplepol_envs
+from simplepol_envs._utils import video_writer
 from simplepol_envs.loading import add_model_arguments, check_spaces, load_model, policy_fn, resolve_vecnormalize
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
 
@@ -87,13 +88,10 @@ def record(
     :param target_fps: frames are dropped to approach this rate while keeping real time
     :return: the number of frames written
     """
-    import imageio
-
     render_fps = float(env.metadata.get("render_fps") or 1.0 / env.unwrapped.dt)
     every = max(1, round(render_fps / target_fps))
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     frames = 0
-    with imageio.get_writer(path, fps=render_fps / every, macro_block_size=1) as writer:
+    with video_writer(path, render_fps / every) as writer:
         for episode in range(n_episodes):
             obs, _ = env.reset(seed=seed + episode)
             writer.append_data(env.render())

@@ -13,7 +13,7 @@ try:
     import pandas as pd
     from matplotlib.figure import Figure
 except ImportError as error:
-    raise missing_extra(error.name or "matplotlib", "plots", "the experiments' plots") from error
+    raise missing_extra((error.name or "matplotlib").partition(".")[0], "plots", "the experiments' plots") from error
 
 #: Figure 5's x axis labels by perturbation kind.
 ROBUSTNESS_XLABELS = {"turn": "heading change (rad)", "push": "push force (N) for 0.5 s"}
