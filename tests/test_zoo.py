@@ -18,8 +18,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_npg import zoo
+from sb3_npg.configs import config_file
 
-CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 STEPS = 3000
 # Small budgets: one env, 1000-step iterations (a full episode of the Simple tasks, which never terminate).
 FAST = ["-n", str(STEPS), "--num-threads", "1", "--seed", "0", "-params", "n_envs:1", "n_steps:1000", "batch_size:200"]
@@ -32,7 +32,7 @@ RUNS = {
     "trpo-Hopper": ("trpo", "trpo.yml", "Hopper-v5"),
     "trpo-Simple": ("trpo", "trpo.yml", "SimpleHopperDiverse-v0"),
 }
-RFF_HOPPER = ["train", "--algo", "npg", "--env", "Hopper-v5", "-conf", str(CONFIGS / "npg_rff.yml")]
+RFF_HOPPER = ["train", "--algo", "npg", "--env", "Hopper-v5", "-conf", str(config_file("npg_rff.yml"))]
 # The run that is also evaluated during training, for all_plots.
 EVALUATED = "npg_linear-Hopper"
 
@@ -56,7 +56,9 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         folder = tmp_path_factory.mktemp(name)
         evaluation = ["--eval-freq", "1000", "--eval-episodes", "2"] if name == EVALUATED else ["--eval-freq", "-1"]
         logs = ["-f", str(folder / "logs"), "-tb", str(folder / "runs")]
-        zoo.main(["train", "--algo", algo, "--env", env_id, "-conf", str(CONFIGS / config), *FAST, *evaluation, *logs])
+        zoo.main(
+            ["train", "--algo", algo, "--env", env_id, "-conf", str(config_file(config)), *FAST, *evaluation, *logs]
+        )
         folders[name] = folder
     return folders
 
@@ -68,6 +70,7 @@ def scalar_tags(folder: Path) -> set[str]:
     return set(accumulator.Tags()["scalars"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", RUNS)
 def test_train_writes_the_zoo_logs_folder(trained: dict[str, Path], name: str) -> None:
     algo, _, env_id = RUNS[name]
@@ -83,6 +86,7 @@ def test_train_writes_the_zoo_logs_folder(trained: dict[str, Path], name: str) -
         assert {"train/step_size", "train/explained_variance", "time/episodes"} <= tags
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", RUNS)
 def test_enjoy_runs_the_trained_agent_headless(
     trained: dict[str, Path], name: str, capsys: pytest.CaptureFixture[str]
@@ -95,6 +99,7 @@ def test_enjoy_runs_the_trained_agent_headless(
     assert "Episode Reward" in out
 
 
+@pytest.mark.slow
 def test_enjoy_reads_logs_by_default(
     trained: dict[str, Path], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -113,6 +118,7 @@ def test_enjoy_never_downloads(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
         zoo.main(["enjoy", "--algo", "npg", "--env", "Hopper-v5", "--no-render", "-f", "rl-trained-agents"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["npg_linear-Hopper", "npg_rff-Simple"])
 def test_record_video_writes_an_mp4(trained: dict[str, Path], name: str) -> None:
     algo, _, env_id = RUNS[name]
@@ -124,6 +130,7 @@ def test_record_video_writes_an_mp4(trained: dict[str, Path], name: str) -> None
     assert video.stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_record_training_joins_the_videos(trained: dict[str, Path]) -> None:
     logs = trained["npg_linear-Hopper"] / "logs"
     output = trained["npg_linear-Hopper"] / "training-video"
@@ -132,6 +139,7 @@ def test_record_training_joins_the_videos(trained: dict[str, Path]) -> None:
     assert any(path.name.startswith("best-model") for path in output.glob("*.mp4"))
 
 
+@pytest.mark.slow
 def test_plots(trained: dict[str, Path], tmp_path: Path) -> None:
     logs = tmp_path / "logs"
     # Two runs (the zoo's tables need more than one): the evaluated one and a copy of it.
@@ -151,6 +159,7 @@ def test_plots(trained: dict[str, Path], tmp_path: Path) -> None:
     plt.close("all")
 
 
+@pytest.mark.slow
 def test_optimize_into_sqlite_and_resume(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     storage = f"sqlite:///{tmp_path / 'npg.db'}"
@@ -223,6 +232,7 @@ def test_unknown_command(capsys: pytest.CaptureFixture[str]) -> None:
     assert "unknown command 'trian'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_command_line() -> None:
     """``python -m sb3_npg.zoo`` is the same program, with npg among the zoo's algorithms."""
     result = subprocess.run(
