@@ -2,6 +2,7 @@
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -52,6 +53,52 @@ def gaussian_kl(mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Tensor, log_
     var_ratio = th.exp(2.0 * (log_std_p - log_std_q))
     mean_term = ((mean_p - mean_q) * th.exp(-log_std_q)) ** 2
     return 0.5 * (var_ratio + mean_term - 1.0 - 2.0 * (log_std_p - log_std_q)).sum(dim=-1)
+
+
+@dataclass(frozen=True, eq=False)
+class NumpyLinearHead:
+    """
+    ``mean = s W^T + b`` in NumPy: a picklable copy of a linear mean action (sent to sampling workers).
+
+    :param weight_t: ``W^T``, shape (input_dim, action_dim)
+    :param bias: ``b``, shape (action_dim,)
+    """
+
+    weight_t: np.ndarray
+    bias: np.ndarray
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        return observations.reshape(len(observations), -1) @ self.weight_t + self.bias
+
+
+@dataclass(frozen=True, eq=False)
+class NumpyConstantMean:
+    """
+    ``mean = b`` whatever the observation: an RFF policy before its bandwidth is known (``W = 0``).
+
+    :param bias: ``b``, shape (action_dim,)
+    """
+
+    bias: np.ndarray
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self.bias, (len(observations), self.bias.shape[0])).copy()
+
+
+@dataclass(frozen=True, eq=False)
+class NumpyFeatureHead:
+    """
+    ``mean = head(features(s))``: a linear head on a fixed NumPy feature map.
+
+    :param features: the feature map, from flattened observations to features
+    :param head: the linear head on the features
+    """
+
+    features: Callable[[np.ndarray], np.ndarray]
+    head: NumpyLinearHead
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        return self.head(self.features(observations.reshape(len(observations), -1)))
 
 
 class GaussianActor(nn.Module):
@@ -199,13 +246,18 @@ class NPGPolicy(BasePolicy):
         """
         A NumPy copy of the current mean action, for rollouts without per-step PyTorch overhead.
 
-        :return: a function from a batch of observations to mean actions, or None if the actor is not linear
+        :return: a picklable function from a batch of observations to mean actions, or None if the actor is not
+            linear
         """
         if not self.actor.is_linear:
             return None
         weight_t = self.actor.action_net.weight.detach().cpu().numpy().T.copy()
         bias = self.actor.action_net.bias.detach().cpu().numpy().copy()
-        return lambda observations: observations.reshape(len(observations), -1) @ weight_t + bias
+        return NumpyLinearHead(weight_t, bias)
+
+    def mean_ignores_observations(self) -> bool:
+        """Whether the mean action is the same for every observation (a linear head with ``W = 0``, as at start)."""
+        return self.actor.is_linear and not bool(self.actor.action_net.weight.any())
 
     # -- SB3 policy interface -----------------------------------------------------------------------------
 
@@ -292,13 +344,10 @@ class RFFPolicy(NPGPolicy):
         """Whether the bandwidth ``nu`` still has to be estimated from data."""
         return not self.actor_features.bandwidth_is_set
 
-    def _mean_ignores_features(self) -> bool:
-        return not bool(self.actor.action_net.weight.any())
-
     def actor_inputs(self, obs: th.Tensor) -> th.Tensor:
         flat = self.flat_observations(obs)
         if self.needs_bandwidth:
-            if not self._mean_ignores_features():
+            if not self.mean_ignores_observations():
                 raise RuntimeError("RFFPolicy has trained weights but no bandwidth: set it with fit_bandwidth()")
             # Before the bandwidth is estimated W = 0, so the mean W y + b = b does not depend on y.
             return th.zeros(flat.shape[0], self.n_features, dtype=flat.dtype, device=flat.device)
@@ -316,12 +365,11 @@ class RFFPolicy(NPGPolicy):
     def numpy_mean_action(self) -> Callable[[np.ndarray], np.ndarray] | None:
         linear_head = super().numpy_mean_action()
         if self.needs_bandwidth:
-            if not self._mean_ignores_features():
+            if not self.mean_ignores_observations():
                 raise RuntimeError("RFFPolicy has trained weights but no bandwidth: set it with fit_bandwidth()")
-            bias = self.actor.action_net.bias.detach().cpu().numpy().copy()
-            return lambda observations: np.broadcast_to(bias, (len(observations), bias.shape[0])).copy()
-        features = self.actor_features.numpy_forward()
-        return lambda observations: linear_head(features(observations.reshape(len(observations), -1)))
+            return NumpyConstantMean(self.actor.action_net.bias.detach().cpu().numpy().copy())
+        assert isinstance(linear_head, NumpyLinearHead)
+        return NumpyFeatureHead(self.actor_features.numpy_forward(), linear_head)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -1,7 +1,7 @@
 """Fixed (never trained) feature maps used by the NPG policies and value functions."""
 
 import math
-from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import torch as th
@@ -26,6 +26,22 @@ def mean_pairwise_distance(observations: th.Tensor, max_samples: int = MAX_BANDW
         index = th.linspace(0, observations.shape[0] - 1, max_samples).long()
         observations = observations[index]
     return float(th.pdist(observations).mean())
+
+
+@dataclass(frozen=True, eq=False)
+class NumpyFourierFeatures:
+    """
+    ``y = sin(s P^T / nu + phi)`` in NumPy (same float32 math as :class:`RandomFourierFeatures`), picklable.
+
+    :param projection_t: ``P^T / nu``, shape (obs_dim, n_features)
+    :param phase: ``phi``, shape (n_features,)
+    """
+
+    projection_t: np.ndarray
+    phase: np.ndarray
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        return np.sin(observations @ self.projection_t + self.phase)
 
 
 class RandomFourierFeatures(nn.Module):
@@ -81,13 +97,12 @@ class RandomFourierFeatures(nn.Module):
             )
         return th.sin(observations @ self.projection.T / self.bandwidth + self.phase)
 
-    def numpy_forward(self) -> Callable[[np.ndarray], np.ndarray]:
+    def numpy_forward(self) -> NumpyFourierFeatures:
         """
         :return: a NumPy version of :meth:`forward` for fast per-step rollouts (same float32 math)
         """
         projection_t = (self.projection.T / self.bandwidth).detach().cpu().numpy()
-        phase = self.phase.detach().cpu().numpy()
-        return lambda observations: np.sin(observations @ projection_t + phase)
+        return NumpyFourierFeatures(projection_t, self.phase.detach().cpu().numpy())
 
 
 class QuadraticFeatures(nn.Module):
