@@ -2,6 +2,7 @@
 
 import copy
 import math
+import time
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -12,11 +13,13 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import unwrap_wrapper
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import explained_variance
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch.func import functional_call
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
@@ -29,6 +32,16 @@ from sb3_npg.natural_gradient import (
     natural_gradient_step,
 )
 from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
+from sb3_npg.sampling import (
+    ObservationNormalizer,
+    Sampler,
+    SampleRequest,
+    Segment,
+    check_sampler_kwargs,
+    concatenate,
+    env_recipes,
+    make_sampler,
+)
 from sb3_npg.sanitize import NonFiniteGuard
 from sb3_npg.value_functions import fit_least_squares, fit_regression
 
@@ -73,6 +86,10 @@ class NPG(OnPolicyAlgorithm):
     :param n_critic_updates: epochs of MLP value-function regression per iteration
     :param batch_size: minibatch size of the value-function regression
     :param vf_ridge: relative ridge coefficient of the quadratic least-squares value function
+    :param n_workers: sampling workers (see "Parallel sampling" below); 1 (default): the rollout runs in this process
+    :param sampler_kwargs: ``ray_address`` (a Ray cluster: the workers run there as actors; with it even one worker
+        is remote) and ``timeout`` (seconds a worker may take to start or to return one batch, default 600; then
+        the training stops with an error)
     :param stats_window_size: window of the rollout logging, in episodes
     :param tensorboard_log: TensorBoard log folder (None: no logging)
     :param policy_kwargs: keyword arguments of the policy (``log_std_init``, ``value_function``,
@@ -82,6 +99,21 @@ class NPG(OnPolicyAlgorithm):
     :param device: PyTorch device; the CPU is fastest for these small models
     :param monitor_wrapper: wrap the env in a ``Monitor`` (episode statistics)
     :param _init_setup_model: build the network at creation
+
+    Parallel sampling (``n_workers > 1`` or a ``ray_address``): each worker owns a contiguous share of the training
+    env's ``n_envs`` copies (so ``n_envs >= n_workers``; rebuilt from their gymnasium specs, see
+    :mod:`sb3_npg.sampling`) and a NumPy copy of the actor; per iteration it steps its copies ``n_steps`` times and
+    returns the segment at once. The policy acts on observations normalized with the ``VecNormalize`` statistics of
+    the iteration's start (frozen during it; the workers' raw-observation moments are merged after it, in worker
+    order). The main process fills the ``RolloutBuffer`` (one column per env copy), bootstraps timeouts and computes
+    GAE as the one-process path does, then replays the batch step by step: ``num_timesteps`` grows by ``n_envs`` and
+    ``callback.on_step()`` is called once per step, in order, after the whole batch arrived, with ``dones``,
+    ``rewards``, ``new_obs`` and ``infos`` of that step in ``locals`` (``infos`` are those of the steps that ended an
+    episode; others are empty). Step-counting callbacks (progress bar, ``CheckpointCallback``, ``EvalCallback``,
+    ``StopTrainingOnMaxEpisodes``) so keep their frequencies in env steps; they see the VecNormalize statistics of
+    the whole batch. A seed and a worker count fix the result (locally and on Ray); another worker count gives
+    other numbers. Only linear-head policies (``LinearPolicy``, ``RFFPolicy``) sample in workers. The workers live
+    for one ``learn()`` call and start new episodes in the next.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -108,6 +140,8 @@ class NPG(OnPolicyAlgorithm):
         n_critic_updates: int = 5,
         batch_size: int = 256,
         vf_ridge: float = 1e-5,
+        n_workers: int = 1,
+        sampler_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -131,6 +165,8 @@ class NPG(OnPolicyAlgorithm):
             n_critic_updates=n_critic_updates,
             batch_size=batch_size,
             vf_ridge=vf_ridge,
+            n_workers=n_workers,
+            sampler_kwargs=sampler_kwargs,
         )
         super().__init__(
             policy,
@@ -164,6 +200,9 @@ class NPG(OnPolicyAlgorithm):
         self.n_critic_updates = n_critic_updates
         self.batch_size = batch_size
         self.vf_ridge = vf_ridge
+        self.n_workers = n_workers
+        self.sampler_kwargs = dict(sampler_kwargs or {})
+        self._sampler: Sampler | None = None
         self.n_episodes = 0
         self.n_skipped_steps = 0
         self.non_finite = NonFiniteGuard()
@@ -185,6 +224,193 @@ class NPG(OnPolicyAlgorithm):
         super()._setup_model()
         if not isinstance(self.policy, NPGPolicy):
             raise ValueError(f"NPG needs an NPGPolicy (LinearPolicy, RFFPolicy, MlpPolicy), got {type(self.policy)}")
+        if self.parallel_sampling:
+            self._check_parallel_sampling()
+
+    # -- parallel sampling (see sb3_npg.sampling) ---------------------------------------------------------------
+
+    @property
+    def parallel_sampling(self) -> bool:
+        """Whether rollouts are sampled by workers (``n_workers > 1`` or a ``ray_address``)."""
+        return self.n_workers > 1 or self.sampler_kwargs.get("ray_address") is not None
+
+    def _check_parallel_sampling(self) -> None:
+        if not self.policy.actor.is_linear:
+            raise ValueError(
+                f"NPG(n_workers={self.n_workers}): only linear-head policies (LinearPolicy, RFFPolicy) sample in "
+                f"workers, got {type(self.policy).__name__} with hidden layers"
+            )
+        if self.env is None:
+            return
+        if self.env.num_envs < self.n_workers:
+            raise ValueError(
+                f"NPG(n_workers={self.n_workers}) needs at least as many env copies, got n_envs={self.env.num_envs}: "
+                "each worker steps whole copies (e.g. make_vec_env(id, n_envs=n_workers) with n_steps divided by "
+                "n_workers keeps the batch)"
+            )
+        env_recipes(self.env)  # raises if a worker cannot rebuild the env
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_sampler"]
+
+    def _start_sampler(self) -> Sampler:
+        if self._sampler is None:
+            assert self.env is not None
+            self._check_parallel_sampling()
+            self._sampler = make_sampler(
+                env_recipes(self.env), self.n_workers, self.seed, self.num_timesteps, **self.sampler_kwargs
+            )
+            self._last_episode_starts = np.ones(self.env.num_envs, dtype=bool)  # the workers' copies start anew
+        return self._sampler
+
+    def close_sampler(self) -> None:
+        """Stop the sampling workers, if any (``learn`` does it when it returns or raises)."""
+        if self._sampler is not None:
+            sampler, self._sampler = self._sampler, None
+            sampler.close()
+
+    def _collect_sampled_rollouts(
+        self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer, n_rollout_steps: int
+    ) -> bool:
+        """:meth:`collect_rollouts` with workers (see the class docstring)."""
+        env, self._last_obs = self.non_finite.wrap(env, self._last_obs)  # checks the VecNormalize statistics
+        sampler = self._start_sampler()
+        vec_normalize = self._vec_normalize_env
+        updating = vec_normalize is not None and vec_normalize.training
+        frozen = ObservationNormalizer.of(vec_normalize)
+        mean_action = self.policy.numpy_mean_action()
+        assert mean_action is not None
+        ignores_observations = self.policy.mean_ignores_observations()
+        request = SampleRequest(
+            mean_action=mean_action,
+            std=np.exp(self.policy.actor.log_std.detach().cpu().numpy()),
+            normalizer=frozen,
+            n_steps=n_rollout_steps,
+            observation_moments=updating and frozen is not None,
+            return_gamma=vec_normalize.gamma if updating else None,
+        )
+        self.policy.set_training_mode(False)
+        rollout_buffer.reset()
+        callback.on_rollout_start()
+        segments = sampler.sample(request)
+        batch = concatenate(segments)
+
+        rewards = batch.rewards
+        if vec_normalize is not None:
+            rewards = self._merge_normalization(vec_normalize, segments, batch)
+        # The observations the policy acted on; where it ignored them (W = 0: the first batch), normalized with the
+        # merged statistics instead, so that a fresh VecNormalize does not leave the first batch unnormalized (the RFF
+        # bandwidth is estimated on it). Same log-likelihoods either way.
+        normalize = frozen
+        if ignores_observations and frozen is not None:
+            normalize = ObservationNormalizer.of(vec_normalize)
+
+        def observations_of(raw: np.ndarray) -> np.ndarray:
+            flat = raw.reshape(-1, *raw.shape[2:]) if raw.ndim > 1 else raw[None]
+            return self.non_finite.repair(flat if normalize is None else normalize(flat)).reshape(raw.shape)
+
+        observations = observations_of(batch.observations)
+        rollout_buffer.observations[:] = observations[:-1].reshape(rollout_buffer.observations.shape)
+        rollout_buffer.actions[:] = batch.actions
+        rollout_buffer.rewards[:] = rewards
+        rollout_buffer.episode_starts[0] = self._last_episode_starts
+        rollout_buffer.episode_starts[1:] = batch.dones[:-1]
+
+        terminal_steps: list[tuple[int, int, np.ndarray]] = []
+        infos_by_step: dict[int, list[tuple[int, dict[str, Any]]]] = {}
+        for step, index, info in batch.done_infos:
+            if info.get("terminal_observation") is not None:
+                info["terminal_observation"] = observations_of(info["terminal_observation"])
+                if info.get("TimeLimit.truncated", False):
+                    terminal_steps.append((step, index, info["terminal_observation"]))
+            infos_by_step.setdefault(step, []).append((index, info))
+
+        n_envs = env.num_envs
+        for n_steps in range(n_rollout_steps):
+            self.num_timesteps += n_envs
+            dones = batch.dones[n_steps]
+            infos: list[dict[str, Any]] = [{} for _ in range(n_envs)]
+            for index, info in infos_by_step.get(n_steps, ()):
+                infos[index] = info
+            callback.update_locals(
+                {
+                    "env": env,
+                    "callback": callback,
+                    "rollout_buffer": rollout_buffer,
+                    "n_rollout_steps": n_rollout_steps,
+                    "n_steps": n_steps,
+                    "actions": batch.actions[n_steps],
+                    "new_obs": observations[n_steps + 1],
+                    "rewards": rewards[n_steps],
+                    "dones": dones,
+                    "infos": infos,
+                }
+            )
+            if not callback.on_step():
+                return False
+            if n_steps in infos_by_step:
+                self._update_info_buffer(infos, dones)
+                self._write_monitor_rows(env, infos_by_step[n_steps])
+
+        self._last_obs = observations[-1]
+        self._last_episode_starts = batch.dones[-1]
+        rollout_buffer.pos, rollout_buffer.full = n_rollout_steps, True
+        self._evaluate_rollout(rollout_buffer, terminal_steps)
+        with th.no_grad():
+            last_values = self.policy.predict_values(self.policy.obs_to_tensor(self._last_obs)[0])
+        rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=batch.dones[-1])
+        self.logger.record("time/episodes", self.n_episodes)
+
+        callback.update_locals({"rollout_buffer": rollout_buffer, "dones": batch.dones[-1]})
+        callback.on_rollout_end()
+        return True
+
+    @staticmethod
+    def _merge_normalization(vec_normalize: Any, segments: list[Segment], batch: Segment) -> np.ndarray:
+        """
+        Merge the workers' statistics into ``vec_normalize`` (in worker order) and normalize the rewards as it does.
+
+        :return: the rewards to store: step by step with the running reward statistics, as ``VecNormalize.step_wait``
+        """
+        if vec_normalize.training:
+            if vec_normalize.norm_obs:
+                for segment in segments:
+                    assert segment.observation_moments is not None
+                    vec_normalize.obs_rms.update_from_moments(*segment.observation_moments)
+            assert batch.discounted_returns is not None
+            if not vec_normalize.norm_reward:
+                vec_normalize.ret_rms.update(batch.discounted_returns.reshape(-1))  # kept, not used
+                return batch.rewards
+            rewards = np.empty_like(batch.rewards)
+            for step, returns in enumerate(batch.discounted_returns):
+                vec_normalize.ret_rms.update(returns)
+                rewards[step] = vec_normalize.normalize_reward(batch.rewards[step])
+            vec_normalize.returns = batch.discounted_returns[-1] * ~batch.dones[-1]
+            return rewards
+        return vec_normalize.normalize_reward(batch.rewards)
+
+    @staticmethod
+    def _write_monitor_rows(env: VecEnv, episodes: list[tuple[int, dict[str, Any]]]) -> None:
+        """
+        Record the workers' episodes in the training env's ``Monitor`` s (their files and episode lists), which
+        never step in this mode. SB3 has no call for adding a finished episode to a Monitor; only ``DummyVecEnv``
+        copies are reachable from here.
+        """
+        base = env.unwrapped
+        if not isinstance(base, DummyVecEnv):
+            return
+        for index, info in episodes:
+            monitor = unwrap_wrapper(base.envs[index], Monitor)
+            episode = info.get("episode")
+            if monitor is None or episode is None:
+                continue
+            assert isinstance(monitor, Monitor)
+            elapsed = time.time() - monitor.t_start
+            monitor.episode_returns.append(episode["r"])
+            monitor.episode_lengths.append(episode["l"])
+            monitor.episode_times.append(elapsed)
+            if monitor.results_writer is not None:
+                monitor.results_writer.write_row({**episode, "t": round(elapsed, 6)})
 
     # -- rollouts ---------------------------------------------------------------------------------------------
 
@@ -210,6 +436,8 @@ class NPG(OnPolicyAlgorithm):
         :param n_rollout_steps: steps per environment
         :return: False if a callback stopped the training
         """
+        if self.parallel_sampling:
+            return self._collect_sampled_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         env, self._last_obs = self.non_finite.wrap(env, self._last_obs)  # see sb3_npg.sanitize
         mean_action = self.policy.numpy_mean_action()
         if mean_action is None:
@@ -402,14 +630,36 @@ class NPG(OnPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfNPG:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
+        try:
+            return super().learn(
+                total_timesteps=total_timesteps,
+                callback=callback,
+                log_interval=log_interval,
+                tb_log_name=tb_log_name,
+                reset_num_timesteps=reset_num_timesteps,
+                progress_bar=progress_bar,
+            )
+        finally:
+            self.close_sampler()
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        """SB3's set-up; with workers, the training env's reset leaves the VecNormalize statistics alone."""
+        vec_normalize = self._vec_normalize_env if self.parallel_sampling else None
+        frozen = vec_normalize is not None and vec_normalize.training
+        if frozen:
+            vec_normalize.training = False  # the workers' own reset observations are merged instead
+        try:
+            return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        finally:
+            if frozen:
+                vec_normalize.training = True
 
     # -- checks of what load and set_parameters set -----------------------------------------------------------
 
@@ -499,6 +749,11 @@ HYPERPARAMETER_RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "n_critic_updates": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
     "batch_size": (lambda v: _is_int(v) and v >= 1, "an integer >= 1"),
     "vf_ridge": (lambda v: _is_number(v) and math.isfinite(v) and v >= 0, "a number >= 0"),
+    "n_workers": (lambda v: _is_int(v) and v >= 1, "an integer >= 1"),
+    "sampler_kwargs": (
+        check_sampler_kwargs,
+        "None or a dict with 'ray_address' (a non-empty str or None) and 'timeout' (seconds > 0 or None)",
+    ),
 }
 
 
