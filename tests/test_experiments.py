@@ -4,20 +4,13 @@ resume after an interrupt, damaged runs redone, the Ray path against a local hea
 """
 
 import ast
-import contextlib
 import dataclasses
 import hashlib
 import json
 import math
-import os
-import secrets
 import shutil
 import signal
-import socket
 import subprocess
-import sys
-import tempfile
-import time
 from pathlib import Path
 
 import nbclient
@@ -399,46 +392,6 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
 
 
 # -- Ray -----------------------------------------------------------------------------------------------------------
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def ray_head() -> tuple[str, dict[str, str]]:
-    """A local Ray head (2 CPUs, its own temp folder and token), stopped by its process group at the end."""
-    temp = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # short: Ray's socket paths have a length limit
-    env = {**os.environ, "RAY_AUTH_TOKEN": secrets.token_hex(32)}
-    port = _free_port()
-    command = [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--block", "--num-cpus", "2"]
-    command += ["--port", str(port), "--temp-dir", str(temp), "--include-dashboard", "false", "--disable-usage-stats"]
-    command += ["--dashboard-agent-listen-port", str(_free_port()), "--runtime-env-agent-port", str(_free_port())]
-    log = open(temp / "head.log", "w")  # noqa: SIM115  (closed at teardown)
-    head = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    try:
-        deadline = time.time() + 120
-        while "will now block" not in (temp / "head.log").read_text():
-            assert head.poll() is None and time.time() < deadline, (temp / "head.log").read_text()
-            time.sleep(0.5)
-        yield f"127.0.0.1:{port}", env
-    finally:
-        for sig, wait in ((signal.SIGTERM, 5), (signal.SIGKILL, 10)):
-            try:
-                os.killpg(head.pid, sig)
-            except ProcessLookupError:
-                break
-            try:
-                head.wait(timeout=wait)
-                break
-            except subprocess.TimeoutExpired:
-                continue
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(head.pid, signal.SIGKILL)  # what the head started, in its process group
-        log.close()
-        shutil.rmtree(temp, ignore_errors=True)
 
 
 def test_ray_gives_the_same_report_as_the_local_path(
