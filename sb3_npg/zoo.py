@@ -16,6 +16,10 @@ Differences from ``python -m rl_zoo3.<command>``:
 - ``train --save-freq N`` checkpoints also hold the VecNormalize statistics of their step
   (``rl_model_vecnormalize_<steps>_steps.pkl``; the zoo's checkpoints leave them out, so a normalized run could
   not be continued from one);
+- ``train --algo npg -params n_workers:N`` samples with ``N`` workers (``NPG(n_workers=N)``; add
+  ``sampler_kwargs:"dict(ray_address='HOST:6379')"`` for Ray actors). A config with fewer than ``N`` env copies gets
+  ``n_envs = N`` and ``n_steps`` divided to match, so the batch ``n_steps * n_envs`` stays the config's (printed, and
+  saved in ``config.yml``); a batch that does not divide is left to NPG's error;
 - ``train -i/--trained-agent model.zip`` continues the model's step count and TensorBoard curve
   (``learn(..., reset_num_timesteps=False)``; the zoo restarts both at 0): ``-n`` is then the number of steps
   to add, and the curve goes on in the model's TensorBoard run folder. As with the zoo, the VecNormalize
@@ -35,6 +39,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
@@ -89,6 +94,17 @@ class ExperimentManager(rl_zoo3.exp_manager.ExperimentManager):
             if isinstance(callback, CheckpointCallback):
                 callback.save_vecnormalize = True  # saved only when the model has a VecNormalize env
 
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """
+        The zoo's hyperparameters; for NPG with more sampling workers than env copies, the copies spread to the workers.
+
+        :return: the hyperparameters and the ones saved in ``config.yml``
+        """
+        hyperparams, saved_hyperparams = super().read_hyperparameters()
+        if self.algo == ALGO and spread_env_copies(hyperparams):
+            saved_hyperparams = OrderedDict((key, hyperparams[key]) for key in sorted(hyperparams))
+        return hyperparams, saved_hyperparams
+
     def learn(self, model: BaseAlgorithm) -> None:
         """
         Train (see rl_zoo3); a model given with ``-i/--trained-agent`` keeps its step count and TensorBoard run.
@@ -138,6 +154,28 @@ class ExperimentManager(rl_zoo3.exp_manager.ExperimentManager):
                 return super().create_envs(n_envs, eval_env=eval_env, no_log=no_log)
             finally:
                 self.normalize, self.normalize_kwargs = saved
+
+
+def spread_env_copies(hyperparams: dict[str, Any]) -> bool:
+    """
+    Give each of ``n_workers`` sampling workers an env copy of its own, keeping the batch: with ``n_envs`` below
+    ``n_workers``, set ``n_envs = n_workers`` and ``n_steps = n_steps * n_envs / n_workers`` if that is an integer.
+
+    :param hyperparams: a config's hyperparameters, changed in place
+    :return: whether they changed
+    """
+    n_workers, n_envs, n_steps = (hyperparams.get(key) for key in ("n_workers", "n_envs", "n_steps"))
+    n_envs = 1 if n_envs is None else n_envs
+    if not all(isinstance(value, int) and not isinstance(value, bool) for value in (n_workers, n_envs, n_steps)):
+        return False
+    if n_workers <= n_envs or (n_steps * n_envs) % n_workers:
+        return False
+    hyperparams["n_envs"], hyperparams["n_steps"] = n_workers, n_steps * n_envs // n_workers
+    print(
+        f"n_workers={n_workers}: n_envs {n_envs} -> {n_workers} and n_steps {n_steps} -> {hyperparams['n_steps']} "
+        f"(each worker steps whole env copies; the batch stays {n_steps * n_envs} samples)"
+    )
+    return True
 
 
 @contextmanager

@@ -13,11 +13,12 @@ matplotlib.use("Agg")
 
 import optuna
 import pytest
+import yaml
 from matplotlib import pyplot as plt
 from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from sb3_npg import zoo
+from sb3_npg import NPG, zoo
 
 CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 STEPS = 3000
@@ -41,10 +42,17 @@ EVALUATED = "npg_linear-Hopper"
 def no_network(monkeypatch: pytest.MonkeyPatch) -> None:
     """Nothing in the zoo commands may reach the network (e.g. the Hugging Face hub)."""
 
+    connect = socket.socket.connect
+
     def refuse(*args: Any, **kwargs: Any) -> None:
         raise AssertionError("network access attempted")
 
-    monkeypatch.setattr(socket.socket, "connect", refuse)
+    def local_only(sock: socket.socket, address: Any) -> None:
+        if sock.family != socket.AF_UNIX:  # the sampling workers' fork server is a local socket
+            refuse()
+        connect(sock, address)
+
+    monkeypatch.setattr(socket.socket, "connect", local_only)
     monkeypatch.setattr(socket, "create_connection", refuse)
 
 
@@ -201,6 +209,27 @@ def test_optimize_into_sqlite_and_resume(tmp_path: Path, monkeypatch: pytest.Mon
     (run,) = [run for run in (tmp_path / "logs" / "npg").glob("Hopper-v5_*") if (run / "Hopper-v5.zip").is_file()]
     config = (run / "Hopper-v5" / "config.yml").read_text()
     assert f"n_features: {study.trials[1].params['n_features']}" in config
+
+
+def test_train_with_sampling_workers_spreads_the_env_copies(tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    params = ["-params", "n_envs:1", "n_steps:1000", "batch_size:200", "n_workers:2"]
+    zoo.main([*RFF_HOPPER, "-n", "2000", "--num-threads", "1", "--seed", "0", *params, "-f", str(logs)])
+    (run,) = (logs / "npg").iterdir()
+    config = yaml.unsafe_load((run / "Hopper-v5" / "config.yml").read_text())  # the zoo writes an OrderedDict
+    assert dict(config)["n_envs"] == 2 and dict(config)["n_steps"] == 500 and dict(config)["n_workers"] == 2
+    model = NPG.load(run / "Hopper-v5.zip")
+    assert model.n_workers == 2 and model.n_envs == 2 and model.num_timesteps == 2000
+    for index in (0, 1):  # the workers' episodes reach the training env's Monitor files
+        rows = (run / f"{index}.monitor.csv").read_text().splitlines()
+        assert len(rows) > 2 and rows[1] == "r,l,t"
+
+
+def test_spread_env_copies_keeps_the_batch_or_leaves_it() -> None:
+    hyperparams = {"n_workers": 4, "n_envs": 1, "n_steps": 20000}
+    assert zoo.spread_env_copies(hyperparams) and hyperparams == {"n_workers": 4, "n_envs": 4, "n_steps": 5000}
+    for unchanged in ({"n_workers": 2, "n_envs": 2, "n_steps": 100}, {"n_workers": 3, "n_steps": 1000}, {}):
+        assert not zoo.spread_env_copies(dict(unchanged))
 
 
 def test_bad_algo_gives_the_zoos_error(capsys: pytest.CaptureFixture[str]) -> None:
