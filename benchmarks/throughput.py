@@ -8,13 +8,22 @@ and each ratio to (a). Then measures the share of an iteration that the NPG upda
 (Fisher products, CG, value fit) on Humanoid-v5 with a linear policy and 20k samples per iteration, and the
 time and peak-memory growth of one update on 50k Humanoid samples for the linear and the 500-feature RFF policy.
 
-    python benchmarks/throughput.py                       # full run, about 10 minutes on 2 cores
+Parallel sampling (``NPG(n_workers=N)``, ``--worker-setups``): beside a single-process bare loop (a) of the same
+run, NPG linear and RFF with ``workers:N`` local worker processes (or ``ray:N`` actors with ``--ray-address``), each
+worker owning one of ``N`` env copies (``ray:N`` keeps two copies for any ``N``, so that 1 and 2 actors sample the
+same batch): (e) the rollout only (the update switched off) and (f) the whole ``learn()``; steps per second and the
+ratio to (a). The workers' start-up (once per ``learn()``) is measured apart and left out of the rates.
+
+    python benchmarks/throughput.py                       # full run, about 15 minutes on 2 cores
     python benchmarks/throughput.py --steps 4000 --envs Hopper-v5 --setups dummy:1   # quick look
+    python benchmarks/throughput.py --setups --worker-setups workers:2 --update-iterations 0   # parallel sampling only
+    python benchmarks/throughput.py --setups --worker-setups ray:1 ray:2 --ray-address local  # Ray scaling, local head
 
 Absolute numbers drift on shared machines; compare the ratios, which are measured side by side.
 """
 
 import argparse
+import os
 import resource
 import time
 
@@ -29,6 +38,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from sb3_npg import NPG
 
 BATCH = 4096  # samples per iteration for every algorithm
+#: The goals of parallel sampling on 2 cores: rollout and whole learn() against the single-process bare loop.
+GOALS = {"rollout": 1.7, "learn": 1.6}
 CANDIDATES = [
     ("(b) NPG linear", NPG, "LinearPolicy"),
     ("(c) NPG RFF", NPG, "RFFPolicy"),
@@ -61,6 +72,60 @@ def learn_rate(algo: type[OnPolicyAlgorithm], policy: str, env: VecEnv, n_steps:
     rate = model.num_timesteps / (time.perf_counter() - start)
     env.close()
     return rate
+
+
+def parallel_rate(
+    env_id: str, policy: str, setup: str, steps: int, rollout_only: bool, ray_address: str | None
+) -> tuple[float, float]:
+    """
+    :param setup: ``workers:N`` (local processes) or ``ray:N`` (Ray actors)
+    :param rollout_only: switch the update off (sampling, value and log-likelihood evaluation, GAE only)
+    :return: (env steps per second of ``learn()`` with started workers, seconds the workers took to start)
+    """
+    kind, n_workers = setup.split(":")
+    n_envs = 2 if kind == "ray" else int(n_workers)
+    sampler_kwargs = {"ray_address": ray_address} if kind == "ray" else {}
+    env = make_vec_env(env_id, n_envs=n_envs, seed=0)
+    model = NPG(policy, env, n_steps=BATCH // n_envs, seed=0, n_workers=int(n_workers), sampler_kwargs=sampler_kwargs)
+    if rollout_only:
+        model.train = lambda: None  # type: ignore[method-assign]
+    start = time.perf_counter()
+    model.start_sampler()
+    startup = time.perf_counter() - start
+    start = time.perf_counter()
+    model.learn(steps)
+    rate = model.num_timesteps / (time.perf_counter() - start)
+    env.close()
+    return rate, startup
+
+
+def parallel_sampling(envs: list[str], setups: list[str], steps: int, ray_address: str | None) -> None:
+    """Print (e) rollout and (f) learn() rates with workers, and their ratios to a single-process bare loop (a)."""
+    if any(setup.startswith("ray:") for setup in setups):
+        if ray_address is None:
+            raise SystemExit("ray:N setups need --ray-address (an existing cluster's HOST:PORT, or 'local')")
+        if ray_address == "local":
+            import ray
+
+            ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
+    print(f"\n{'env':12s} {'setup':10s} {'what':26s} {'steps/s':>9s} {'ratio to (a)':>12s}  goal")
+    for env_id in envs:
+        env = make_env(env_id, "dummy:1")
+        bare = bare_loop(env, steps)
+        env.close()
+        print(f"{env_id:12s} {'dummy:1':10s} {'(a) bare step':26s} {bare:9.0f} {1.0:12.2f}", flush=True)
+        for setup in setups:
+            for policy in ("LinearPolicy", "RFFPolicy"):
+                for what, rollout_only in (("rollout", True), ("learn", False)):
+                    rate, startup = parallel_rate(env_id, policy, setup, steps, rollout_only, ray_address)
+                    label = f"({'e' if rollout_only else 'f'}) {policy[:-6]} {what}"
+                    ratio, goal = rate / bare, GOALS[what]
+                    verdict = f">= {goal}: {'yes' if ratio >= goal else 'NO'}" if setup == "workers:2" else ""
+                    print(
+                        f"{env_id:12s} {setup:10s} {label:26s} {rate:9.0f} {ratio:12.2f}  {verdict}"
+                        f"  (start-up {startup:.1f} s)",
+                        flush=True,
+                    )
 
 
 def update_share(env_id: str, samples_per_iteration: int, iterations: int) -> tuple[float, float]:
@@ -108,15 +173,22 @@ def update_memory(env_id: str, policy: str, n_samples: int) -> tuple[float, floa
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=["Hopper-v5", "Humanoid-v5"])
-    parser.add_argument("--setups", nargs="+", default=["dummy:1", "dummy:8", "subproc:2", "subproc:8"])
+    parser.add_argument(
+        "--setups", nargs="*", default=["dummy:1", "dummy:8", "subproc:2", "subproc:8"], help="VecEnvs (none: skip)"
+    )
     parser.add_argument("--steps", type=int, default=16384, help="env steps per measurement")
     parser.add_argument("--update-samples", type=int, default=20_000, help="samples per iteration, update share")
-    parser.add_argument("--update-iterations", type=int, default=3)
+    parser.add_argument("--update-iterations", type=int, default=3, help="0: skip the update measurements")
+    parser.add_argument(
+        "--worker-setups", nargs="*", default=["workers:2"], help="parallel sampling: workers:N, ray:N (none: skip)"
+    )
+    parser.add_argument("--ray-address", default=None, help="Ray cluster for ray:N setups, or 'local' (a local head)")
     args = parser.parse_args()
     th.set_num_threads(1)
 
-    print(f"{'env':12s} {'setup':10s} {'what':14s} {'steps/s':>9s} {'ratio to (a)':>12s}")
-    for env_id in args.envs:
+    if args.setups:
+        print(f"{'env':12s} {'setup':10s} {'what':14s} {'steps/s':>9s} {'ratio to (a)':>12s}")
+    for env_id in args.envs if args.setups else []:
         for setup in args.setups:
             n_envs = int(setup.split(":")[1])
             n_steps = max(BATCH // n_envs, 1)
@@ -134,6 +206,11 @@ def main() -> None:
                 flush=True,
             )
 
+    if args.worker_setups:
+        parallel_sampling(args.envs, args.worker_setups, args.steps, args.ray_address)
+
+    if args.update_iterations == 0:
+        return
     for policy in ("LinearPolicy", "RFFPolicy"):
         seconds, peak_mib = update_memory("Humanoid-v5", policy, 50_000)
         print(f"Humanoid-v5 {policy} update on 50k samples: {seconds:.2f} s, peak memory +{peak_mib:.0f} MiB")

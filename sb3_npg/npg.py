@@ -203,6 +203,8 @@ class NPG(OnPolicyAlgorithm):
         self.n_workers = n_workers
         self.sampler_kwargs = dict(sampler_kwargs or {})
         self._sampler: Sampler | None = None
+        self._pending_ignores_observations = False
+        self.n_sampler_starts = 0  # saved: a continued training's workers draw new seeds
         self.n_episodes = 0
         self.n_skipped_steps = 0
         self.non_finite = NonFiniteGuard()
@@ -253,13 +255,20 @@ class NPG(OnPolicyAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_sampler"]
 
-    def _start_sampler(self) -> Sampler:
+    def start_sampler(self) -> Sampler:
+        """
+        Start the sampling workers now (``learn`` starts them when it needs them; a benchmark starts them first to
+        keep their start-up out of its timing).
+
+        :return: the sampler
+        """
         if self._sampler is None:
             assert self.env is not None
             self._check_parallel_sampling()
             self._sampler = make_sampler(
-                env_recipes(self.env), self.n_workers, self.seed, self.num_timesteps, **self.sampler_kwargs
+                env_recipes(self.env), self.n_workers, self.seed, self.n_sampler_starts, **self.sampler_kwargs
             )
+            self.n_sampler_starts += 1
             self._last_episode_starts = np.ones(self.env.num_envs, dtype=bool)  # the workers' copies start anew
         return self._sampler
 
@@ -274,26 +283,20 @@ class NPG(OnPolicyAlgorithm):
     ) -> bool:
         """:meth:`collect_rollouts` with workers (see the class docstring)."""
         env, self._last_obs = self.non_finite.wrap(env, self._last_obs)  # checks the VecNormalize statistics
-        sampler = self._start_sampler()
-        vec_normalize = self._vec_normalize_env
-        updating = vec_normalize is not None and vec_normalize.training
-        frozen = ObservationNormalizer.of(vec_normalize)
-        mean_action = self.policy.numpy_mean_action()
-        assert mean_action is not None
-        ignores_observations = self.policy.mean_ignores_observations()
-        request = SampleRequest(
-            mean_action=mean_action,
-            std=np.exp(self.policy.actor.log_std.detach().cpu().numpy()),
-            normalizer=frozen,
-            n_steps=n_rollout_steps,
-            observation_moments=updating and frozen is not None,
-            return_gamma=vec_normalize.gamma if updating else None,
-        )
+        sampler = self.start_sampler()
         self.policy.set_training_mode(False)
         rollout_buffer.reset()
         callback.on_rollout_start()
-        segments = sampler.sample(request)
+        if sampler.pending is None or sampler.pending.n_steps != n_rollout_steps:
+            if sampler.pending is not None:
+                sampler.receive()  # requested for another rollout length: not this batch
+            self._submit_rollout(n_rollout_steps)
+        request, ignores_observations = sampler.pending, self._pending_ignores_observations
+        assert request is not None
+        segments = sampler.receive()
         batch = concatenate(segments)
+        vec_normalize = self._vec_normalize_env
+        frozen = request.normalizer
 
         rewards = batch.rewards
         if vec_normalize is not None:
@@ -364,6 +367,26 @@ class NPG(OnPolicyAlgorithm):
         callback.update_locals({"rollout_buffer": rollout_buffer, "dones": batch.dones[-1]})
         callback.on_rollout_end()
         return True
+
+    def _submit_rollout(self, n_rollout_steps: int) -> None:
+        """Send the current policy and VecNormalize statistics to the workers, which start sampling at once."""
+        assert self._sampler is not None
+        vec_normalize = self._vec_normalize_env
+        updating = vec_normalize is not None and vec_normalize.training
+        frozen = ObservationNormalizer.of(vec_normalize)
+        mean_action = self.policy.numpy_mean_action()
+        assert mean_action is not None
+        self._pending_ignores_observations = self.policy.mean_ignores_observations()
+        self._sampler.submit(
+            SampleRequest(
+                mean_action=mean_action,
+                std=np.exp(self.policy.actor.log_std.detach().cpu().numpy()),
+                normalizer=frozen,
+                n_steps=n_rollout_steps,
+                observation_moments=updating and frozen is not None,
+                return_gamma=vec_normalize.gamma if updating else None,
+            )
+        )
 
     @staticmethod
     def _merge_normalization(vec_normalize: Any, segments: list[Segment], batch: Segment) -> np.ndarray:
@@ -534,6 +557,9 @@ class NPG(OnPolicyAlgorithm):
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
 
         self._policy_step(observations, actions, advantages)
+        if self._sampler is not None and self._sampler.pending is None and self.num_timesteps < self._total_timesteps:
+            # The next batch needs only the new policy: the workers sample it while the value function is fitted.
+            self._submit_rollout(self.n_steps)
         value_loss = self._fit_value_function(observations, returns)
 
         self._n_updates += 1

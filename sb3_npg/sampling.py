@@ -258,7 +258,10 @@ class SegmentWorker:
         done_infos: list[tuple[int, int, dict[str, Any]]] = []
         normalizer = request.normalizer
         for step in range(n_steps):
-            acting = observations[step] if normalizer is None else normalizer(observations[step])
+            # float32, as the buffer stores them and the policy's weights are: a float64 observation would make
+            # NumPy convert the weights on every step (for RFF on Humanoid, most of the step's cost).
+            raw = observations[step]
+            acting = raw.astype(np.float32) if normalizer is None else normalizer(raw)
             actions[step] = request.mean_action(_finite(acting)) + noise[step]
             clipped = np.minimum(np.maximum(actions[step], self.low), self.high)  # np.clip costs more per call
             new_obs, rewards[step], dones[step], infos = env.step(clipped)
@@ -299,30 +302,28 @@ class WorkerSetup:
     noise_seed: np.random.SeedSequence
 
 
-def worker_setups(
-    recipes: Sequence[EnvRecipe], n_workers: int, seed: int | None, start_timesteps: int
-) -> list[WorkerSetup]:
+def worker_setups(recipes: Sequence[EnvRecipe], n_workers: int, seed: int | None, start: int) -> list[WorkerSetup]:
     """
     Split the env copies into ``n_workers`` contiguous groups (as even as possible) and derive the seeds.
 
-    With a seed, a training's first workers (``start_timesteps == 0``) reset copy ``i`` with ``seed + i``, as SB3
-    seeds a ``VecEnv``; workers started later (a continued training) draw new env seeds. The noise of worker ``w``
-    comes from ``SeedSequence(seed, spawn_key=(start_timesteps, w))``. So a seed and a worker count fix the result.
+    With a seed, a model's first workers (``start == 0``) reset copy ``i`` with ``seed + i``, as SB3 seeds a
+    ``VecEnv``; workers of its later ``learn`` calls draw new env seeds. The noise of worker ``w`` comes from
+    ``SeedSequence(seed, spawn_key=(start, w))``. So a seed and a worker count fix the result.
 
     :param recipes: the env copies, in the training env's order
     :param n_workers: number of workers
     :param seed: the model's seed, or None (fresh entropy)
-    :param start_timesteps: the model's step count when the workers start
+    :param start: how many times the model started workers before
     :return: one set-up per worker
     """
     groups = np.array_split(np.arange(len(recipes)), n_workers)
-    root = np.random.SeedSequence(seed, spawn_key=(start_timesteps,))
+    root = np.random.SeedSequence(seed, spawn_key=(start,))
     setups = []
     for group, child in zip(groups, root.spawn(n_workers), strict=True):
         noise_seed, env_seeds = child.spawn(2)
         env_seed = None
         if seed is not None:
-            env_seed = seed + int(group[0]) if start_timesteps == 0 else int(env_seeds.generate_state(1)[0])
+            env_seed = seed + int(group[0]) if start == 0 else int(env_seeds.generate_state(1)[0])
         setups.append(WorkerSetup(tuple(recipes[index] for index in group), env_seed, noise_seed))
     return setups
 
@@ -331,23 +332,55 @@ def worker_setups(
 
 
 class Sampler(ABC):
-    """A set of started workers; :meth:`sample` returns their segments in worker order, or raises."""
+    """
+    A set of started workers. :meth:`submit` sends a request to all of them and returns at once; :meth:`receive`
+    waits for their segments (in worker order) or raises; :meth:`sample` does both.
+    """
 
     def __init__(self, n_workers: int, timeout: float | None) -> None:
         self.n_workers = n_workers
         self.timeout = timeout
+        self.pending: SampleRequest | None = None
 
-    @abstractmethod
     def sample(self, request: SampleRequest) -> list[Segment]:
         """
         :param request: the iteration's policy and normalization
         :return: every worker's segment, in worker order
         :raises SamplingError: a worker died, hung (no answer within ``timeout``) or raised
         """
+        self.submit(request)
+        return self.receive()
+
+    def submit(self, request: SampleRequest) -> None:
+        """
+        Start the workers on ``request`` (one request at a time); ``pending`` holds it until :meth:`receive`.
+
+        :param request: the iteration's policy and normalization
+        """
+        assert self.pending is None, "a request is already being sampled"
+        self._submit(request)
+        self.pending = request
+
+    def receive(self) -> list[Segment]:
+        """
+        :return: every worker's segment for the pending request, in worker order
+        :raises SamplingError: a worker died, hung (no answer within ``timeout``) or raised
+        """
+        assert self.pending is not None, "no request was submitted"
+        try:
+            return self._receive()
+        finally:
+            self.pending = None
+
+    @abstractmethod
+    def _submit(self, request: SampleRequest) -> None: ...
+
+    @abstractmethod
+    def _receive(self) -> list[Segment]: ...
 
     @abstractmethod
     def close(self) -> None:
-        """Stop the workers (idempotent)."""
+        """Stop the workers (idempotent); a pending batch is dropped."""
 
 
 def _serve(connection: Connection, setup: WorkerSetup) -> None:
@@ -411,12 +444,14 @@ class ProcessSampler(Sampler):
         """The workers' process ids."""
         return [process.pid for process in self.processes]
 
-    def sample(self, request: SampleRequest) -> list[Segment]:
+    def _submit(self, request: SampleRequest) -> None:
         for index, connection in enumerate(self.connections):
             try:
                 connection.send(("sample", request))
             except (BrokenPipeError, ConnectionResetError, EOFError):
                 self._raise_dead(index, "before its batch")
+
+    def _receive(self) -> list[Segment]:
         return self._gather("batch")
 
     def _raise_dead(self, index: int, when: str) -> None:
@@ -461,7 +496,8 @@ class ProcessSampler(Sampler):
         return [results[index] for index in range(self.n_workers)]
 
     def close(self) -> None:
-        self._stop(kill=False)
+        self._stop(kill=self.pending is not None)  # nobody waits for a pending batch
+        self.pending = None
 
     def _stop(self, kill: bool) -> None:
         """Stop every worker: asked to (``kill=False``, a few seconds of grace) or killed at once (after a fault)."""
@@ -497,14 +533,19 @@ class RaySampler(Sampler):
         if self.owns_ray:
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         actor_class = ray.remote(num_cpus=1, max_restarts=0)(SegmentWorker)
+        self.references: list[Any] = []
         self.actors = [actor_class.remote(setup.recipes, setup.env_seed, setup.noise_seed) for setup in setups]
         self._gather([actor.ready.remote() for actor in self.actors], "start")
 
-    def sample(self, request: SampleRequest) -> list[Segment]:
+    def _submit(self, request: SampleRequest) -> None:
         import ray
 
         shared = ray.put(request)  # one copy in the object store, fetched once per node
-        return self._gather([actor.sample.remote(shared) for actor in self.actors], "batch")
+        self.references = [actor.sample.remote(shared) for actor in self.actors]
+
+    def _receive(self) -> list[Segment]:
+        references, self.references = self.references, []
+        return self._gather(references, "batch")
 
     def _gather(self, references: list[Any], what: str) -> list[Any]:
         import ray
@@ -538,7 +579,7 @@ class RaySampler(Sampler):
             return
         for actor in self.actors:
             ray.kill(actor)
-        self.actors = []
+        self.actors, self.references, self.pending = [], [], None
         if self.owns_ray:
             ray.shutdown()
             self.owns_ray = False
@@ -561,7 +602,7 @@ def make_sampler(
     recipes: Sequence[EnvRecipe],
     n_workers: int,
     seed: int | None,
-    start_timesteps: int,
+    start: int,
     ray_address: str | None = None,
     timeout: float | None = DEFAULT_TIMEOUT,
 ) -> Sampler:
@@ -571,12 +612,12 @@ def make_sampler(
     :param recipes: the training env's copies (:func:`env_recipes`)
     :param n_workers: number of workers, at most ``len(recipes)``
     :param seed: the model's seed
-    :param start_timesteps: the model's step count now (see :func:`worker_setups`)
+    :param start: how many times the model started workers before (see :func:`worker_setups`)
     :param ray_address: a Ray cluster's address, or None for local processes
     :param timeout: seconds a worker may take to start or to return a batch
     :return: the started sampler
     """
-    setups = worker_setups(recipes, n_workers, seed, start_timesteps)
+    setups = worker_setups(recipes, n_workers, seed, start)
     if ray_address is not None:
         return RaySampler(setups, ray_address, timeout)
     return ProcessSampler(setups, timeout)

@@ -148,6 +148,7 @@ def test_save_and_load_keep_the_worker_count_without_starting_workers(tmp_path):
     model.save(tmp_path / "model.zip")
     loaded = NPG.load(tmp_path / "model.zip")
     assert loaded.n_workers == 2 and loaded.sampler_kwargs == {"timeout": 120} and loaded._sampler is None
+    assert loaded.n_sampler_starts == 1  # the continuation's workers draw new seeds
     loaded.set_env(model.get_env())
     loaded.learn(400, reset_num_timesteps=False)
     assert loaded.num_timesteps == 800
@@ -186,7 +187,7 @@ def fault_model(**env_kwargs) -> NPG:
 def test_a_killed_worker_stops_the_training_with_an_error():
     model = fault_model()
     model._setup_learn(100, callback=None)
-    sampler = model._start_sampler()
+    sampler = model.start_sampler()
     victim = sampler.processes[1]
     os.kill(victim.pid, signal.SIGKILL)
     victim.join()
@@ -260,11 +261,11 @@ def test_only_linear_head_policies_sample_in_workers():
         NPG("MlpPolicy", make_vec_env(PENDULUM, n_envs=2), n_workers=2)
 
 
-def test_worker_seeds_follow_sb3s_env_seeding_then_the_step_count():
+def test_worker_seeds_follow_sb3s_env_seeding_then_the_start_count():
     recipes = env_recipes(make_vec_env(PENDULUM, n_envs=5))
-    setups = worker_setups(recipes, 2, seed=10, start_timesteps=0)
+    setups = worker_setups(recipes, 2, seed=10, start=0)
     assert [len(setup.recipes) for setup in setups] == [3, 2]
     assert [setup.env_seed for setup in setups] == [10, 13]  # copy i starts with seed + i, as VecEnv.seed gives
-    later = worker_setups(recipes, 2, seed=10, start_timesteps=500)
-    assert later[0].env_seed not in (10, 13) and later[0].env_seed == worker_setups(recipes, 2, 10, 500)[0].env_seed
-    assert [setup.env_seed for setup in worker_setups(recipes, 2, seed=None, start_timesteps=0)] == [None, None]
+    later = worker_setups(recipes, 2, seed=10, start=1)
+    assert later[0].env_seed not in (10, 13) and later[0].env_seed == worker_setups(recipes, 2, 10, 1)[0].env_seed
+    assert [setup.env_seed for setup in worker_setups(recipes, 2, seed=None, start=0)] == [None, None]
