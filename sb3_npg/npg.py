@@ -113,7 +113,8 @@ class NPG(OnPolicyAlgorithm):
     ``StopTrainingOnMaxEpisodes``) so keep their frequencies in env steps; they see the VecNormalize statistics of
     the whole batch. A seed and a worker count fix the result (locally and on Ray); another worker count gives
     other numbers. Only linear-head policies (``LinearPolicy``, ``RFFPolicy``) sample in workers. The workers live
-    for one ``learn()`` call and start new episodes in the next.
+    for one ``learn()`` call and start new episodes in the next. The next batch is requested right after the policy
+    step, so that the workers sample it while the value function is fitted (before ``on_rollout_start``).
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {

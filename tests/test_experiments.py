@@ -270,6 +270,14 @@ def test_checkpoint_frequency_is_whole_iterations() -> None:
     assert not dataclasses.replace(npg, params=(("normalize", "False"),)).normalized()
 
 
+def test_params_give_each_run_sampling_workers() -> None:
+    workers = parse_params(["n_workers:2"])
+    (spec,) = build_grid("table1", seeds=1, only=["rff__Humanoid-v5__seed0"], extra_params=workers)
+    command = spec.command("out")
+    assert command[command.index("-params") + 1 :] == ["n_workers:2"]
+    assert spec.rollout_steps() == 20000  # the zoo spreads the env copies to the workers and keeps the batch
+
+
 def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: Path) -> None:
     # NPG linear on Hopper-v5, iterations of 1000 steps, a 4000-step budget (4e-3 of the config's 1e6).
     args = ["table1", "--seeds", "1", "--budget", "4e-3", "--params", "n_steps:1000", "--eval-episodes", "2"]

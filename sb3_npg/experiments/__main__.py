@@ -62,7 +62,7 @@ def _grid_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         default=[],
         metavar="KEY:VALUE",
-        help="extra zoo -params for every run (e.g. n_steps:500)",
+        help="extra zoo -params for every run (e.g. n_steps:500; n_workers:2 samples each run with 2 workers)",
     )
     parser.add_argument(
         "--eval-episodes", type=positive_int, default=10, help="final evaluation episodes per action mode"
