@@ -2,7 +2,6 @@
 
 import copy
 import math
-import time
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -13,13 +12,11 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import unwrap_wrapper
-from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import explained_variance
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env import VecEnv
 from torch.func import functional_call
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
@@ -36,11 +33,12 @@ from sb3_npg.sampling import (
     ObservationNormalizer,
     Sampler,
     SampleRequest,
-    Segment,
     check_sampler_kwargs,
     concatenate,
     env_recipes,
     make_sampler,
+    merge_statistics,
+    record_episodes,
 )
 from sb3_npg.sanitize import NonFiniteGuard
 from sb3_npg.value_functions import fit_least_squares, fit_regression
@@ -301,7 +299,7 @@ class NPG(OnPolicyAlgorithm):
 
         rewards = batch.rewards
         if vec_normalize is not None:
-            rewards = self._merge_normalization(vec_normalize, segments, batch)
+            rewards = merge_statistics(vec_normalize, segments, batch)
         # The observations the policy acted on; where it ignored them (W = 0: the first batch), normalized with the
         # merged statistics instead, so that a fresh VecNormalize does not leave the first batch unnormalized (the RFF
         # bandwidth is estimated on it). Same log-likelihoods either way.
@@ -354,7 +352,7 @@ class NPG(OnPolicyAlgorithm):
                 return False
             if n_steps in infos_by_step:
                 self._update_info_buffer(infos, dones)
-                self._write_monitor_rows(env, infos_by_step[n_steps])
+                record_episodes(env, infos_by_step[n_steps])
 
         self._last_obs = observations[-1]
         self._last_episode_starts = batch.dones[-1]
@@ -388,53 +386,6 @@ class NPG(OnPolicyAlgorithm):
                 return_gamma=vec_normalize.gamma if updating else None,
             )
         )
-
-    @staticmethod
-    def _merge_normalization(vec_normalize: Any, segments: list[Segment], batch: Segment) -> np.ndarray:
-        """
-        Merge the workers' statistics into ``vec_normalize`` (in worker order) and normalize the rewards as it does.
-
-        :return: the rewards to store: step by step with the running reward statistics, as ``VecNormalize.step_wait``
-        """
-        if vec_normalize.training:
-            if vec_normalize.norm_obs:
-                for segment in segments:
-                    assert segment.observation_moments is not None
-                    vec_normalize.obs_rms.update_from_moments(*segment.observation_moments)
-            assert batch.discounted_returns is not None
-            if not vec_normalize.norm_reward:
-                vec_normalize.ret_rms.update(batch.discounted_returns.reshape(-1))  # kept, not used
-                return batch.rewards
-            rewards = np.empty_like(batch.rewards)
-            for step, returns in enumerate(batch.discounted_returns):
-                vec_normalize.ret_rms.update(returns)
-                rewards[step] = vec_normalize.normalize_reward(batch.rewards[step])
-            vec_normalize.returns = batch.discounted_returns[-1] * ~batch.dones[-1]
-            return rewards
-        return vec_normalize.normalize_reward(batch.rewards)
-
-    @staticmethod
-    def _write_monitor_rows(env: VecEnv, episodes: list[tuple[int, dict[str, Any]]]) -> None:
-        """
-        Record the workers' episodes in the training env's ``Monitor`` s (their files and episode lists), which
-        never step in this mode. SB3 has no call for adding a finished episode to a Monitor; only ``DummyVecEnv``
-        copies are reachable from here.
-        """
-        base = env.unwrapped
-        if not isinstance(base, DummyVecEnv):
-            return
-        for index, info in episodes:
-            monitor = unwrap_wrapper(base.envs[index], Monitor)
-            episode = info.get("episode")
-            if monitor is None or episode is None:
-                continue
-            assert isinstance(monitor, Monitor)
-            elapsed = time.time() - monitor.t_start
-            monitor.episode_returns.append(episode["r"])
-            monitor.episode_lengths.append(episode["l"])
-            monitor.episode_times.append(elapsed)
-            if monitor.results_writer is not None:
-                monitor.results_writer.write_row({**episode, "t": round(elapsed, 6)})
 
     # -- rollouts ---------------------------------------------------------------------------------------------
 

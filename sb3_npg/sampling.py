@@ -6,7 +6,8 @@ iteration, a NumPy copy of the actor (:meth:`NPGPolicy.numpy_mean_action`, a few
 the frozen ``VecNormalize`` observation statistics; it steps its copies for ``n_steps`` and returns the finished
 :class:`Segment`. Communication is paid once per batch, not once per step as with ``SubprocVecEnv``; Augmented
 Random Search (Mania et al. 2018) and the paper's authors' code sample this way. The main process turns the
-segments into SB3's ``RolloutBuffer`` (see ``NPG.collect_rollouts``).
+segments into SB3's ``RolloutBuffer`` (``NPG.collect_rollouts``), its ``VecNormalize`` (:func:`merge_statistics`)
+and its ``Monitor`` files (:func:`record_episodes`).
 
 Why a constructor argument and not a ``VecEnv`` that steps whole segments: a ``VecEnv`` is stepped by its caller,
 one step at a time, with actions the caller computed; here the worker must compute the actions itself, so the
@@ -38,6 +39,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.envs.registration import EnvSpec, load_env_creator
+from stable_baselines3.common.env_util import unwrap_wrapper
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
@@ -282,6 +284,62 @@ class SegmentWorker:
 
     def close(self) -> None:
         self.env.close()
+
+
+# -- what the main process does with the segments --------------------------------------------------------------
+
+
+def merge_statistics(vec_normalize: VecNormalize, segments: Sequence[Segment], batch: Segment) -> np.ndarray:
+    """
+    Merge the workers' statistics into ``vec_normalize`` (observation moments in worker order; reward statistics step
+    by step, as ``VecNormalize.step_wait`` updates them) and normalize the rewards as it does.
+
+    :param vec_normalize: the training env's normalization
+    :param segments: the workers' segments, in worker order
+    :param batch: the same, concatenated
+    :return: the rewards to store
+    """
+    if not vec_normalize.training:
+        return vec_normalize.normalize_reward(batch.rewards)
+    if vec_normalize.norm_obs:
+        for segment in segments:
+            assert segment.observation_moments is not None
+            vec_normalize.obs_rms.update_from_moments(*segment.observation_moments)
+    assert batch.discounted_returns is not None
+    vec_normalize.returns = batch.discounted_returns[-1] * ~batch.dones[-1]
+    if not vec_normalize.norm_reward:
+        vec_normalize.ret_rms.update(batch.discounted_returns.reshape(-1))  # kept (saved), not used
+        return batch.rewards
+    rewards = np.empty_like(batch.rewards)
+    for step, returns in enumerate(batch.discounted_returns):
+        vec_normalize.ret_rms.update(returns)
+        rewards[step] = vec_normalize.normalize_reward(batch.rewards[step])
+    return rewards
+
+
+def record_episodes(env: VecEnv, episodes: Sequence[tuple[int, dict[str, Any]]]) -> None:
+    """
+    Record the workers' episodes in the training env's ``Monitor`` s (their files and episode lists), which never
+    step with workers. SB3 has no call for adding a finished episode to a Monitor; only ``DummyVecEnv`` copies are
+    reachable from the main process.
+
+    :param env: the training env
+    :param episodes: ``(env copy, info)`` of the episodes that ended at one step
+    """
+    base = env.unwrapped
+    if not isinstance(base, DummyVecEnv):
+        return
+    for index, info in episodes:
+        monitor = unwrap_wrapper(base.envs[index], Monitor)
+        episode = info.get("episode")
+        if not isinstance(monitor, Monitor) or episode is None:
+            continue
+        elapsed = time.time() - monitor.t_start
+        monitor.episode_returns.append(episode["r"])
+        monitor.episode_lengths.append(episode["l"])
+        monitor.episode_times.append(elapsed)
+        if monitor.results_writer is not None:
+            monitor.results_writer.write_row({**episode, "t": round(elapsed, 6)})
 
 
 # -- seeds ------------------------------------------------------------------------------------------------------
