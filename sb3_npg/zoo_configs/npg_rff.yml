@@ -74,7 +74,9 @@ SimpleSwimmerPeaked-v0:
 
 # The Simple Hopper tasks have no termination (except Terminate), so an iteration of 4096 samples is 4 episodes: the
 # Diverse hopper then learned to get up but to stand still (0.07 m/s from standing, 1M steps, seed 0). With 16384
-# samples per iteration it got up from 100% of lying starts and moved at 1.05 m/s (same budget and seed).
+# samples per iteration it got up from 100% of lying starts and moved at 1.05 m/s (same budget and seed). At 2M
+# steps, seeds 0, 1, 2 (mean actions, 20 lying and 20 standing starts): up within 2 s in 100%, 100%, 85%; speed from
+# standing 1.68, 0.91, 1.00 m/s. See docs/results/README.md.
 SimpleHopperDiverse-v0: &rff-simple-hopper
   <<: *rff-defaults
   n_timesteps: !!float 2e6
