@@ -6,6 +6,9 @@ Protocol (the same for every algorithm): after every ``--chunk`` training steps 
 policy is evaluated for 5 episodes on an env with the training run's observation normalization; the first
 evaluation whose mean return reaches the threshold marks the run's figures. The run then goes on for
 ``--after`` more steps to measure stability (the worst later evaluation, as a fraction of the threshold).
+Wall-clock is the training's own (``train_s``): the evaluations are the race's measurement, not part of either
+algorithm, and they cost the same per step for both (SB3 ``predict``, one PyTorch call per step), so counting them
+would hide the per-step cost of training that differs. The total elapsed time is kept too (``wall_s``).
 Hyperparameters are read and preprocessed by rl_zoo3's own ``ExperimentManager`` from the config file, so a race
 entry trains exactly what ``sb3-npg-zoo train --algo A --env E -conf zoo_configs/F.yml`` trains. Runs go
 ``--workers`` at a time in separate processes, one torch thread each.
@@ -75,17 +78,22 @@ class ThresholdCallback(BaseCallback):
         self.reached: dict[str, float] | None = None
         self.history: list[dict[str, float]] = []
         self.start = time.perf_counter()
+        self.eval_s = 0.0  # seconds spent in the evaluations so far
 
     def _on_step(self) -> bool:
         self.episodes += int(np.sum(self.locals["dones"]))
         if self.num_timesteps < self.next_eval:
             return True
         self.next_eval += self.chunk
+        eval_start = time.perf_counter()
+        train_s = eval_start - self.start - self.eval_s
         sync_envs_normalization(self.training_env, self.eval_env)
         mean_return, _ = evaluate_policy(self.model, self.eval_env, self.n_eval_episodes, deterministic=True)
+        self.eval_s += time.perf_counter() - eval_start
         point = {
             "steps": self.num_timesteps,
             "episodes": self.episodes,
+            "train_s": train_s,
             "wall_s": time.perf_counter() - self.start,
             "return": float(mean_return),
         }
@@ -172,7 +180,7 @@ def summarize(rows: list[dict[str, Any]], baseline: str) -> list[dict[str, Any]]
         runs = [row for row in rows if row["entry"] == entry]
         medians = {
             key: median_or_none([row["reached"][key] if row["reached"] else None for row in runs])
-            for key in ("steps", "episodes", "wall_s")
+            for key in ("steps", "episodes", "train_s")
         }
         drops = [row["worst_after"] for row in runs if row["worst_after"] is not None]
         summary.append(
@@ -185,7 +193,7 @@ def summarize(rows: list[dict[str, Any]], baseline: str) -> list[dict[str, Any]]
         )
     base = next((item for item in summary if item["entry"] == baseline), None)
     for item in summary:
-        for key in ("steps", "wall_s"):
+        for key in ("steps", "train_s"):
             ratio = None
             if base is not None and item[key] is not None and base[key]:
                 ratio = item[key] / base[key]
@@ -202,14 +210,15 @@ def format_table(summary: list[dict[str, Any]], env_id: str, threshold: float, b
     lines = [
         f"{env_id}, threshold {threshold:g}: medians over seeds; ratios to `{baseline}`",
         "",
-        "| entry | reached | steps | episodes | wall-clock (s) | steps ratio | wall-clock ratio | worst later eval |",
+        "| entry | reached | steps | episodes | training wall-clock (s) | steps ratio | wall-clock ratio "
+        "| worst later eval |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for item in summary:
         lines.append(
             f"| `{item['entry']}` | {item['reached']} | {show(item['steps'], '{:.0f}')} | "
-            f"{show(item['episodes'], '{:.0f}')} | {show(item['wall_s'], '{:.0f}')} | "
-            f"{show(item['steps_ratio'], '{:.2f}')} | {show(item['wall_s_ratio'], '{:.2f}')} | "
+            f"{show(item['episodes'], '{:.0f}')} | {show(item['train_s'], '{:.0f}')} | "
+            f"{show(item['steps_ratio'], '{:.2f}')} | {show(item['train_s_ratio'], '{:.2f}')} | "
             f"{show(item['worst_after'], '{:.0%} of threshold', 'n/a')} |"
         )
     return "\n".join(lines) + "\n"
@@ -243,7 +252,7 @@ def write_outputs(rows: list[dict[str, Any]], out: Path, table: str, threshold: 
     figure, axes = plt.subplots(1, 2, figsize=(11, 4))
     for (entry, seed), points in curves.groupby(["entry", "seed"]):
         color = f"C{list(dict.fromkeys(curves['entry'])).index(entry)}"
-        for axis, x in zip(axes, ("steps", "wall_s"), strict=True):
+        for axis, x in zip(axes, ("steps", "train_s"), strict=True):
             axis.plot(
                 points[x],
                 points["return"],
@@ -251,7 +260,7 @@ def write_outputs(rows: list[dict[str, Any]], out: Path, table: str, threshold: 
                 alpha=0.8,
                 label=entry if seed == curves["seed"].min() else None,
             )
-    for axis, x in zip(axes, ("env steps", "wall-clock (s)"), strict=True):
+    for axis, x in zip(axes, ("env steps", "training wall-clock (s)"), strict=True):
         axis.axhline(threshold, color="grey", linestyle="--", linewidth=1)
         axis.set_xlabel(x)
         axis.set_ylabel("mean-action return (5 episodes)")
@@ -290,7 +299,8 @@ def main() -> None:
             rows.append(row)
             reached = row["reached"]
             status = (
-                f"reached after {reached['steps']} steps, {reached['episodes']} episodes, {reached['wall_s']:.0f} s"
+                f"reached after {reached['steps']} steps, {reached['episodes']} episodes, "
+                f"{reached['train_s']:.0f} s of training"
                 if reached
                 else f"not reached in {args.max_steps} steps (final {row['final_return']:.0f})"
             )
