@@ -86,9 +86,14 @@ SimpleHopperPeaked-v0:
 SimpleHopperTerminate-v0:
   <<: *rff-simple-hopper
 
+# The Simple Walker tasks (no termination) with 16384-sample iterations, as the Simple Hopper: at 4M steps (seed 0,
+# mean actions, 10 lying and 10 standing starts) the Diverse walker got up within 2 s in 90% of the lying starts and
+# then walked at 1.33 m/s (1.36 m/s from standing); at 1.5M it got up but stood still (0.06 m/s). See
+# docs/results/README.md.
 SimpleWalkerDiverse-v0: &rff-simple-walker
-  <<: *rff-large
-  n_timesteps: !!float 2.6e7
+  <<: *rff-defaults
+  n_timesteps: !!float 4e6
+  n_steps: 16384
 SimpleWalkerPeaked-v0:
   <<: *rff-simple-walker
 SimpleWalkerTerminate-v0:
