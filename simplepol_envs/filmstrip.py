@@ -31,6 +31,7 @@ from simplepol_envs.loading import (
     policy_fn,
     resolve_vecnormalize,
 )
+from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
 
 #: ``--start`` -> constructor arguments of the planar tasks (Hopper, Walker2d): a lying start of the Diverse
 #: distribution, a standing one, or the env's own distribution.
@@ -197,6 +198,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--fps", type=float, default=30.0, help="approximate video frame rate")
     parser.add_argument("--title", help="title above the filmstrip")
+    parser.add_argument(
+        "--camera",
+        default=None,
+        help=f"MuJoCo camera to film with (default: the model's {TRACKING_CAMERA!r} camera, which follows the body, "
+        "where it has one, else the env's default view)",
+    )
     return parser.parse_args(argv)
 
 
@@ -214,7 +221,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     model = load_model(path, args.algo)
     start = STARTS[args.start]
     try:
-        env = simplepol_envs.make(args.env, render_mode="rgb_array", width=args.width, height=args.height, **start)
+        env = make_render_env(args.env, args.width, args.height, args.camera, **start)
     except TypeError as error:
         raise ValueError(f"{args.env} has no lying or standing starts; use --start any ({error})") from error
     check_spaces(model, env, model_name=path, env_name=args.env)

@@ -29,6 +29,7 @@ import simplepol_envs
 from simplepol_envs._utils import video_writer
 from simplepol_envs.loading import add_model_arguments, check_spaces, load_model, policy_fn, resolve_vecnormalize
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
+from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
 
 
 def parse_event(text: str) -> tuple[float, float]:
@@ -166,6 +167,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--width", type=int, default=480)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--fps", type=float, default=30.0, help="approximate video frame rate")
+    parser.add_argument(
+        "--camera",
+        default=None,
+        help=f"MuJoCo camera of the recording (default: the model's {TRACKING_CAMERA!r} camera, which follows the "
+        "body, where it has one, else the env's default view)",
+    )
     return parser.parse_args(argv)
 
 
@@ -196,10 +203,10 @@ def main(argv: Sequence[str] | None = None) -> None:
             raise ValueError(f"Turn angle must be in [-pi/2, pi/2], got {angle}")
 
     model = load_model(args.model, args.algo)
-    render_kwargs: dict[str, Any] = {}
     if args.record:
-        render_kwargs = {"render_mode": "rgb_array", "width": args.width, "height": args.height}
-    env = simplepol_envs.make(args.env, **render_kwargs)
+        env = make_render_env(args.env, args.width, args.height, args.camera)
+    else:
+        env = simplepol_envs.make(args.env)
     check_spaces(model, env, model_name=args.model, env_name=args.env)
     _, vec_normalize = resolve_vecnormalize(
         args.model, args.env, lambda: simplepol_envs.make(args.env), args.vecnormalize, search=not args.no_vecnormalize

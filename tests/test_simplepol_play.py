@@ -82,3 +82,20 @@ def test_viewer_without_display_fails_clearly(swimmer_model, monkeypatch):
     monkeypatch.setattr(sys, "platform", "linux")
     with pytest.raises(RuntimeError, match="--record"):
         play.main(["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0"])
+
+
+def test_record_films_with_the_tracking_camera_or_the_one_named(swimmer_model, tmp_path, monkeypatch):
+    cameras = []
+    make_render_env = play.make_render_env
+
+    def spy(*args, **kwargs):
+        env = make_render_env(*args, **kwargs)
+        cameras.append(env.unwrapped.mujoco_renderer.camera_id)
+        return env
+
+    monkeypatch.setattr(play, "make_render_env", spy)
+    args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--steps", "2", "--no-perturbation"]
+    play.main([*args, "--record", str(tmp_path / "a.mp4"), "--width", "16", "--height", "16"])
+    assert cameras == [0]  # the model's "track" camera, not gymnasium's fixed default view (-1)
+    with pytest.raises(ValueError, match="no camera 'side'"):
+        play.main([*args, "--record", str(tmp_path / "b.mp4"), "--camera", "side"])
