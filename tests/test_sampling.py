@@ -176,6 +176,35 @@ def test_ray_workers_give_the_parameters_of_local_workers(ray_head, monkeypatch)
     assert not th.equal(one_actor["actor.action_net.weight"], local["actor.action_net.weight"])
 
 
+def test_a_killed_ray_worker_stops_the_training_with_an_error(ray_head, monkeypatch):
+    import ray
+
+    address, env = ray_head
+    monkeypatch.setenv("RAY_AUTH_TOKEN", env["RAY_AUTH_TOKEN"])
+    model = pendulum_model(n_workers=2, sampler_kwargs={"ray_address": address, "timeout": 120})
+    model._setup_learn(400, callback=None)
+    try:
+        sampler = model.start_sampler()
+        victim = sampler.actors[1]
+        ray.kill(victim, no_restart=True)
+        # The kill is asynchronous: wait until a call to the actor reports its death, so that the batch below is
+        # sampled by a dead actor for certain.
+        for _ in range(600):
+            try:
+                ray.get(victim.ready.remote(), timeout=60)
+            except ray.exceptions.RayActorError:
+                break
+        else:
+            pytest.fail("the killed Ray actor kept answering")
+        with pytest.raises(SamplingError, match=r"Ray sampling worker 1 died during its batch; the batch is discarded"):
+            model.learn(400, reset_num_timesteps=False)
+        assert model._sampler is None and not ray.is_initialized()  # the other actor stopped, Ray disconnected
+        assert model.num_timesteps == 0 and model.rollout_buffer.pos == 0
+    finally:
+        if ray.is_initialized():
+            ray.shutdown()
+
+
 # -- faults ------------------------------------------------------------------------------------------------------
 
 
