@@ -86,9 +86,10 @@ SimpleHopperPeaked-v0:
 SimpleHopperTerminate-v0:
   <<: *rff-simple-hopper
 
-# The Simple Walker tasks (no termination) with 16384-sample iterations, as the Simple Hopper: at 4M steps (seed 0,
-# mean actions, 10 lying and 10 standing starts) the Diverse walker got up within 2 s in 90% of the lying starts and
-# then walked at 1.33 m/s (1.36 m/s from standing); at 1.5M it got up but stood still (0.06 m/s). See
+# The Simple Walker tasks with 16384-sample iterations, as the Simple Hopper. At 4M steps, seeds 0, 1, 2 (mean
+# actions, 20 lying and 20 standing starts): the Diverse walker got up within 2 s in 90%, 95%, 95% of the lying
+# starts and then walked at 1.28, 1.60, 1.17 m/s (1.42, 1.73, 1.20 m/s from standing); at 1.5M steps (seed 0) it got
+# up but stood still. The Terminate walker (seed 0) runs at about 4.6 m/s with the same budget. See
 # docs/results/README.md.
 SimpleWalkerDiverse-v0: &rff-simple-walker
   <<: *rff-defaults
