@@ -63,8 +63,8 @@ Humanoid-v5:
 # Terminate = stock starting states, healthy termination and the stock survival bonus ===
 # The Simple Swimmers start with a random heading (Diverse), so a 4096-sample iteration (4 episodes) averages over
 # too few headings: with it the Diverse swimmer had not learned after 1M steps (training return -106, seeds 0-2).
-# With 16384 samples it reached 215 after 670k steps and 260 after 3M (seed 0), and then turned back after turns of
-# +-pi/2 (12.2 m travelled in 40 s against 14.0 m unturned). See docs/results/README.md.
+# With 16384 samples and 3M steps (seeds 0-2) it reached a training return of 257 +- 15 and turned back after
+# every heading change up to +-pi/2 (at least 85% of its unturned distance, every seed). See docs/results/README.md.
 SimpleSwimmerDiverse-v0: &npg-simple-swimmer
   <<: *npg-swimmer
   n_steps: 16384
