@@ -18,6 +18,8 @@ ratio to (a). The workers' start-up (once per ``learn()``) is measured apart and
     python benchmarks/throughput.py --steps 4000 --envs Hopper-v5 --setups dummy:1   # quick look
     python benchmarks/throughput.py --setups --worker-setups workers:2 --update-iterations 0   # parallel sampling only
     python benchmarks/throughput.py --setups --worker-setups ray:1 ray:2 --ray-address local  # Ray scaling, local head
+    python benchmarks/throughput.py --setups --update-iterations 0 --steps 65536 --repeats 3  # median of 3, each
+                                                                          # against the bare loop measured before it
 
 Absolute numbers drift on shared machines; compare the ratios, which are measured side by side.
 """
@@ -99,8 +101,14 @@ def parallel_rate(
     return rate, startup
 
 
-def parallel_sampling(envs: list[str], setups: list[str], steps: int, ray_address: str | None) -> None:
-    """Print (e) rollout and (f) learn() rates with workers, and their ratios to a single-process bare loop (a)."""
+def parallel_sampling(envs: list[str], setups: list[str], steps: int, ray_address: str | None, repeats: int) -> None:
+    """
+    Print (e) rollout and (f) learn() rates with workers, and their ratios to a single-process bare loop (a).
+
+    Each rate is divided by a bare loop measured just before it, and with ``repeats > 1`` the whole sequence is
+    repeated and the median ratio printed with its range: on a shared 2-core machine the bare loop alone drifts by
+    tens of percent from one minute to the next, so one pair of measurements says little.
+    """
     if any(setup.startswith("ray:") for setup in setups):
         if ray_address is None:
             raise SystemExit("ray:N setups need --ray-address (an existing cluster's HOST:PORT, or 'local')")
@@ -110,22 +118,30 @@ def parallel_sampling(envs: list[str], setups: list[str], steps: int, ray_addres
             ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
     print(f"\n{'env':12s} {'setup':10s} {'what':26s} {'steps/s':>9s} {'ratio to (a)':>12s}  goal")
     for env_id in envs:
-        env = make_env(env_id, "dummy:1")
-        bare = bare_loop(env, steps)
-        env.close()
-        print(f"{env_id:12s} {'dummy:1':10s} {'(a) bare step':26s} {bare:9.0f} {1.0:12.2f}", flush=True)
-        for setup in setups:
-            for policy in ("LinearPolicy", "RFFPolicy"):
-                for what, rollout_only in (("rollout", True), ("learn", False)):
-                    rate, startup = parallel_rate(env_id, policy, setup, steps, rollout_only, ray_address)
-                    label = f"({'e' if rollout_only else 'f'}) {policy[:-6]} {what}"
-                    ratio, goal = rate / bare, GOALS[what]
-                    verdict = f">= {goal}: {'yes' if ratio >= goal else 'NO'}" if setup == "workers:2" else ""
-                    print(
-                        f"{env_id:12s} {setup:10s} {label:26s} {rate:9.0f} {ratio:12.2f}  {verdict}"
-                        f"  (start-up {startup:.1f} s)",
-                        flush=True,
-                    )
+        ratios: dict[tuple[str, str], list[float]] = {}
+        for _ in range(repeats):
+            for setup in setups:
+                for policy in ("LinearPolicy", "RFFPolicy"):
+                    for what, rollout_only in (("rollout", True), ("learn", False)):
+                        env = make_env(env_id, "dummy:1")
+                        bare = bare_loop(env, steps)
+                        env.close()
+                        rate, startup = parallel_rate(env_id, policy, setup, steps, rollout_only, ray_address)
+                        label = f"({'e' if rollout_only else 'f'}) {policy[:-6]} {what}"
+                        ratios.setdefault((setup, label), []).append(rate / bare)
+                        print(
+                            f"{env_id:12s} {'dummy:1':10s} {'(a) bare step':26s} {bare:9.0f} {1.0:12.2f}\n"
+                            f"{env_id:12s} {setup:10s} {label:26s} {rate:9.0f} {rate / bare:12.2f}"
+                            f"  (start-up {startup:.1f} s)",
+                            flush=True,
+                        )
+        print(f"{env_id}: median ratio to (a) over {repeats} repeat(s) (min-max)")
+        for (setup, label), values in ratios.items():
+            median = float(np.median(values))
+            goal = GOALS[label.split()[-1]]
+            verdict = f">= {goal}: {'yes' if median >= goal else 'NO'}" if setup == "workers:2" else ""
+            spread = f"({min(values):.2f}-{max(values):.2f})"
+            print(f"{env_id:12s} {setup:10s} {label:26s} {median:9.2f} {spread:>12s}  {verdict}")
 
 
 def update_share(env_id: str, samples_per_iteration: int, iterations: int) -> tuple[float, float]:
@@ -183,7 +199,12 @@ def main() -> None:
         "--worker-setups", nargs="*", default=["workers:2"], help="parallel sampling: workers:N, ray:N (none: skip)"
     )
     parser.add_argument("--ray-address", default=None, help="Ray cluster for ray:N setups, or 'local' (a local head)")
+    parser.add_argument(
+        "--repeats", type=int, default=1, help="parallel sampling: repeat the measurements, print median ratios"
+    )
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
     th.set_num_threads(1)
 
     if args.setups:
@@ -207,7 +228,7 @@ def main() -> None:
             )
 
     if args.worker_setups:
-        parallel_sampling(args.envs, args.worker_setups, args.steps, args.ray_address)
+        parallel_sampling(args.envs, args.worker_setups, args.steps, args.ray_address, args.repeats)
 
     if args.update_iterations == 0:
         return
