@@ -24,17 +24,14 @@ def make_render_env(env_id: str, width: int, height: int, camera: str | None, **
     :return: the env, rendering ``rgb_array`` frames from that camera
     :raises ValueError: ``camera`` is not a camera of the model (the message lists them)
     """
-    env = simplepol_envs.make(env_id, render_mode="rgb_array", width=width, height=height, **kwargs)
-    model = env.unwrapped.model
-    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, index) for index in range(model.ncam)]
-    if camera is None:
-        if TRACKING_CAMERA not in names:
-            return env
-        camera = TRACKING_CAMERA
-    elif camera not in names:
+    # gymnasium resolves camera_name with mj_name2id and quietly falls back to its default view (camera_id -1) for
+    # a name the model lacks: right for the default, an error for a name the user asked for.
+    env = simplepol_envs.make(
+        env_id, render_mode="rgb_array", width=width, height=height, camera_name=camera or TRACKING_CAMERA, **kwargs
+    )
+    if camera is not None and env.unwrapped.mujoco_renderer.camera_id == -1:
+        model = env.unwrapped.model
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, index) for index in range(model.ncam)]
         env.close()
         raise ValueError(f"{env_id} has no camera {camera!r}; its cameras: {names or 'none'}")
-    env.close()
-    return simplepol_envs.make(
-        env_id, render_mode="rgb_array", width=width, height=height, camera_name=camera, **kwargs
-    )
+    return env
