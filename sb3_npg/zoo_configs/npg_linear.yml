@@ -80,8 +80,13 @@ SimpleHopperPeaked-v0:
 SimpleHopperTerminate-v0:
   <<: *npg-simple-hopper
 
+# The Simple Walker tasks with the RFF entry's batch and budget (16384-sample iterations, 4M steps; see
+# npg_rff.yml), so that the policies of Figure 4a (linear, RFF, MLP) are compared at the same samples. Before: the
+# stock Walker2d's 20000 samples and 37M steps, never run. See docs/results/README.md.
 SimpleWalkerDiverse-v0: &npg-simple-walker
-  <<: *npg-large
+  <<: *npg-defaults
+  n_steps: 16384
+  n_timesteps: !!float 4e6
 SimpleWalkerPeaked-v0:
   <<: *npg-simple-walker
 SimpleWalkerTerminate-v0:
