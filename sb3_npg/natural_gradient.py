@@ -227,3 +227,29 @@ def natural_gradient_step(
             return NaturalStep(gradient, direction, 0.0, skipped=True, reason=f"{name} = {value}")
     step_size = fixed_step_size if fixed_step_size is not None else math.sqrt(delta / quadratic)
     return NaturalStep(gradient, direction, step_size, skipped=False)
+
+
+#: Factor by which :func:`backtracking_line_search` shrinks the step each time (sb3-contrib TRPO's default).
+LINE_SEARCH_SHRINK = 0.8
+
+
+def backtracking_line_search(
+    improvement_and_kl: Callable[[float], tuple[float, float]], max_kl: float, max_iter: int
+) -> float | None:
+    """
+    TRPO's acceptance test on a proposed step (Schulman et al. 2015, appendix C): try the fractions
+    ``1, 0.8, 0.8^2, ...`` of the step and keep the first that improves the surrogate and stays within the trust
+    region. Written here rather than taken from sb3-contrib, whose line search is inlined in ``TRPO.train``.
+
+    :param improvement_and_kl: maps a fraction of the step to (surrogate improvement, mean KL) after that step
+    :param max_kl: largest mean KL accepted
+    :param max_iter: fractions to try
+    :return: the accepted fraction, or None if none was accepted
+    """
+    fraction = 1.0
+    for _ in range(max_iter):
+        improvement, kl = improvement_and_kl(fraction)
+        if math.isfinite(improvement) and math.isfinite(kl) and improvement > 0.0 and kl <= max_kl:
+            return fraction
+        fraction *= LINE_SEARCH_SHRINK
+    return None

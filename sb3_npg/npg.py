@@ -26,7 +26,10 @@ from sb3_npg.natural_gradient import (
     FisherProducts,
     LinearGaussianAnalyticFisher,
     LinearGaussianFisher,
+    NaturalStep,
+    backtracking_line_search,
     natural_gradient_step,
+    unflatten,
 )
 from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
 from sb3_npg.sampling import (
@@ -80,6 +83,10 @@ class NPG(OnPolicyAlgorithm):
         the metric; the gradient is the same)
     :param fixed_step_size: if set, take the fixed step ``theta += fixed_step_size * F^-1 g`` (Appendix A)
         instead of the normalized one
+    :param line_search_max_iter: 0 (default, the paper's algorithm): apply the step as computed. ``N > 0``: check it
+        as TRPO does, trying the fractions ``1, 0.8, ..., 0.8^(N-1)`` of the step and applying the first that
+        improves the importance-weighted surrogate ``mean(A * pi_new / pi_old)`` with a mean KL of at most
+        ``delta``; if none does, the step is skipped (``train/skipped_steps``)
     :param normalize_advantage: standardize advantages in each batch (as the authors' code does)
     :param n_critic_updates: epochs of MLP value-function regression per iteration
     :param batch_size: minibatch size of the value-function regression
@@ -135,6 +142,7 @@ class NPG(OnPolicyAlgorithm):
         cg_damping: float = 1e-4,
         fisher: str = "empirical",
         fixed_step_size: float | None = None,
+        line_search_max_iter: int = 0,
         normalize_advantage: bool = True,
         n_critic_updates: int = 5,
         batch_size: int = 256,
@@ -157,6 +165,7 @@ class NPG(OnPolicyAlgorithm):
             cg_damping=cg_damping,
             fisher=fisher,
             fixed_step_size=fixed_step_size,
+            line_search_max_iter=line_search_max_iter,
             gamma=gamma,
             gae_lambda=gae_lambda,
             n_steps=n_steps,
@@ -195,6 +204,7 @@ class NPG(OnPolicyAlgorithm):
         self.cg_damping = cg_damping
         self.fisher = fisher
         self.fixed_step_size = fixed_step_size
+        self.line_search_max_iter = line_search_max_iter
         self.normalize_advantage = normalize_advantage
         self.n_critic_updates = n_critic_updates
         self.batch_size = batch_size
@@ -547,6 +557,8 @@ class NPG(OnPolicyAlgorithm):
         gradient = fisher.transpose_product(advantages / fisher.n_samples)
         self._record_gradient_agreement(fisher, advantages, gradient)
         step = natural_gradient_step(fisher, gradient, self.delta, self.cg_max_steps, self.fixed_step_size)
+        if self.line_search_max_iter > 0 and not step.skipped:
+            self._line_search(step, params, mean_and_log_std, actions, advantages, old_mean, old_log_std)
 
         old_vector = parameters_to_vector(actor.parameters()).detach()
         new_vector = old_vector + step.update
@@ -568,6 +580,36 @@ class NPG(OnPolicyAlgorithm):
         self.logger.record("train/natural_grad_norm", step.direction.norm().item())
         self.logger.record("train/std", th.exp(actor.log_std).mean().item())
         self.logger.record("train/skipped_steps", self.n_skipped_steps)
+
+    def _line_search(
+        self,
+        step: NaturalStep,
+        params: dict[str, th.Tensor],
+        mean_and_log_std: Callable[[dict[str, th.Tensor]], tuple[th.Tensor, th.Tensor]],
+        actions: th.Tensor,
+        advantages: th.Tensor,
+        old_mean: th.Tensor,
+        old_log_std: th.Tensor,
+    ) -> None:
+        """Shrink ``step`` to the fraction that :func:`backtracking_line_search` accepts, or mark it skipped."""
+        old_log_prob = gaussian_log_prob(actions, old_mean, old_log_std)
+        full_update = unflatten(step.update, params)
+
+        def improvement_and_kl(fraction: float) -> tuple[float, float]:
+            candidate = {name: value + fraction * full_update[name] for name, value in params.items()}
+            with th.no_grad():
+                new_mean, new_log_std = mean_and_log_std(candidate)
+                ratio = th.exp(gaussian_log_prob(actions, new_mean, new_log_std) - old_log_prob)
+                improvement = (ratio * advantages).mean() - advantages.mean()
+                kl = gaussian_kl(old_mean, old_log_std, new_mean, new_log_std).mean()
+            return float(improvement), float(kl)
+
+        fraction = backtracking_line_search(improvement_and_kl, self.delta, self.line_search_max_iter)
+        self.logger.record("train/line_search_fraction", 0.0 if fraction is None else fraction)
+        if fraction is None:
+            step.skipped, step.reason = True, "no fraction of the step improved the surrogate within the trust region"
+        else:
+            step.step_size *= fraction
 
     def _record_gradient_agreement(self, fisher: FisherProducts, advantages: th.Tensor, gradient: th.Tensor) -> None:
         """
@@ -720,6 +762,7 @@ HYPERPARAMETER_RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
         lambda v: v is None or (_is_number(v) and math.isfinite(v) and v > 0),
         "None or a positive number",
     ),
+    "line_search_max_iter": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
     "gamma": (lambda v: _is_number(v) and 0 < v <= 1, "in (0, 1]"),
     "gae_lambda": (lambda v: _is_number(v) and 0 <= v <= 1, "in [0, 1]"),
     "n_steps": (lambda v: _is_int(v) and v >= 1, "an integer >= 1"),

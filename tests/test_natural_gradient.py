@@ -7,10 +7,12 @@ import torch as th
 from torch.func import functional_call, jacrev
 
 from sb3_npg.natural_gradient import (
+    LINE_SEARCH_SHRINK,
     AnalyticGaussianFisher,
     EmpiricalFisher,
     LinearGaussianAnalyticFisher,
     LinearGaussianFisher,
+    backtracking_line_search,
     flatten,
     natural_gradient_step,
     unflatten,
@@ -207,3 +209,29 @@ def test_empirical_fisher_averages_to_the_analytic_one_over_actions():
     analytic = LinearGaussianAnalyticFisher(features, actions, params, LINEAR_NAMES, damping=0.0)
     vector = th.randn(flatten(params).shape[0])
     th.testing.assert_close(empirical(vector), analytic(vector), rtol=0.05, atol=0.05)
+
+
+def test_line_search_keeps_the_first_fraction_that_improves_within_the_trust_region():
+    tried = []
+
+    def improvement_and_kl(fraction):
+        tried.append(fraction)
+        return 1.0 - 2.0 * fraction, 0.01 * fraction  # improves only below half the step
+
+    fraction = backtracking_line_search(improvement_and_kl, max_kl=0.05, max_iter=10)
+    assert fraction == pytest.approx(LINE_SEARCH_SHRINK**4)  # 0.41: the first of 1, 0.8, 0.64, 0.51, 0.41 below 1/2
+    assert tried == pytest.approx([LINE_SEARCH_SHRINK**k for k in range(5)])
+
+
+def test_line_search_rejects_a_step_beyond_the_trust_region_or_without_improvement():
+    def too_far(fraction):
+        return 1.0, 1.0 * fraction  # improves, but KL above 0.05 for every fraction tried
+
+    def worse(fraction):
+        return -fraction, 0.0
+
+    def not_finite(fraction):
+        return float("nan"), 0.0
+
+    for improvement_and_kl in (too_far, worse, not_finite):
+        assert backtracking_line_search(improvement_and_kl, max_kl=0.05, max_iter=5) is None

@@ -196,6 +196,50 @@ def test_zero_cg_steps_and_fixed_step_mode_train():
         assert th.isfinite(actor_vector(model)).all()
 
 
+def test_line_search_applies_an_improving_fraction_of_the_step_within_the_trust_region():
+    model = NPG("LinearPolicy", PENDULUM, n_steps=400, seed=0, line_search_max_iter=10, delta=0.05)
+    collect_one_rollout(model)
+    before = actor_vector(model)
+    model.train()
+    fraction = model.logger.name_to_value["train/line_search_fraction"]
+    assert 0.0 < fraction <= 1.0
+    assert not th.equal(before, actor_vector(model))
+    assert model.logger.name_to_value["train/kl"] <= model.delta
+    assert model.n_skipped_steps == 0
+
+
+def test_line_search_skips_a_step_that_lowers_the_surrogate(monkeypatch):
+    import sb3_npg.npg as npg_module
+
+    natural_gradient_step = npg_module.natural_gradient_step
+
+    def reversed_step(*args, **kwargs):
+        step = natural_gradient_step(*args, **kwargs)
+        step.direction = -step.direction  # descent on the surrogate: no fraction of it improves
+        return step
+
+    model = NPG("LinearPolicy", PENDULUM, n_steps=400, seed=0, line_search_max_iter=10)
+    collect_one_rollout(model)
+    with th.no_grad():
+        model.policy.actor.action_net.weight.normal_(std=0.3)  # away from W = 0, so the surrogate is not flat
+    before = actor_vector(model)
+    monkeypatch.setattr(npg_module, "natural_gradient_step", reversed_step)
+    model.train()
+    assert th.equal(before, actor_vector(model))
+    assert model.n_skipped_steps == 1
+    assert model.logger.name_to_value["train/line_search_fraction"] == 0.0
+
+
+def test_line_search_off_is_the_default_and_leaves_the_step_unchanged():
+    results = []
+    for kwargs in ({}, {"line_search_max_iter": 0}):
+        model = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=0, **kwargs)
+        model.learn(400)
+        results.append(actor_vector(model))
+        assert "train/line_search_fraction" not in model.logger.name_to_value
+    assert th.equal(*results)
+
+
 def test_callbacks_progress_bar_and_early_stop():
     class CountSteps(BaseCallback):
         def __init__(self):
@@ -246,6 +290,8 @@ def test_linear_npg_solves_inverted_pendulum(fisher):
         ({"cg_max_steps": 2.5}, "cg_max_steps"),
         ({"cg_damping": -1e-3}, "cg_damping"),
         ({"fixed_step_size": 0.0}, "fixed_step_size"),
+        ({"line_search_max_iter": -1}, "line_search_max_iter"),
+        ({"line_search_max_iter": 2.0}, "line_search_max_iter"),
         ({"gamma": 1.5}, "gamma"),
         ({"gae_lambda": -0.1}, "gae_lambda"),
         ({"n_steps": 0}, "n_steps"),
