@@ -8,8 +8,8 @@
 #   damping 1e-4, log_std_init 0: the authors' public follow-up code (mjrl, github.com/aravindr93/mjrl).
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
 #   observation dimension.
-# - n_envs * n_steps = 4096 samples per iteration (measured on Hopper and Swimmer, below), 20k for Walker2d, Ant
-#   and Humanoid (not measured).
+# - n_envs * n_steps = 4096 samples per iteration (measured on Hopper, Swimmer, HalfCheetah and Walker2d, below),
+#   20k for Ant and Humanoid (not tuned), 16384 for the Simple Hopper and Walker tasks (below).
 # - n_timesteps (except Hopper-v5 and Swimmer-v5: 1M, from our runs below): the paper's Table 2 episodes-to-threshold for the RBF policy times 1000 steps (an upper bound for
 #   tasks with termination), rounded up. The Simple*-v0 tasks get the budget of their stock counterpart; the paper
 #   gives no numbers there.
@@ -18,10 +18,10 @@
 # slightly): Swimmer 361, Hopper 3590, HalfCheetah 6477, Walker2d 5631, Ant 4297, Humanoid 6237. Simple*-v0: the
 # paper reports curves only; no target. Measured with these files: docs/results/README.md.
 
-# Measured (benchmarks/sample_efficiency.py, seed 0, mean-action evaluation every 25k steps): NPG-linear
-# reached Hopper-v5's threshold 3120 after 225k steps (1692 episodes) with n_steps 4096, and Swimmer-v5's
-# threshold 325 after 325k steps (325 episodes) with n_steps 4096 and gamma 0.9999 (gamma 0.995 stalled
-# near 35 after 500k steps: the swimmer's reward arrives slowly).
+# Hopper-v5, measured against sb3-contrib TRPO (trpo.yml) side by side (benchmarks/sample_efficiency.py, seeds 0-2,
+# mean-action evaluation every 25k steps): the threshold 3120 after a median 250k steps (TRPO: 175k), in 0.72x TRPO's
+# training wall-clock on an evenly loaded machine. TRPO's gamma 0.99 / lambda 0.95, log_std_init -0.5, 2048-sample
+# iterations and a line search (line_search_max_iter) did not reduce the steps. See the race in docs/results.
 Hopper-v5: &rff-defaults
   n_timesteps: !!float 1e6
   policy: 'RFFPolicy'
@@ -35,13 +35,16 @@ Hopper-v5: &rff-defaults
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   policy_kwargs: "dict(n_features=500, log_std_init=0.0)"
 
+# Swimmer-v5: gamma 0.9999, as with the linear policy (with 0.995 NPG-linear stalled near 35 after 500k steps, seed
+# 0: the swimmer's reward arrives slowly); the race uses npg_linear.yml's entry for this task.
 Swimmer-v5: &rff-swimmer
   <<: *rff-defaults
   n_timesteps: !!float 1e6
   gamma: 0.9999
 
 # HalfCheetah-v5, measured at 700k steps (3 seeds, mean-action evaluation every 50k steps): the threshold 3430 was
-# reached by one seed (550k steps); the others evaluated at 2565 and 3105 at 700k. See the race in docs/results.
+# reached by one seed (550k steps); the others evaluated at 2565 and 3105 at 700k. delta 0.1 or 0.2 and TRPO's
+# gamma 0.99 / lambda 0.95 did not reach it sooner. See the race in docs/results.
 HalfCheetah-v5:
   <<: *rff-defaults
   n_timesteps: !!float 6e6
