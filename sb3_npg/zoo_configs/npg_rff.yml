@@ -11,8 +11,8 @@
 # - n_envs * n_steps = 4096 samples per iteration (measured on Hopper, Swimmer, HalfCheetah and Walker2d, below),
 #   20k for Ant and Humanoid (not tuned), 16384 for the Simple Hopper and Walker tasks (below).
 # - n_timesteps (except Hopper-v5 and Swimmer-v5: 1M, from our runs below): the paper's Table 2 episodes-to-threshold for the RBF policy times 1000 steps (an upper bound for
-#   tasks with termination), rounded up. The Simple*-v0 tasks get the budget of their stock counterpart; the paper
-#   gives no numbers there.
+#   tasks with termination), rounded up. The Simple*-v0 tasks: the budgets measured below (Hopper 2M, Walker 4M,
+#   Ant 4M; Swimmer: its stock counterpart's); the paper gives no numbers there.
 #
 # Expected return of the stochastic policy at the end of the budget (paper Table 1, Gym-v1, 3 seeds; v5 differs
 # slightly): Swimmer 361, Hopper 3590, HalfCheetah 6477, Walker2d 5631, Ant 4297, Humanoid 6237. Simple*-v0: the
@@ -103,9 +103,14 @@ SimpleWalkerPeaked-v0:
 SimpleWalkerTerminate-v0:
   <<: *rff-simple-walker
 
+# The Simple Ant tasks: 4M steps (before: 30M, the stock Ant's, never run). At 4M steps, seeds 0, 1, 2 (mean
+# actions): from random start headings the Diverse ant walks 143, 162, 153 m along +x in 50 s, and after its body is
+# turned by +-pi/2 at 2 s it turns back and goes on (28 of 30 episodes as far as unturned). Log-std 0 is kept: the
+# Diverse and Peaked tasks have no survival bonus for the exploration noise's control cost to outweigh (Ant-v5,
+# above). See docs/results/README.md.
 SimpleAntDiverse-v0: &rff-simple-ant
   <<: *rff-large
-  n_timesteps: !!float 3e7
+  n_timesteps: !!float 4e6
 SimpleAntPeaked-v0:
   <<: *rff-simple-ant
 SimpleAntTerminate-v0:
