@@ -11,7 +11,8 @@
 #   and Humanoid (not measured).
 # - n_timesteps (except Hopper-v5 and Swimmer-v5: 1M, from our runs below): the paper's Table 2 episodes-to-threshold for the linear policy times 1000 steps (an upper bound:
 #   Hopper, Walker2d, Ant and Humanoid episodes end early when the robot falls), rounded up. The Simple*-v0 tasks
-#   (no termination, paper Section 4) get the budget of their stock counterpart; the paper gives no numbers there.
+#   (no termination, paper Section 4): the budgets measured below (Swimmer 3M, Walker 4M, Ant 4M; Hopper 14M, not
+#   measured with this policy); the paper gives no numbers there.
 #
 # Expected return of the stochastic policy at the end of the budget (paper Table 1, Gym-v1, 3 seeds; v5 differs
 # slightly): Swimmer 362, Hopper 3466, HalfCheetah 3810, Walker2d 4881, Ant 3980, Humanoid 5873. Simple*-v0: the
@@ -92,9 +93,12 @@ SimpleWalkerPeaked-v0:
 SimpleWalkerTerminate-v0:
   <<: *npg-simple-walker
 
+# The Simple Ant tasks: 4M steps (before: 40M, the stock Ant's, never run). At 4M steps (seed 0, mean actions) the
+# Diverse ant walks 139 m along +x in 50 s from the nominal heading, 9 of 10 random start headings as far, and after
+# a +-pi/2 turn at 2 s it turns back (123-140 m, 10 of 10 episodes). See docs/results/README.md.
 SimpleAntDiverse-v0: &npg-simple-ant
   <<: *npg-large
-  n_timesteps: !!float 4e7
+  n_timesteps: !!float 4e6
 SimpleAntPeaked-v0:
   <<: *npg-simple-ant
 SimpleAntTerminate-v0:
