@@ -95,7 +95,7 @@ SimpleWalkerTerminate-v0:
 
 # The Simple Ant tasks: 4M steps (before: 40M, the stock Ant's, never run). At 4M steps (seed 0, mean actions) the
 # Diverse ant walks 139 m along +x in 50 s from the nominal heading, 9 of 10 random start headings as far, and after
-# a +-pi/2 turn at 2 s it turns back (123-140 m, 10 of 10 episodes). See docs/results/README.md.
+# a +-pi/2 turn at 2 s it turns back (123-141 m, 10 of 10 episodes). See docs/results/README.md.
 SimpleAntDiverse-v0: &npg-simple-ant
   <<: *npg-large
   n_timesteps: !!float 4e6
