@@ -206,6 +206,32 @@ def concatenate(segments: Sequence[Segment]) -> Segment:
     )
 
 
+class SegmentVecEnv(DummyVecEnv):
+    """
+    SB3's ``DummyVecEnv`` without its per-step copies, for a worker's env copies (Box observations).
+
+    ``DummyVecEnv.step_wait`` returns a deep copy of its observation buffer and of every step's infos, so that a caller
+    that keeps them is safe from the next step. A worker copies each step's observations into its segment at once and
+    keeps only the infos of steps that end an episode, which the envs make afresh every step; the copies cost more
+    than a tenth of a Hopper-v5 step (measured with cProfile) and buy nothing here. Stepping, auto-reset,
+    ``terminal_observation`` and ``TimeLimit.truncated`` are ``DummyVecEnv``'s own.
+    """
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        for env_idx in range(self.num_envs):
+            obs, self.buf_rews[env_idx], terminated, truncated, self.buf_infos[env_idx] = self.envs[env_idx].step(
+                self.actions[env_idx]
+            )
+            self.buf_dones[env_idx] = terminated or truncated
+            self.buf_infos[env_idx]["TimeLimit.truncated"] = truncated and not terminated
+            if self.buf_dones[env_idx]:
+                self.buf_infos[env_idx]["terminal_observation"] = np.array(obs)  # a copy: it outlives the step
+                obs, self.reset_infos[env_idx] = self.envs[env_idx].reset()
+            self._save_obs(env_idx, obs)
+        # The buffers themselves: the caller copies what it keeps before the next step.
+        return self.buf_obs[None], self.buf_rews, self.buf_dones, list(self.buf_infos)
+
+
 def _finite(observations: np.ndarray) -> np.ndarray:
     """Non-finite entries set to 0 for acting (as :mod:`sb3_npg.sanitize` does in one process)."""
     finite = np.isfinite(observations)
@@ -223,7 +249,7 @@ class SegmentWorker:
     """
 
     def __init__(self, recipes: Sequence[EnvRecipe], env_seed: int | None, noise_seed: np.random.SeedSequence) -> None:
-        self.env = DummyVecEnv([recipe.make for recipe in recipes])
+        self.env = SegmentVecEnv([recipe.make for recipe in recipes])
         if env_seed is not None:
             self.env.seed(env_seed)
         self.rng = np.random.default_rng(noise_seed)

@@ -23,7 +23,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_npg.npg
 from sb3_npg import NPG
-from sb3_npg.sampling import SamplingError, env_recipes, worker_setups
+from sb3_npg.sampling import SamplingError, SegmentVecEnv, env_recipes, worker_setups
 
 PENDULUM = "Pendulum-v1"
 
@@ -109,6 +109,37 @@ def test_workers_give_the_statistics_of_one_process_on_the_same_transitions():
     for index in range(4):
         rewards = [model.env.unwrapped.envs[index].get_episode_rewards() for model in (one, two)]
         np.testing.assert_allclose(*rewards, rtol=1e-6)  # the episode info's return is rounded to 6 digits
+
+
+def test_the_workers_vec_env_steps_as_dummy_vec_env_does():
+    def make_clocks(vec_env_class: type[DummyVecEnv]) -> DummyVecEnv:
+        clocks = [
+            lambda k=k: gym.wrappers.TimeLimit(sampling_helpers.ClockEnv(k), sampling_helpers.TIME_LIMIT)
+            for k in range(3)
+        ]
+        return vec_env_class(clocks)
+
+    dummy, segment = make_clocks(DummyVecEnv), make_clocks(SegmentVecEnv)
+    np.testing.assert_array_equal(dummy.reset(), segment.reset())
+    kept = []  # what a worker keeps of each step: copies of the arrays, the infos themselves
+    actions = np.zeros((3, 2), dtype=np.float32)
+    ends = 0
+    for _ in range(30):
+        expected = dummy.step(actions)
+        observations, rewards, dones, infos = segment.step(actions)
+        kept.append((observations.copy(), rewards.copy(), dones.copy(), infos))
+        np.testing.assert_array_equal(expected[0], observations)
+        np.testing.assert_array_equal(expected[1], rewards)
+        np.testing.assert_array_equal(expected[2], dones)
+        for expected_info, info in zip(expected[3], infos, strict=True):
+            assert expected_info.keys() == info.keys()
+            assert expected_info["TimeLimit.truncated"] == info["TimeLimit.truncated"]
+            if "terminal_observation" in info:
+                np.testing.assert_array_equal(expected_info["terminal_observation"], info["terminal_observation"])
+                ends += 1
+    assert ends > 3 and any(info["TimeLimit.truncated"] for step in kept for info in step[3])
+    # the infos of earlier steps are not overwritten by later ones
+    assert [info["clock"] for info in kept[0][3]] == [1, 1, 1]
 
 
 class CountSteps(BaseCallback):
