@@ -23,6 +23,21 @@ from simplepol_envs._utils import forward_direction, quat_yaw_rotation, torso_id
 
 # Tolerance on simulated time, which MuJoCo accumulates in floating point.
 _TIME_EPS = 1e-9
+#: How far outside [-pi/2, pi/2] a turn angle may be and still mean +-pi/2: so that 1.5708, pi/2 to 4 decimals,
+#: is a quarter turn and not an error.
+_ANGLE_ROUNDING = 1e-4
+
+
+def checked_turn_angle(angle: float) -> float:
+    """
+    :param angle: a heading change in radians
+    :return: ``angle``, or +-pi/2 where it is within 1e-4 of it (pi/2 written to 4 decimals)
+    :raises ValueError: if the angle is not finite or is outside [-pi/2, pi/2]
+    """
+    half_turn = np.pi / 2
+    if not (np.isfinite(angle) and abs(angle) <= half_turn + _ANGLE_ROUNDING):
+        raise ValueError(f"Turn angle must be in [-pi/2, pi/2] = [-{half_turn:.6f}, {half_turn:.6f}], got {angle}")
+    return float(np.clip(angle, -half_turn, half_turn))
 
 
 class PushPerturbation(gym.Wrapper):
@@ -186,12 +201,11 @@ class TurnPerturbation(gym.Wrapper):
 
     def __init__(self, env: gym.Env, angle: float, time: float = 1.0, body_name: str | None = None):
         super().__init__(env)
-        if not -np.pi / 2 - 1e-12 <= angle <= np.pi / 2 + 1e-12:
-            raise ValueError(f"Turn angle must be in [-pi/2, pi/2], got {angle}")
+        angle = checked_turn_angle(angle)
         if time < 0:
             raise ValueError(f"Turn time must be non-negative, got {time}")
         _turn_joints(env.unwrapped.model, torso_id(env.unwrapped.model, body_name))  # fails early
-        self.angle = float(angle)
+        self.angle = angle
         self.time = float(time)
         self.body_name = body_name
         self._done = False

@@ -28,7 +28,7 @@ import numpy as np
 import simplepol_envs
 from simplepol_envs._utils import video_writer
 from simplepol_envs.loading import add_model_arguments, check_spaces, load_model, policy_fn, resolve_vecnormalize
-from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
+from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn, checked_turn_angle
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
 
 
@@ -198,9 +198,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             raise ValueError(f"Perturbation times must be non-negative and finite, got {when}")
         if not np.isfinite(magnitude):
             raise ValueError(f"Perturbation magnitudes must be finite, got {magnitude}")
-    for angle, _ in args.turn:
-        if not -np.pi / 2 <= angle <= np.pi / 2:
-            raise ValueError(f"Turn angle must be in [-pi/2, pi/2], got {angle}")
+    args.turn = [(checked_turn_angle(angle), when) for angle, when in args.turn]
 
     model = load_model(args.model, args.algo)
     if args.record:

@@ -142,6 +142,10 @@ def test_turn_bad_arguments():
     swimmer = gym.make("SimpleSwimmerPeaked-v0")
     with pytest.raises(ValueError, match=r"angle must be in \[-pi/2, pi/2\]"):
         TurnPerturbation(swimmer, 2.0)
+    with pytest.raises(ValueError, match=r"= \[-1.570796, 1.570796\], got 1.5709"):
+        TurnPerturbation(swimmer, 1.5709)
+    assert TurnPerturbation(swimmer, 1.5708).angle == np.pi / 2  # pi/2 to 4 decimals is a quarter turn
+    assert TurnPerturbation(swimmer, -1.5708).angle == -np.pi / 2
     with pytest.raises(ValueError, match="time must be non-negative"):
         TurnPerturbation(swimmer, 0.5, time=-1.0)
     hopper = gym.make("SimpleHopperPeaked-v0")
