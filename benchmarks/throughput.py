@@ -29,6 +29,7 @@ import os
 import resource
 import time
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 from sb3_contrib import TRPO
@@ -64,6 +65,20 @@ def bare_loop(env: VecEnv, steps: int) -> float:
     for _ in range(n_iterations):
         env.step(np.stack([env.action_space.sample() for _ in range(env.num_envs)]))
     return n_iterations * env.num_envs / (time.perf_counter() - start)
+
+
+def gymnasium_loop(env_id: str, steps: int) -> float:
+    """:return: env steps per second of a gymnasium ``env.step`` loop (no VecEnv, no Monitor), random actions."""
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
 
 
 def learn_rate(algo: type[OnPolicyAlgorithm], policy: str, env: VecEnv, n_steps: int, steps: int) -> float:
@@ -107,7 +122,9 @@ def parallel_sampling(envs: list[str], setups: list[str], steps: int, ray_addres
 
     Each rate is divided by a bare loop measured just before it, and with ``repeats > 1`` the whole sequence is
     repeated and the median ratio printed with its range: on a shared 2-core machine the bare loop alone drifts by
-    tens of percent from one minute to the next, so one pair of measurements says little.
+    tens of percent from one minute to the next, so one pair of measurements says little. The medians are also given
+    against a gymnasium ``env.step`` loop measured with the bare loop (column "to env.step"): the bare loop (a) steps
+    SB3's ``DummyVecEnv`` and ``Monitor``, whose per-step copies the workers do not make.
     """
     if any(setup.startswith("ray:") for setup in setups):
         if ray_address is None:
@@ -118,7 +135,7 @@ def parallel_sampling(envs: list[str], setups: list[str], steps: int, ray_addres
             ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
     print(f"\n{'env':12s} {'setup':10s} {'what':26s} {'steps/s':>9s} {'ratio to (a)':>12s}  goal")
     for env_id in envs:
-        ratios: dict[tuple[str, str], list[float]] = {}
+        ratios: dict[tuple[str, str], list[tuple[float, float]]] = {}
         for _ in range(repeats):
             for setup in setups:
                 for policy in ("LinearPolicy", "RFFPolicy"):
@@ -126,22 +143,29 @@ def parallel_sampling(envs: list[str], setups: list[str], steps: int, ray_addres
                         env = make_env(env_id, "dummy:1")
                         bare = bare_loop(env, steps)
                         env.close()
+                        raw = gymnasium_loop(env_id, steps)
                         rate, startup = parallel_rate(env_id, policy, setup, steps, rollout_only, ray_address)
                         label = f"({'e' if rollout_only else 'f'}) {policy[:-6]} {what}"
-                        ratios.setdefault((setup, label), []).append(rate / bare)
+                        ratios.setdefault((setup, label), []).append((rate / bare, rate / raw))
                         print(
                             f"{env_id:12s} {'dummy:1':10s} {'(a) bare step':26s} {bare:9.0f} {1.0:12.2f}\n"
+                            f"{env_id:12s} {'gymnasium':10s} {'env.step':26s} {raw:9.0f} {raw / bare:12.2f}\n"
                             f"{env_id:12s} {setup:10s} {label:26s} {rate:9.0f} {rate / bare:12.2f}"
                             f"  (start-up {startup:.1f} s)",
                             flush=True,
                         )
-        print(f"{env_id}: median ratio to (a) over {repeats} repeat(s) (min-max)")
-        for (setup, label), values in ratios.items():
+        print(f"{env_id}: median ratio to (a) over {repeats} repeat(s) (min-max), and to the gymnasium env.step loop")
+        for (setup, label), pairs in ratios.items():
+            values = [to_bare for to_bare, _ in pairs]
             median = float(np.median(values))
+            to_raw = float(np.median([to_raw for _, to_raw in pairs]))
             goal = GOALS[label.split()[-1]]
             verdict = f">= {goal}: {'yes' if median >= goal else 'NO'}" if setup == "workers:2" else ""
             spread = f"({min(values):.2f}-{max(values):.2f})"
-            print(f"{env_id:12s} {setup:10s} {label:26s} {median:9.2f} {spread:>12s}  {verdict}")
+            print(
+                f"{env_id:12s} {setup:10s} {label:26s} {median:9.2f} {spread:>12s}  {verdict:12s}"
+                f"  to env.step: {to_raw:.2f}"
+            )
 
 
 def update_share(env_id: str, samples_per_iteration: int, iterations: int) -> tuple[float, float]:
