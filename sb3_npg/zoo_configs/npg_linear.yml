@@ -11,8 +11,8 @@
 #   and Humanoid (not measured).
 # - n_timesteps (except Hopper-v5 and Swimmer-v5: 1M, from our runs below): the paper's Table 2 episodes-to-threshold for the linear policy times 1000 steps (an upper bound:
 #   Hopper, Walker2d, Ant and Humanoid episodes end early when the robot falls), rounded up. The Simple*-v0 tasks
-#   (no termination, paper Section 4): the budgets measured below (Swimmer 3M, Walker 4M, Ant 4M; Hopper 14M, not
-#   measured with this policy); the paper gives no numbers there.
+#   (no termination, paper Section 4): the budgets measured below (Swimmer 3M, Hopper 2M, Walker 4M, Ant 4M); the
+#   paper gives no numbers there.
 #
 # Expected return of the stochastic policy at the end of the budget (paper Table 1, Gym-v1, 3 seeds; v5 differs
 # slightly): Swimmer 362, Hopper 3466, HalfCheetah 3810, Walker2d 4881, Ant 3980, Humanoid 5873. Simple*-v0: the
@@ -73,9 +73,13 @@ SimpleSwimmerDiverse-v0: &npg-simple-swimmer
 SimpleSwimmerPeaked-v0:
   <<: *npg-simple-swimmer
 
+# The Simple Hopper tasks with the RFF entry's batch and budget (16384-sample iterations, 2M steps; see npg_rff.yml),
+# so that Figure 5's linear and RBF policies are compared at the same samples. Before: 4096 samples and 14M steps,
+# never run. See docs/results/README.md.
 SimpleHopperDiverse-v0: &npg-simple-hopper
   <<: *npg-defaults
-  n_timesteps: !!float 1.4e7
+  n_steps: 16384
+  n_timesteps: !!float 2e6
 SimpleHopperPeaked-v0:
   <<: *npg-simple-hopper
 SimpleHopperTerminate-v0:

@@ -70,10 +70,15 @@ Ant-v5:
   policy_kwargs: "dict(n_features=500, log_std_init=-1.0)"
 
 # === simplepol_envs (paper Section 4) ===
-SimpleSwimmerDiverse-v0:
+# The Simple Swimmers with the linear entry's batch and budget (16384-sample iterations, 3M steps; see
+# npg_linear.yml: with 4096 samples the Diverse swimmer had not learned after 1M steps). Before: the stock
+# Swimmer's 4096 samples and 1M steps, never run with this policy. See docs/results/README.md.
+SimpleSwimmerDiverse-v0: &rff-simple-swimmer
   <<: *rff-swimmer
+  n_steps: 16384
+  n_timesteps: !!float 3e6
 SimpleSwimmerPeaked-v0:
-  <<: *rff-swimmer
+  <<: *rff-simple-swimmer
 
 # The Simple Hopper tasks have no termination (except Terminate), so an iteration of 4096 samples is 4 episodes: the
 # Diverse hopper then learned to get up but to stand still (0.07 m/s from standing, 1M steps, seed 0). With 16384
