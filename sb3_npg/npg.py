@@ -74,7 +74,10 @@ class NPG(OnPolicyAlgorithm):
     :param n_steps: steps per environment per iteration (the batch is ``n_steps * n_envs`` samples)
     :param gamma: discount factor (the authors' code: 0.995)
     :param gae_lambda: GAE lambda (the paper: 0.97)
-    :param delta: normalized step size, ``dtheta^T F dtheta = delta`` (the paper: 0.05 on every task)
+    :param delta: normalized step size, ``dtheta^T F dtheta = delta`` (the paper: 0.05 on every task); or a schedule,
+        as SB3's learning rates: a function of the remaining progress (1 at the start of ``learn``, 0 at its end) that
+        returns the iteration's delta (logged as ``train/delta``), such as SB3's ``LinearSchedule(0.05, 0.0, 1.0)``
+        (the zoo: ``delta: lin_0.05``)
     :param cg_max_steps: conjugate gradient iterations for ``F^-1 g``; 0 gives the normalized vanilla
         gradient (the paper's REINFORCE curve, Fig. 4b)
     :param cg_damping: damping added to the Fisher's diagonal (the authors' code: 1e-4)
@@ -137,7 +140,7 @@ class NPG(OnPolicyAlgorithm):
         n_steps: int = 4096,
         gamma: float = 0.995,
         gae_lambda: float = 0.97,
-        delta: float = 0.05,
+        delta: float | Schedule = 0.05,
         cg_max_steps: int = 10,
         cg_damping: float = 1e-4,
         fisher: str = "empirical",
@@ -556,9 +559,10 @@ class NPG(OnPolicyAlgorithm):
             fisher = EmpiricalFisher(log_likelihood, params, damping=self.cg_damping)
         gradient = fisher.transpose_product(advantages / fisher.n_samples)
         self._record_gradient_agreement(fisher, advantages, gradient)
-        step = natural_gradient_step(fisher, gradient, self.delta, self.cg_max_steps, self.fixed_step_size)
+        delta = self._current_delta()
+        step = natural_gradient_step(fisher, gradient, delta, self.cg_max_steps, self.fixed_step_size)
         if self.line_search_max_iter > 0 and not step.skipped:
-            self._line_search(step, params, mean_and_log_std, actions, advantages, old_mean, old_log_std)
+            self._line_search(step, delta, params, mean_and_log_std, actions, advantages, old_mean, old_log_std)
 
         old_vector = parameters_to_vector(actor.parameters()).detach()
         new_vector = old_vector + step.update
@@ -575,15 +579,33 @@ class NPG(OnPolicyAlgorithm):
             new_mean, new_log_std = actor(features)
             kl = gaussian_kl(old_mean, old_log_std, new_mean, new_log_std).mean().item()
         self.logger.record("train/kl", kl)
+        self.logger.record("train/delta", delta)
         self.logger.record("train/step_size", 0.0 if step.skipped else step.step_size)
         self.logger.record("train/grad_norm", step.gradient.norm().item())
         self.logger.record("train/natural_grad_norm", step.direction.norm().item())
         self.logger.record("train/std", th.exp(actor.log_std).mean().item())
         self.logger.record("train/skipped_steps", self.n_skipped_steps)
 
+    def _current_delta(self) -> float:
+        """
+        :return: this iteration's ``delta``: the number, or the schedule's value at the current remaining progress
+        :raises ValueError: if the schedule gives a negative or non-finite value (0, the end of a linear schedule,
+            is a step of size 0)
+        """
+        if not callable(self.delta):
+            return float(self.delta)
+        value = self.delta(self._current_progress_remaining)
+        if not (_is_number(value) and math.isfinite(value) and value >= 0):
+            raise ValueError(
+                f"NPG: the delta schedule {self.delta!r} gave {value!r} at remaining progress "
+                f"{self._current_progress_remaining:.3f}; it must give a number >= 0"
+            )
+        return float(value)
+
     def _line_search(
         self,
         step: NaturalStep,
+        delta: float,
         params: dict[str, th.Tensor],
         mean_and_log_std: Callable[[dict[str, th.Tensor]], tuple[th.Tensor, th.Tensor]],
         actions: th.Tensor,
@@ -591,7 +613,10 @@ class NPG(OnPolicyAlgorithm):
         old_mean: th.Tensor,
         old_log_std: th.Tensor,
     ) -> None:
-        """Shrink ``step`` to the fraction that :func:`backtracking_line_search` accepts, or mark it skipped."""
+        """
+        Shrink ``step`` to the fraction that :func:`backtracking_line_search` accepts (a mean KL of at most
+        ``delta``), or mark it skipped.
+        """
         old_log_prob = gaussian_log_prob(actions, old_mean, old_log_std)
         full_update = unflatten(step.update, params)
 
@@ -604,7 +629,7 @@ class NPG(OnPolicyAlgorithm):
                 kl = gaussian_kl(old_mean, old_log_std, new_mean, new_log_std).mean()
             return float(improvement), float(kl)
 
-        fraction = backtracking_line_search(improvement_and_kl, self.delta, self.line_search_max_iter)
+        fraction = backtracking_line_search(improvement_and_kl, delta, self.line_search_max_iter)
         self.logger.record("train/line_search_fraction", 0.0 if fraction is None else fraction)
         if fraction is None:
             step.skipped, step.reason = True, "no fraction of the step improved the surrogate within the trust region"
@@ -754,7 +779,10 @@ def _is_number(value: Any) -> bool:
 HYPERPARAMETER_RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     # 0 is what rl-zoo's enjoy loads with: no value-function updates.
     "learning_rate": (lambda v: callable(v) or (_is_number(v) and math.isfinite(v) and v >= 0), "a number >= 0"),
-    "delta": (lambda v: _is_number(v) and math.isfinite(v) and v > 0, "a positive number"),
+    "delta": (
+        lambda v: callable(v) or (_is_number(v) and math.isfinite(v) and v > 0),
+        "a positive number or a schedule (a function of the remaining progress)",
+    ),
     "cg_max_steps": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
     "cg_damping": (lambda v: _is_number(v) and math.isfinite(v) and v >= 0, "a number >= 0"),
     "fisher": (lambda v: isinstance(v, str) and v in FISHER_ESTIMATORS, f"one of {FISHER_ESTIMATORS}"),

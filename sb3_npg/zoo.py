@@ -21,6 +21,8 @@ Differences from ``python -m rl_zoo3.<command>``:
   ``sampler_kwargs:"dict(ray_address='HOST:6379')"`` for Ray actors). A config with fewer than ``N`` env copies gets
   ``n_envs = N`` and ``n_steps`` divided to match, so the batch ``n_steps * n_envs`` stays the config's (printed, and
   saved in ``config.yml``); a batch that does not divide is left to NPG's error;
+- ``delta: lin_X`` in a config (or ``-params delta:lin_X``) is a linear schedule of NPG's step size from ``X`` to 0,
+  as the zoo's ``lin_`` learning rates;
 - ``train -i/--trained-agent model.zip`` continues the model's step count and TensorBoard curve
   (``learn(..., reset_num_timesteps=False)``; the zoo restarts both at 0): ``-n`` is then the number of steps
   to add, and the curve goes on in the model's TensorBoard run folder. As with the zoo, the VecNormalize
@@ -34,6 +36,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import argparse
 import functools
+import math
 import runpy
 import shutil
 import subprocess
@@ -54,6 +57,7 @@ from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from rl_zoo3.utils import ALGOS
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 import simplepol_envs  # noqa: F401  (registers the Simple*-v0 tasks)
@@ -92,6 +96,29 @@ class ExperimentManager(rl_zoo3.exp_manager.ExperimentManager):
         for callback in self.callbacks:
             if isinstance(callback, CheckpointCallback):
                 callback.save_vecnormalize = True  # saved only when the model has a VecNormalize env
+
+    @staticmethod
+    def _preprocess_schedules(hyperparams: dict[str, Any]) -> dict[str, Any]:
+        """
+        The zoo's schedules (``learning_rate: lin_0.001``, ...), and NPG's ``delta: lin_X``: from ``X`` at the start
+        to 0 at the end of the training, as the zoo's ``lin_`` learning rates (rl_zoo3 reads ``lin_`` for a fixed
+        list of keys only). A number stays a number.
+
+        :param hyperparams: the hyperparameters, changed in place
+        :return: them
+        """
+        hyperparams = rl_zoo3.exp_manager.ExperimentManager._preprocess_schedules(hyperparams)
+        delta = hyperparams.get("delta")
+        if isinstance(delta, str):
+            kind, _, initial = delta.partition("_")
+            try:
+                start = float(initial)
+            except ValueError:
+                start = math.nan
+            if kind != "lin" or not math.isfinite(start) or start <= 0:
+                raise ValueError(f"delta: {delta!r} is neither a number nor 'lin_X' with X > 0 (e.g. lin_0.05)")
+            hyperparams["delta"] = LinearSchedule(start, 0.0, 1.0)
+        return hyperparams
 
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         """

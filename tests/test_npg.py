@@ -196,6 +196,34 @@ def test_zero_cg_steps_and_fixed_step_mode_train():
         assert th.isfinite(actor_vector(model)).all()
 
 
+class RecordedSchedule:
+    """A delta schedule that halves over the training and records the remaining progress it was asked for."""
+
+    def __init__(self) -> None:
+        self.progress: list[float] = []
+
+    def __call__(self, progress_remaining: float) -> float:
+        self.progress.append(progress_remaining)
+        return 0.02 + 0.08 * progress_remaining
+
+
+def test_delta_schedule_sets_each_iterations_trust_region(tmp_path):
+    schedule = RecordedSchedule()
+    model = NPG("LinearPolicy", PENDULUM, n_steps=512, seed=1, cg_damping=0.0, cg_max_steps=50, delta=schedule)
+    model.learn(512 * 3)
+    assert schedule.progress == pytest.approx([2 / 3, 1 / 3, 0.0])  # once per iteration, after its rollout
+    assert model.logger.name_to_value["train/delta"] == pytest.approx(0.02)
+    assert model.logger.name_to_value["train/kl"] == pytest.approx(0.02 / 2, rel=0.25)  # the last step's delta
+    model.save(tmp_path / "model.zip")
+    assert NPG.load(tmp_path / "model.zip").delta(0.5) == pytest.approx(0.06)  # the schedule is saved with the model
+
+
+def test_a_delta_schedule_below_zero_stops_with_an_error_naming_it():
+    model = NPG("LinearPolicy", PENDULUM, n_steps=256, seed=0, delta=lambda progress: progress - 0.5)
+    with pytest.raises(ValueError, match=r"delta schedule .* gave -0\.5 at remaining progress 0\.000"):
+        model.learn(512)  # the first iteration (progress 0.5: delta 0, a step of size 0) passes, the second stops
+
+
 def test_line_search_applies_an_improving_fraction_of_the_step_within_the_trust_region():
     model = NPG("LinearPolicy", PENDULUM, n_steps=400, seed=0, line_search_max_iter=10, delta=0.05)
     collect_one_rollout(model)

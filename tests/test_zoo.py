@@ -241,6 +241,19 @@ def test_spread_env_copies_keeps_the_batch_or_leaves_it() -> None:
         assert not zoo.spread_env_copies(dict(unchanged))
 
 
+def test_a_lin_delta_decays_to_zero_as_the_zoos_lin_learning_rates() -> None:
+    hyperparams = zoo.ExperimentManager._preprocess_schedules({"delta": "lin_0.05", "learning_rate": "lin_0.001"})
+    assert hyperparams["delta"](1.0) == pytest.approx(0.05) and hyperparams["delta"](0.0) == 0.0
+    assert hyperparams["delta"](0.4) == pytest.approx(hyperparams["learning_rate"](0.4) * 50)
+    assert zoo.ExperimentManager._preprocess_schedules({"delta": 0.1})["delta"] == 0.1  # a number stays a number
+
+
+@pytest.mark.parametrize("value", ["exp_0.05", "lin_x", "lin_-0.1", "lin_nan"])
+def test_a_bad_delta_schedule_string_names_delta(value: str) -> None:
+    with pytest.raises(ValueError, match=f"delta: '{value}' is neither a number nor 'lin_X'"):
+        zoo.ExperimentManager._preprocess_schedules({"delta": value})
+
+
 def test_bad_algo_gives_the_zoos_error(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as excinfo:
         zoo.main(["train", "--algo", "nope", "--env", "Hopper-v5"])
