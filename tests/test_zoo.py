@@ -248,6 +248,15 @@ def test_a_lin_delta_decays_to_zero_as_the_zoos_lin_learning_rates() -> None:
     assert zoo.ExperimentManager._preprocess_schedules({"delta": 0.1})["delta"] == 0.1  # a number stays a number
 
 
+def test_train_with_a_lin_delta_saves_the_schedule_in_the_model(tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    params = ["-params", "n_steps:500", "batch_size:100", "delta:'lin_0.05'"]  # -params evaluates each value as Python
+    zoo.main([*RFF_HOPPER, "-n", "1000", "--num-threads", "1", "--seed", "0", *params, "-f", str(logs)])
+    (run,) = (logs / "npg").iterdir()
+    model = NPG.load(run / "Hopper-v5.zip")
+    assert model.delta(1.0) == pytest.approx(0.05) and model.delta(0.5) == pytest.approx(0.025)
+
+
 @pytest.mark.parametrize("value", ["exp_0.05", "lin_x", "lin_-0.1", "lin_nan"])
 def test_a_bad_delta_schedule_string_names_delta(value: str) -> None:
     with pytest.raises(ValueError, match=f"delta: '{value}' is neither a number nor 'lin_X'"):
