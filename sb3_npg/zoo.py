@@ -22,8 +22,7 @@ Differences from ``python -m rl_zoo3.<command>``:
   ``n_envs = N`` and ``n_steps`` divided to match, so the batch ``n_steps * n_envs`` stays the config's (printed, and
   saved in ``config.yml``); a batch that does not divide is left to NPG's error;
 - ``delta: lin_X`` in a config (or ``-params "delta:'lin_X'"``: the zoo evaluates ``-params`` values as Python) is a
-  linear schedule of NPG's step size from ``X`` to 0,
-  as the zoo's ``lin_`` learning rates;
+  linear schedule of NPG's step size from ``X`` to 0, as the zoo's ``lin_`` learning rates;
 - ``train -i/--trained-agent model.zip`` continues the model's step count and TensorBoard curve
   (``learn(..., reset_num_timesteps=False)``; the zoo restarts both at 0): ``-n`` is then the number of steps
   to add, and the curve goes on in the model's TensorBoard run folder. As with the zoo, the VecNormalize
