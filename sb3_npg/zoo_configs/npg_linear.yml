@@ -74,8 +74,10 @@ SimpleSwimmerPeaked-v0:
   <<: *npg-simple-swimmer
 
 # The Simple Hopper tasks with the RFF entry's batch and budget (16384-sample iterations, 2M steps; see npg_rff.yml),
-# so that Figure 5's linear and RBF policies are compared at the same samples. Before: 4096 samples and 14M steps,
-# never run. See docs/results/README.md.
+# so that Figure 5's linear and RBF policies are compared at the same samples (before: 4096 samples and 14M steps,
+# never run). At 2M steps, seeds 0, 1, 2 (mean actions, 20 lying and 20 standing starts): the Diverse hopper got up
+# within 2 s in 95%, 90%, 100% of the lying starts and moved at 1.15, 1.14, 0.87 m/s from standing (RFF: 1.68, 0.91,
+# 1.00). See docs/results/README.md.
 SimpleHopperDiverse-v0: &npg-simple-hopper
   <<: *npg-defaults
   n_steps: 16384
