@@ -72,7 +72,9 @@ Ant-v5:
 # === simplepol_envs (paper Section 4) ===
 # The Simple Swimmers with the linear entry's batch and budget (16384-sample iterations, 3M steps; see
 # npg_linear.yml: with 4096 samples the Diverse swimmer had not learned after 1M steps). Before: the stock
-# Swimmer's 4096 samples and 1M steps, never run with this policy. See docs/results/README.md.
+# Swimmer's 4096 samples and 1M steps, never run with this policy. Measured at 3M steps, seeds 0-2: the Diverse
+# swimmer (training return 262 +- 11) turns back after every heading change up to +-pi/2 and travels farther than
+# the Peaked one after every turn (by 0.8-6.8 m). See docs/results/README.md.
 SimpleSwimmerDiverse-v0: &rff-simple-swimmer
   <<: *rff-swimmer
   n_steps: 16384
