@@ -30,11 +30,12 @@ from runner_helpers import (
 )
 from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
 
-from sb3_npg.experiments import EXPERIMENTS, build_grid, paper, results
+from sb3_npg.experiments import EXPERIMENTS, build_grid, paper, results, tables
 from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.execution import checkpoint_freq, newest_checkpoint, run_state
 from sb3_npg.experiments.grid import hyperparameters, parse_params, parse_policy_kwargs, robustness_env
 from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, model_path, write_json
+from sb3_npg.experiments.markdown import diagnostics_markdown
 from sb3_npg.experiments.report import REPORTS, get_report, write_report
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -131,6 +132,35 @@ def test_every_experiment_names_a_report(tmp_path: Path, monkeypatch: pytest.Mon
         write_report("gae", tmp_path)
 
 
+def test_training_diagnostics_average_each_quarter_of_the_iterations() -> None:
+    npg_spec, trpo_spec = build_grid("table1", seeds=1, only=["linear__Hopper*", "trpo__Hopper*"])
+
+    def logged(values: list[float]) -> pd.DataFrame:
+        return pd.DataFrame({"step": range(1, len(values) + 1), "value": values})
+
+    agreement = [0.8, 0.6, 0.4, 0.2, 0.1, 0.0, -0.1, 0.1]
+    npg_run = results.Run(
+        npg_spec,
+        Path("npg"),
+        {
+            "train/grad_agreement": logged(agreement),
+            "train/std": logged([1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3]),
+            "rollout/ep_rew_mean": logged([-5.0, 12.0]),
+        },
+    )
+    trpo_run = results.Run(trpo_spec, Path("trpo"), {"rollout/ep_rew_mean": logged([3.0])})
+    table = tables.training_diagnostics([npg_run, trpo_run])
+    npg, trpo = table.iloc[0], table.iloc[1]
+    assert npg["iterations"] == 8 and npg["return_last"] == 12.0
+    assert [npg[f"agreement_q{q}"] for q in range(1, 5)] == pytest.approx([0.7, 0.3, 0.05, 0.0])
+    assert [npg[f"std_q{q}"] for q in range(1, 5)] == pytest.approx([0.95, 0.75, 0.55, 0.35])
+    assert all(math.isnan(npg[f"kl_q{q}"]) for q in range(1, 5))  # not logged here
+    assert trpo["iterations"] == 0 and math.isnan(trpo["agreement_q1"]) and trpo["return_last"] == 3.0
+    markdown = diagnostics_markdown(table)
+    assert "| Hopper-v5 | linear | 0 | 8 | 0.70 | 0.30 | 0.05 | 0.00 | 0.95 | 0.75 | 0.55 | 0.35 | 12 |" in markdown
+    assert "| Hopper-v5 | trpo | 0 | 0 |  |  |  |  |  |  |  |  | 3 |" in markdown
+
+
 # -- run and report ------------------------------------------------------------------------------------------------
 
 
@@ -223,6 +253,11 @@ def test_robustness_report(robustness_out: Path) -> None:
         )
     markdown = (folder / "robustness.md").read_text()
     assert "| Swimmer | linear | Peaked | turn | 1 |" in markdown
+    diagnostics = pd.read_csv(folder / "robustness_diagnostics.csv")
+    assert sorted(diagnostics["env"]) == ["SimpleSwimmerDiverse-v0", "SimpleSwimmerPeaked-v0"]
+    for row in diagnostics.itertuples():
+        run_dir = robustness_out / "robustness" / f"linear__{row.env}__seed0"
+        assert row.iterations == len(scalars(run_dir).get("train/grad_agreement", []))
     assert (folder / "robustness_distance.png").read_bytes()[:8] == PNG_SIGNATURE
 
 

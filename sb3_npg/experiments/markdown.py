@@ -10,6 +10,7 @@ from sb3_npg.experiments import paper
 from sb3_npg.experiments.grid import Experiment, hyperparameters
 from sb3_npg.experiments.layout import read_marker
 from sb3_npg.experiments.results import Run
+from sb3_npg.experiments.tables import QUARTERS
 from simplepol_envs.extras import missing_extra
 
 try:
@@ -126,6 +127,22 @@ def robustness_markdown(summary: pd.DataFrame) -> str:
         table = group.pivot_table(index=keys, columns="column", values="cell", aggfunc="first", sort=False)
         tables.append(markdown_table(table[sorted(table.columns, key=float)].fillna("").reset_index()))
     return "\n\n".join(tables)
+
+
+def diagnostics_markdown(table: pd.DataFrame) -> str:
+    """
+    :param table: output of :func:`sb3_npg.experiments.tables.training_diagnostics`
+    :return: a row per run: the gradient agreement and the policy's std by quarter of training, the last return
+    """
+    quarters = [f"q{quarter}" for quarter in range(1, QUARTERS + 1)]
+    rows = [
+        {"env": row["env"], "variant": row["variant"], "seed": int(row["seed"]), "iterations": int(row["iterations"])}
+        | {f"agreement {q}": _number(row[f"agreement_{q}"], 2) for q in quarters}
+        | {f"std {q}": _number(row[f"std_{q}"], 2) for q in quarters}
+        | {"last return": _number(row["return_last"])}
+        for _, row in table.iterrows()
+    ]
+    return markdown_table(pd.DataFrame(rows))
 
 
 def provenance(runs: Sequence[Run], out: str | Path) -> str:

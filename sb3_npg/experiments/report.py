@@ -18,6 +18,7 @@ from sb3_npg.experiments import paper
 from sb3_npg.experiments.grid import Experiment, get_experiment
 from sb3_npg.experiments.layout import REPORT_FOLDER
 from sb3_npg.experiments.markdown import (
+    diagnostics_markdown,
     finals_markdown,
     provenance,
     robustness_markdown,
@@ -26,7 +27,7 @@ from sb3_npg.experiments.markdown import (
 )
 from sb3_npg.experiments.plots import plot_curves, plot_robustness
 from sb3_npg.experiments.results import Run, curves, load_runs
-from sb3_npg.experiments.tables import final_returns, robustness, table1, table2
+from sb3_npg.experiments.tables import AGREEMENT_TAG, final_returns, robustness, table1, table2, training_diagnostics
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -83,7 +84,7 @@ def get_report(experiment: Experiment) -> Report:
 def write_report(name: str, out: str | Path) -> dict[str, Path]:
     """
     Write the report of an experiment in ``<out>/report/``: ``<name>.md``, ``<name>.csv`` (and
-    ``<name>_curves.csv``), ``<name>*.png``.
+    ``<name>_curves.csv``, ``<name>_diagnostics.csv``), ``<name>*.png``.
 
     :param name: the experiment
     :param out: the results folder
@@ -128,6 +129,17 @@ def write_report(name: str, out: str | Path) -> dict[str, Path]:
             )
             sections.append(robustness_markdown(summary))
         sections.append(f"![distance travelled]({written['robustness_png'].name})")
+
+    diagnostics = training_diagnostics(runs)
+    written["diagnostics_csv"] = folder / f"{name}_diagnostics.csv"
+    diagnostics.to_csv(written["diagnostics_csv"], index=False)
+    if (diagnostics["iterations"] > 0).any():
+        sections.append(
+            f"## Training diagnostics, by quarter of each run's iterations\n\n`{AGREEMENT_TAG}`: the cosine between "
+            "the policy gradients of each batch's two halves (near 1 the batch agrees on the direction; near 0 the "
+            "step follows sampling noise and a larger batch would help); `std`: the policy's action std."
+        )
+        sections.append(diagnostics_markdown(diagnostics))
 
     written["markdown"] = folder / f"{name}.md"
     written["markdown"].write_text("\n\n".join(sections) + "\n")

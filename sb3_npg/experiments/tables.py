@@ -4,7 +4,9 @@ The reports' tables, from finished runs (:mod:`~sb3_npg.experiments.results`), b
 - Table 1 ``stoc`` / ``mean``: the final evaluation (``final/return_stoc``, ``final/return_mean``);
 - Table 2: the episode count at the first iteration whose ``rollout/ep_rew_mean`` reaches the threshold; the
   100-episode window makes it later than a per-iteration mean would;
-- Figure 5: the distance travelled under perturbations, from each run's ``robustness.csv``.
+- Figure 5: the distance travelled under perturbations, from each run's ``robustness.csv``;
+- training diagnostics: how much of each run's policy steps was signal (``train/grad_agreement``), its exploration
+  (``train/std``) and step size (``train/kl``), by quarter of its iterations.
 """
 
 from __future__ import annotations
@@ -24,6 +26,12 @@ try:
     import pandas as pd
 except ImportError as error:
     raise missing_extra("pandas", "plots", "the experiments' reports") from error
+
+AGREEMENT_TAG = "train/grad_agreement"
+STD_TAG = "train/std"
+KL_TAG = "train/kl"
+#: The training diagnostics average over this many equal parts of a run's iterations.
+QUARTERS = 4
 
 
 def _spread(values: Sequence[float]) -> tuple[float, float, int]:
@@ -138,3 +146,36 @@ def robustness(runs: Sequence[Run]) -> tuple[pd.DataFrame, pd.DataFrame]:
     summary = summary.join(seeds, on=["task", "policy", "configuration"])
     first = ["task", "policy", "configuration"]
     return episodes, summary[first + [column for column in summary.columns if column not in first]]
+
+
+def _quarter_means(run: Run, tag: str) -> list[float]:
+    table = run.scalars.get(tag)
+    values = table["value"].to_numpy() if table is not None else np.zeros(0)
+    return [float(part.mean()) if len(part) else math.nan for part in np.array_split(values, QUARTERS)]
+
+
+def training_diagnostics(runs: Sequence[Run]) -> pd.DataFrame:
+    """
+    How much of each run's policy steps was signal: the mean of ``train/grad_agreement`` (NPG's cosine between the
+    policy gradients of the batch's two halves; near 0 the step follows sampling noise, so a larger batch would
+    help) over each quarter of the run's iterations, with the policy's ``train/std`` and the ``train/kl`` of its
+    steps, by quarter as well. A run that logs none of them (TRPO) has NaN there.
+
+    :param runs: finished runs
+    :return: a row per run: ``env``, ``variant``, ``seed``, ``iterations``, ``agreement_q1`` ... ``agreement_q4``,
+        ``std_q1`` ... ``std_q4``, ``kl_q1`` ... ``kl_q4``, ``return_last`` (the last training return)
+    """
+    rows = []
+    for run in runs:
+        logged = run.scalars.get(AGREEMENT_TAG)
+        row = {
+            "env": run.spec.env_id,
+            "variant": run.spec.variant,
+            "seed": run.spec.seed,
+            "iterations": 0 if logged is None else len(logged),
+        }
+        for name, tag in (("agreement", AGREEMENT_TAG), ("std", STD_TAG), ("kl", KL_TAG)):
+            means = _quarter_means(run, tag)
+            row |= {f"{name}_q{quarter}": mean for quarter, mean in enumerate(means, start=1)}
+        rows.append(row | {"return_last": run.final(RETURN_TAG)})
+    return pd.DataFrame(rows)
