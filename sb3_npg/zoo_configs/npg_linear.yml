@@ -89,7 +89,9 @@ SimpleHopperTerminate-v0:
 
 # The Simple Walker tasks with the RFF entry's batch and budget (16384-sample iterations, 4M steps; see
 # npg_rff.yml), so that the policies of Figure 4a (linear, RFF, MLP) are compared at the same samples. Before: the
-# stock Walker2d's 20000 samples and 37M steps, never run. See docs/results/README.md.
+# stock Walker2d's 20000 samples and 37M steps, never run. Measured (3 seeds, mean actions): the Diverse walkers get
+# up within 2 s from 100%, 85%, 100% of lying starts and then walk at 1.82, 0.33, 2.13 m/s from standing (seed 1
+# fails: training return -1084). See docs/results/README.md.
 SimpleWalkerDiverse-v0: &npg-simple-walker
   <<: *npg-defaults
   n_steps: 16384
