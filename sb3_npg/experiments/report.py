@@ -137,7 +137,7 @@ def write_report(name: str, out: str | Path) -> dict[str, Path]:
         sections.append(
             f"## Training diagnostics, by quarter of each run's iterations\n\n`{AGREEMENT_TAG}`: the cosine between "
             "the policy gradients of each batch's two halves (near 1 the batch agrees on the direction; near 0 the "
-            "step follows sampling noise and a larger batch would help); `std`: the policy's action std."
+            "step follows sampling noise); `std`: the policy's action std."
         )
         sections.append(diagnostics_markdown(diagnostics))
 

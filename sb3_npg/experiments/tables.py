@@ -157,8 +157,8 @@ def _quarter_means(run: Run, tag: str) -> list[float]:
 def training_diagnostics(runs: Sequence[Run]) -> pd.DataFrame:
     """
     How much of each run's policy steps was signal: the mean of ``train/grad_agreement`` (NPG's cosine between the
-    policy gradients of the batch's two halves; near 0 the step follows sampling noise, so a larger batch would
-    help) over each quarter of the run's iterations, with the policy's ``train/std`` and the ``train/kl`` of its
+    policy gradients of the batch's two halves; near 0 the step follows sampling noise) over each quarter of the
+    run's iterations, with the policy's ``train/std`` and the ``train/kl`` of its
     steps, by quarter as well. A run that logs none of them (TRPO) has NaN there.
 
     :param runs: finished runs
