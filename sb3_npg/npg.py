@@ -31,9 +31,9 @@ from sb3_npg.natural_gradient import (
     natural_gradient_step,
     unflatten,
 )
+from sb3_npg.normalization import ObservationNormalizer
 from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
 from sb3_npg.sampling import (
-    ObservationNormalizer,
     Sampler,
     SampleRequest,
     check_sampler_kwargs,
@@ -71,9 +71,12 @@ class NPG(OnPolicyAlgorithm):
     :param policy: ``"LinearPolicy"``, ``"RFFPolicy"``, ``"MlpPolicy"`` or an :class:`NPGPolicy` subclass
     :param env: the environment (a Gym env, a VecEnv or a registered id)
     :param learning_rate: learning rate of the MLP value function's optimizer (float or schedule)
-    :param n_steps: steps per environment per iteration (the batch is ``n_steps * n_envs`` samples)
-    :param gamma: discount factor (the authors' code: 0.995)
-    :param gae_lambda: GAE lambda (the paper: 0.97)
+    :param n_steps: steps per environment per iteration (the batch is ``n_steps * n_envs`` samples). The default,
+        16384, is 16 episodes of a 1000-step task that never terminates (the ``Simple*-v0`` tasks), enough starting
+        states per batch for the diverse-start tasks; the shipped configs use 4096 on the stock tasks
+    :param gamma: discount factor. The default 0.99 (TRPO's in rl-zoo; the authors' code: 0.995) is a shorter
+        horizon with lower-variance advantages: on the Diverse Hopper it got every seed up
+    :param gae_lambda: GAE lambda. The default 0.95 (TRPO's in rl-zoo; the paper: 0.97), with ``gamma``
     :param delta: normalized step size, ``dtheta^T F dtheta = delta`` (the paper: 0.05 on every task); or a schedule,
         as SB3's learning rates: a function of the remaining progress (1 at the start of ``learn``, 0 at its end) that
         returns the iteration's delta (logged as ``train/delta``), such as SB3's ``LinearSchedule(0.05, 0.0, 1.0)``
@@ -101,7 +104,10 @@ class NPG(OnPolicyAlgorithm):
     :param stats_window_size: window of the rollout logging, in episodes
     :param tensorboard_log: TensorBoard log folder (None: no logging)
     :param policy_kwargs: keyword arguments of the policy (``log_std_init``, ``value_function``,
-        ``n_features``, ``bandwidth``, ``net_arch``, ...)
+        ``n_features``, ``bandwidth``, ``net_arch``, ``normalize_observations``, ...). ``normalize_observations``
+        defaults to True unless the env normalizes observations itself (``VecNormalize`` with ``norm_obs``): the
+        policy then keeps running observation statistics, updated from every batch and saved in its zip, so that
+        ``NPG.load(path).predict(raw_observation)`` acts as trained with no second file
     :param verbose: 0 silent, 1 info, 2 debug
     :param seed: random seed; two runs with the same seed give the same result
     :param device: PyTorch device; the CPU is fastest for these small models
@@ -137,9 +143,9 @@ class NPG(OnPolicyAlgorithm):
         policy: str | type[NPGPolicy],
         env: GymEnv | str,
         learning_rate: float | Schedule = 1e-3,
-        n_steps: int = 4096,
-        gamma: float = 0.995,
-        gae_lambda: float = 0.97,
+        n_steps: int = 16384,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
         delta: float | Schedule = 0.05,
         cg_max_steps: int = 10,
         cg_damping: float = 1e-4,
@@ -202,6 +208,10 @@ class NPG(OnPolicyAlgorithm):
             # Checked below with a ValueError instead of SB3's assertion.
             supported_action_spaces=None,
         )
+        if isinstance(self.policy_kwargs, dict) and "normalize_observations" not in self.policy_kwargs:
+            # The policy normalizes its own inputs (saved with it), unless the env already does (VecNormalize).
+            env_normalizes = self._vec_normalize_env is not None and self._vec_normalize_env.norm_obs
+            self.policy_kwargs = {**self.policy_kwargs, "normalize_observations": not env_normalizes}
         self.delta = delta
         self.cg_max_steps = cg_max_steps
         self.cg_damping = cg_damping
@@ -218,6 +228,7 @@ class NPG(OnPolicyAlgorithm):
         self._pending_ignores_observations = False
         self.n_sampler_starts = 0  # saved: a continued training's workers draw new seeds
         self.n_episodes = 0
+        self._batch_in_statistics = True  # whether the last batch is already in the observation statistics
         self.n_skipped_steps = 0
         self.non_finite = NonFiniteGuard()
         if _init_setup_model:
@@ -249,11 +260,6 @@ class NPG(OnPolicyAlgorithm):
         return self.n_workers > 1 or self.sampler_kwargs.get("ray_address") is not None
 
     def _check_parallel_sampling(self) -> None:
-        if not self.policy.actor.is_linear:
-            raise ValueError(
-                f"NPG(n_workers={self.n_workers}): only linear-head policies (LinearPolicy, RFFPolicy) sample in "
-                f"workers, got {type(self.policy).__name__} with hidden layers"
-            )
         if self.env is None:
             return
         if self.env.num_envs < self.n_workers:
@@ -428,11 +434,6 @@ class NPG(OnPolicyAlgorithm):
             return self._collect_sampled_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         env, self._last_obs = self.non_finite.wrap(env, self._last_obs)  # see sb3_npg.sanitize
         mean_action = self.policy.numpy_mean_action()
-        if mean_action is None:
-            keep_going = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
-            self.logger.record("time/episodes", self.n_episodes)
-            return keep_going
-
         assert self._last_obs is not None, "No previous observation was provided"
         self.policy.set_training_mode(False)
         rollout_buffer.reset()
@@ -493,10 +494,16 @@ class NPG(OnPolicyAlgorithm):
         n_rollout_steps, n_envs = rollout_buffer.rewards.shape
         observations = th.as_tensor(rollout_buffer.observations.reshape(n_rollout_steps * n_envs, -1))
         actions = th.as_tensor(rollout_buffer.actions.reshape(n_rollout_steps * n_envs, -1))
-        if isinstance(self.policy, RFFPolicy) and self.policy.needs_bandwidth:
-            nu = self.policy.fit_bandwidth(observations)
+        # A policy that ignored the observations (W = 0: the first batch) gets its normalization statistics from this
+        # batch before anything is computed on it, so that its feature map is fitted on what it will see; the others
+        # after their step (see train), so that the step uses the statistics they acted with.
+        self._batch_in_statistics = self.policy.mean_ignores_observations()
+        if self._batch_in_statistics:
+            self.policy.update_observation_statistics(rollout_buffer.observations.reshape(n_rollout_steps * n_envs, -1))
+        if self.policy.needs_feature_fit:
+            self.policy.fit_actor_features(observations)
             if self.verbose >= 1:
-                print(f"RFF bandwidth estimated from the first rollout: nu = {nu:.4g}")
+                print(f"{type(self.policy.actor_features).__name__} fitted on the first rollout")
         with th.no_grad():
             values, log_probs, _ = self.policy.evaluate_actions(observations, actions)
             rollout_buffer.values[:] = values.reshape(n_rollout_steps, n_envs).numpy()
@@ -522,6 +529,11 @@ class NPG(OnPolicyAlgorithm):
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
 
         self._policy_step(observations, actions, advantages)
+        if not self._batch_in_statistics:
+            self.policy.update_observation_statistics(
+                self.rollout_buffer.observations.reshape(observations.shape[0], -1)
+            )
+            self._batch_in_statistics = True
         if self._sampler is not None and self._sampler.pending is None and self.num_timesteps < self._total_timesteps:
             # The next batch needs only the new policy: the workers sample it while the value function is fitted.
             self._submit_rollout(self.n_steps)
@@ -653,7 +665,7 @@ class NPG(OnPolicyAlgorithm):
         self.logger.record("train/grad_agreement", cosine)
 
     def _fit_value_function(self, observations: th.Tensor, returns: th.Tensor) -> float:
-        flat_obs = self.policy.flat_observations(observations)
+        flat_obs = self.policy.normalized_observations(observations)
         if self.policy.value_function == "quadratic":
             features = self.policy.value_features(flat_obs)
             return fit_least_squares(self.policy.value_net, features, returns, self.vf_ridge)
@@ -761,10 +773,10 @@ class NPG(OnPolicyAlgorithm):
         _check_model_file(load_path_or_dict)
         previous = copy.deepcopy(self.get_parameters())  # the state dicts share the live tensors
         super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
-        bad = [name for name, tensor in self.policy.named_parameters() if not bool(th.isfinite(tensor).all())]
-        if bad:
+        problems = self.policy.state_problems()
+        if problems:
             super().set_parameters(previous, exact_match=True, device=device)
-            raise ValueError(f"NPG.set_parameters: non-finite values in {', '.join(bad)}; parameters left unchanged")
+            raise ValueError(f"NPG.set_parameters: {'; '.join(problems)}; parameters left unchanged")
 
 
 def _is_int(value: Any) -> bool:

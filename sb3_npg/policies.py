@@ -1,5 +1,6 @@
 """Gaussian policies for NPG: linear, random Fourier features (the paper's "RBF" policy) and MLP."""
 
+import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -15,7 +16,15 @@ from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_npg.torch_layers import QuadraticFeatures, RandomFourierFeatures
+from sb3_npg.normalization import RunningObservationNormalizer
+from sb3_npg.torch_layers import (
+    FeatureMap,
+    IdentityFeatures,
+    QuadraticFeatures,
+    RandomFourierFeatures,
+    TorchAsNumpy,
+    WrappedFeatureMap,
+)
 from sb3_npg.value_functions import StandardizedRegressor
 
 VALUE_FUNCTIONS = ("mlp", "quadratic")
@@ -86,19 +95,40 @@ class NumpyConstantMean:
 
 
 @dataclass(frozen=True, eq=False)
-class NumpyFeatureHead:
+class NumpyMeanAction:
     """
-    ``mean = head(features(s))``: a linear head on a fixed NumPy feature map.
+    ``mean = head(phi(normalize(s)))`` in NumPy: the policy's mean action, composed from the NumPy forms of its
+    parts, so that rollouts act with exactly what the update differentiates.
 
-    :param features: the feature map, from flattened observations to features
-    :param head: the linear head on the features
+    :param normalize: the frozen observation normalization, or None
+    :param features: the NumPy form of the feature map ``phi``
+    :param head: the mean on the features (a linear head, or the actor's torch form)
     """
 
+    normalize: Callable[[np.ndarray], np.ndarray] | None
     features: Callable[[np.ndarray], np.ndarray]
-    head: NumpyLinearHead
+    head: Callable[[np.ndarray], np.ndarray]
 
     def __call__(self, observations: np.ndarray) -> np.ndarray:
-        return self.head(self.features(observations.reshape(len(observations), -1)))
+        flat = observations.reshape(len(observations), -1)
+        if self.normalize is not None:
+            flat = self.normalize(flat)
+        return self.head(self.features(flat))
+
+
+class ActorMean(nn.Module):
+    """
+    The mean action of a :class:`GaussianActor` alone (its torch form, for :class:`TorchAsNumpy`).
+
+    :param actor: the actor
+    """
+
+    def __init__(self, actor: "GaussianActor") -> None:
+        super().__init__()
+        self.actor = actor
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        return self.actor(features)[0]
 
 
 class GaussianActor(nn.Module):
@@ -148,7 +178,13 @@ class NPGPolicy(BasePolicy):
     (never trained) feature map, ``h`` an optional MLP, and ``sigma`` state independent. The value function
     ``V(s)`` sees the observation itself, never the actor's features.
 
-    Subclasses choose ``phi`` with :meth:`make_actor_features`.
+    Subclasses choose ``phi`` with :meth:`make_actor_features`, which returns a
+    :class:`~sb3_npg.torch_layers.FeatureMap`: the rollouts' NumPy mean action is composed from that map's own NumPy
+    form (:meth:`numpy_mean_action`), so a new map cannot act off-policy.
+
+    With ``normalize_observations``, both the actor and the value function see ``(s - mean) / sqrt(var + 1e-8)``
+    clipped to [-10, 10], with running statistics kept as buffers of the policy (saved in the model's zip): NPG
+    updates them from every sampled batch; acting and ``predict`` only read them.
 
     :param observation_space: observation space (a ``Box``)
     :param action_space: action space (a ``Box``)
@@ -162,6 +198,8 @@ class NPGPolicy(BasePolicy):
     :param value_net_arch: hidden layers of the MLP value function
     :param optimizer_class: optimizer of the MLP value function
     :param optimizer_kwargs: extra keyword arguments of the optimizer
+    :param normalize_observations: normalize the observations with the policy's own running statistics (NPG turns
+        it on unless the env already normalizes them with ``VecNormalize``)
     """
 
     def __init__(
@@ -177,6 +215,7 @@ class NPGPolicy(BasePolicy):
         value_net_arch: list[int] | None = None,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
+        normalize_observations: bool = False,
     ) -> None:
         if not isinstance(action_space, spaces.Box):
             raise ValueError(f"{type(self).__name__} supports only Box action spaces, got {action_space}")
@@ -195,6 +234,8 @@ class NPGPolicy(BasePolicy):
                 f"{type(self).__name__} takes vector observations, got the image space {observation_space}: "
                 "NPG's policies would flatten raw 0-255 pixels; convert them to float features first"
             )
+        if not isinstance(normalize_observations, bool | np.bool_):
+            raise ValueError(f"normalize_observations must be True or False, got {normalize_observations!r}")
         net_arch = check_layer_sizes("net_arch", net_arch)
         value_net_arch = None if value_net_arch is None else check_layer_sizes("value_net_arch", value_net_arch)
         super().__init__(
@@ -209,10 +250,12 @@ class NPGPolicy(BasePolicy):
         self.log_std_init = log_std_init
         self.value_function = value_function
         self.value_net_arch = [64, 64] if value_net_arch is None else list(value_net_arch)
+        self.normalize_observations = bool(normalize_observations)
         obs_dim = get_flattened_obs_dim(observation_space)
         action_dim = int(np.prod(action_space.shape))
 
-        self.actor_features = self.make_actor_features(obs_dim)
+        self.observation_normalizer = RunningObservationNormalizer(obs_dim) if normalize_observations else None
+        self.actor_features = self._as_feature_map(self.make_actor_features(obs_dim))
         self.actor = GaussianActor(self.actor_features_dim, action_dim, self.net_arch, activation_fn, log_std_init)
         self.action_dist = DiagGaussianDistribution(action_dim)
         if value_function == "quadratic":
@@ -230,34 +273,125 @@ class NPGPolicy(BasePolicy):
 
     # -- pieces a subclass may change ---------------------------------------------------------------------
 
-    def make_actor_features(self, obs_dim: int) -> nn.Module:
+    def make_actor_features(self, obs_dim: int) -> FeatureMap | nn.Module:
         """
         :param obs_dim: size of the flattened observation
-        :return: the actor's fixed feature map ``phi`` (identity here: the actor sees the observation)
+        :return: the actor's fixed feature map ``phi`` (identity here: the actor sees the observation). A
+            :class:`~sb3_npg.torch_layers.FeatureMap` declares its size and, optionally, a faster NumPy form and a
+            fit on the first batch; a plain ``nn.Module`` is accepted when ``self.actor_features_dim`` is set to its
+            output size (its NumPy form is then its torch form)
         """
-        self.actor_features_dim = obs_dim
-        return nn.Identity()
+        return IdentityFeatures(obs_dim)
+
+    def _as_feature_map(self, features: FeatureMap | nn.Module) -> FeatureMap:
+        """:return: ``features`` as a :class:`FeatureMap`, with ``actor_features_dim`` set to its size"""
+        if isinstance(features, FeatureMap):
+            self.actor_features_dim = features.features_dim
+            return features
+        size = getattr(self, "actor_features_dim", None)
+        if not isinstance(features, nn.Module) or not (isinstance(size, int) and size >= 1):
+            raise ValueError(
+                f"{type(self).__name__}.make_actor_features must return a FeatureMap (or an nn.Module with "
+                f"self.actor_features_dim set to its output size), got {features!r} with actor_features_dim={size!r}"
+            )
+        return WrappedFeatureMap(features, size)
+
+    def normalized_observations(self, obs: PyTorchObs) -> th.Tensor:
+        """:return: the flattened observations as the actor and the value function see them (normalized if asked)"""
+        flat = self.flat_observations(obs)
+        return flat if self.observation_normalizer is None else self.observation_normalizer(flat)
+
+    def update_observation_statistics(self, observations: np.ndarray) -> None:
+        """
+        Merge a batch of raw (flattened or not) observations into the normalization statistics; nothing without them.
+
+        :param observations: the batch, shape (N, *obs_shape)
+        """
+        if self.observation_normalizer is not None:
+            self.observation_normalizer.update(np.asarray(observations).reshape(len(observations), -1))
+
+    @property
+    def needs_feature_fit(self) -> bool:
+        """Whether the feature map still has to be fitted on a batch (the RFF bandwidth before the first rollout)."""
+        return self.actor_features.needs_fit
+
+    def fit_actor_features(self, observations: th.Tensor) -> None:
+        """
+        Fit the feature map on a batch of observations (normalized as the actor sees them), if it needs a fit.
+
+        :param observations: raw observations, shape (N, *obs_shape)
+        """
+        if self.needs_feature_fit:
+            self.actor_features.fit(self.normalized_observations(observations))
 
     def actor_inputs(self, obs: th.Tensor) -> th.Tensor:
         """:return: the fixed features ``phi(s)`` that the trainable actor sees, shape (N, features_dim)."""
-        return self.actor_features(self.flat_observations(obs))
+        inputs = self.normalized_observations(obs)
+        if self.needs_feature_fit:
+            if not self.mean_ignores_observations():
+                raise RuntimeError(
+                    f"{type(self).__name__} has trained weights but an unfitted feature map: fit it with "
+                    "fit_actor_features(observations)"
+                )
+            # Before the map is fitted W = 0, so the mean W y + b = b does not depend on y.
+            return th.zeros(inputs.shape[0], self.actor_features_dim, dtype=inputs.dtype, device=inputs.device)
+        return self.actor_features(inputs)
 
-    def numpy_mean_action(self) -> Callable[[np.ndarray], np.ndarray] | None:
+    def numpy_mean_action(self) -> Callable[[np.ndarray], np.ndarray]:
         """
-        A NumPy copy of the current mean action, for rollouts without per-step PyTorch overhead.
+        A NumPy copy of the current mean action, for rollouts, composed from the NumPy forms of the normalization,
+        the feature map and the head: what :meth:`mean_and_log_std` computes, without a PyTorch call per step for
+        linear heads (an MLP head runs its torch form).
 
-        :return: a picklable function from a batch of observations to mean actions, or None if the actor is not
-            linear
+        :return: a picklable function from a batch of (raw) observations to mean actions
         """
-        if not self.actor.is_linear:
-            return None
-        weight_t = self.actor.action_net.weight.detach().cpu().numpy().T.copy()
-        bias = self.actor.action_net.bias.detach().cpu().numpy().copy()
-        return NumpyLinearHead(weight_t, bias)
+        if self.needs_feature_fit:
+            if not self.mean_ignores_observations():
+                raise RuntimeError(f"{type(self).__name__} has trained weights but an unfitted feature map")
+            return NumpyConstantMean(self.actor.action_net.bias.detach().cpu().numpy().copy())
+        head: Callable[[np.ndarray], np.ndarray]
+        if self.actor.is_linear:
+            weight_t = self.actor.action_net.weight.detach().cpu().numpy().T.copy()
+            bias = self.actor.action_net.bias.detach().cpu().numpy().copy()
+            head = NumpyLinearHead(weight_t, bias)
+        else:
+            head = TorchAsNumpy(ActorMean(copy.deepcopy(self.actor)).eval())
+        normalize = None if self.observation_normalizer is None else self.observation_normalizer.numpy_form()
+        return NumpyMeanAction(normalize, self.actor_features.numpy_form(), head)
 
     def mean_ignores_observations(self) -> bool:
-        """Whether the mean action is the same for every observation (a linear head with ``W = 0``, as at start)."""
-        return self.actor.is_linear and not bool(self.actor.action_net.weight.any())
+        """Whether the mean action is the same for every observation (an output layer with ``W = 0``, as at start)."""
+        return not bool(self.actor.action_net.weight.any())
+
+    def state_problems(self) -> list[str]:
+        """
+        :return: what makes the policy's current state unusable (non-finite weights or buffers, a log-std outside
+            [-20, 2], broken normalization statistics), for ``set_parameters`` to refuse; empty if none
+        """
+        found = [
+            f"non-finite values in {name}"
+            for name, tensor in self.named_parameters()
+            if not bool(th.isfinite(tensor).all())
+        ]
+        found += [
+            f"non-finite values in the buffer {name}"
+            for name, tensor in self.named_buffers()
+            if not name.endswith("bandwidth") and tensor.is_floating_point() and not bool(th.isfinite(tensor).all())
+        ]
+        low, high = LOG_STD_INIT_RANGE
+        log_std = self.actor.log_std.detach()
+        if bool(th.isfinite(log_std).all()) and not bool(((log_std >= low) & (log_std <= high)).all()):
+            found.append(f"actor.log_std outside [{low}, {high}]: {log_std.tolist()}")
+        for name, module in self.named_modules():
+            bandwidth = getattr(module, "bandwidth", None)
+            set_but_invalid = isinstance(bandwidth, th.Tensor) and not bool(th.isnan(bandwidth))
+            if set_but_invalid and not (bool(th.isfinite(bandwidth)) and float(bandwidth) > 0):
+                found.append(f"{name}.bandwidth = {float(bandwidth)} (must be a positive number, or NaN: unset)")
+        if self.needs_feature_fit and not self.mean_ignores_observations():
+            found.append("trained weights on an unfitted feature map (a NaN bandwidth?)")
+        if self.observation_normalizer is not None:
+            found += [f"observation_normalizer: {problem}" for problem in self.observation_normalizer.problems()]
+        return found
 
     # -- SB3 policy interface -----------------------------------------------------------------------------
 
@@ -275,7 +409,7 @@ class NPGPolicy(BasePolicy):
         return self.action_dist.proba_distribution(mean, log_std)
 
     def predict_values(self, obs: PyTorchObs) -> th.Tensor:
-        return self.value_net(self.value_features(self.flat_observations(obs)))
+        return self.value_net(self.value_features(self.normalized_observations(obs)))
 
     def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         distribution = self.get_distribution(obs)
@@ -302,6 +436,8 @@ class NPGPolicy(BasePolicy):
             optimizer_kwargs=self.optimizer_kwargs,
             lr_schedule=self._dummy_schedule,
         )
+        if self.normalize_observations:  # absent (False) in models saved before it existed: they load unchanged
+            data["normalize_observations"] = True
         return data
 
 
@@ -335,41 +471,22 @@ class RFFPolicy(NPGPolicy):
         self.initial_bandwidth = bandwidth
         super().__init__(*args, **kwargs)
 
-    def make_actor_features(self, obs_dim: int) -> nn.Module:
-        self.actor_features_dim = self.n_features
+    def make_actor_features(self, obs_dim: int) -> FeatureMap:
         return RandomFourierFeatures(obs_dim, self.n_features, self.initial_bandwidth)
 
     @property
     def needs_bandwidth(self) -> bool:
         """Whether the bandwidth ``nu`` still has to be estimated from data."""
-        return not self.actor_features.bandwidth_is_set
-
-    def actor_inputs(self, obs: th.Tensor) -> th.Tensor:
-        flat = self.flat_observations(obs)
-        if self.needs_bandwidth:
-            if not self.mean_ignores_observations():
-                raise RuntimeError("RFFPolicy has trained weights but no bandwidth: set it with fit_bandwidth()")
-            # Before the bandwidth is estimated W = 0, so the mean W y + b = b does not depend on y.
-            return th.zeros(flat.shape[0], self.n_features, dtype=flat.dtype, device=flat.device)
-        return self.actor_features(flat)
+        return self.needs_feature_fit
 
     def fit_bandwidth(self, observations: th.Tensor) -> float:
         """
-        Estimate ``nu`` as the mean pairwise distance between ``observations``.
+        Estimate ``nu`` as the mean pairwise distance between ``observations`` (normalized as the actor sees them).
 
-        :param observations: batch of observations
+        :param observations: batch of raw observations
         :return: the bandwidth
         """
-        return self.actor_features.fit_bandwidth(self.flat_observations(observations))
-
-    def numpy_mean_action(self) -> Callable[[np.ndarray], np.ndarray] | None:
-        linear_head = super().numpy_mean_action()
-        if self.needs_bandwidth:
-            if not self.mean_ignores_observations():
-                raise RuntimeError("RFFPolicy has trained weights but no bandwidth: set it with fit_bandwidth()")
-            return NumpyConstantMean(self.actor.action_net.bias.detach().cpu().numpy().copy())
-        assert isinstance(linear_head, NumpyLinearHead)
-        return NumpyFeatureHead(self.actor_features.numpy_forward(), linear_head)
+        return self.actor_features.fit_bandwidth(self.normalized_observations(observations))
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -38,10 +38,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from gymnasium.envs.registration import EnvSpec, load_env_creator
 from stable_baselines3.common.env_util import unwrap_wrapper
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+
+from sb3_npg.normalization import ObservationNormalizer
 
 #: How SB3's Monitor appears among a spec's wrappers (it records no constructor arguments).
 MONITOR_ENTRY_POINT = f"{Monitor.__module__}:{Monitor.__name__}"
@@ -110,37 +113,6 @@ def env_recipes(venv: VecEnv) -> list[EnvRecipe]:
 
 
 # -- what goes to a worker and what comes back ------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class ObservationNormalizer:
-    """
-    Frozen ``VecNormalize`` observation statistics, applied as ``VecNormalize.normalize_obs`` applies them.
-
-    :param mean: running mean of the raw observations
-    :param var: running variance of the raw observations
-    :param epsilon: ``VecNormalize.epsilon``
-    :param clip_obs: ``VecNormalize.clip_obs``
-    """
-
-    mean: np.ndarray
-    var: np.ndarray
-    epsilon: float
-    clip_obs: float
-
-    @classmethod
-    def of(cls, vec_normalize: VecNormalize | None) -> ObservationNormalizer | None:
-        """:return: a copy of the env's current observation statistics, or None if it normalizes no observation"""
-        if vec_normalize is None or not vec_normalize.norm_obs:
-            return None
-        rms = vec_normalize.obs_rms
-        return cls(rms.mean.copy(), rms.var.copy(), vec_normalize.epsilon, vec_normalize.clip_obs)
-
-    def __call__(self, observations: np.ndarray) -> np.ndarray:
-        # VecNormalize._normalize_obs and normalize_obs's float32 cast, with statistics that do not move: it needs a
-        # VecNormalize instance (and wraps a VecEnv), which a worker does not have.
-        normalized = (observations - self.mean) / np.sqrt(self.var + self.epsilon)
-        return np.clip(normalized, -self.clip_obs, self.clip_obs).astype(np.float32)
 
 
 @dataclass(frozen=True, eq=False)
@@ -470,6 +442,7 @@ class Sampler(ABC):
 def _serve(connection: Connection, setup: WorkerSetup) -> None:
     """A worker process: build the worker, then answer ``("sample", request)`` until ``("close", None)``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle; it stops the workers
+    th.set_num_threads(1)  # an MLP head acts with torch: one thread per worker, the workers fill the cores
     worker = None
     try:
         worker = SegmentWorker(setup.recipes, setup.env_seed, setup.noise_seed)

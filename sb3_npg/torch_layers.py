@@ -1,6 +1,15 @@
-"""Fixed (never trained) feature maps used by the NPG policies and value functions."""
+"""
+Fixed (never trained) feature maps used by the NPG policies and value functions.
 
+A :class:`FeatureMap` is declared once and gives both forms that NPG needs: the batched torch form (``forward``,
+used by the update's log-likelihoods) and the per-step NumPy form (:meth:`FeatureMap.numpy_form`, used by the
+rollouts). The NumPy form defaults to the torch form itself, so a new map is correct before it is fast; a map may
+override it with a faster NumPy twin, which a test compares with ``forward``.
+"""
+
+import copy
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +38,92 @@ def mean_pairwise_distance(observations: th.Tensor, max_samples: int = MAX_BANDW
 
 
 @dataclass(frozen=True, eq=False)
+class TorchAsNumpy:
+    """
+    A torch module called on NumPy arrays (float32 in, float32 out): the NumPy form of any map, picklable.
+
+    :param module: a frozen copy of the module
+    """
+
+    module: nn.Module
+
+    def __call__(self, inputs: np.ndarray) -> np.ndarray:
+        with th.no_grad():
+            return self.module(th.as_tensor(inputs, dtype=th.float32)).numpy()
+
+
+def identity(inputs: np.ndarray) -> np.ndarray:
+    """:return: ``inputs`` (the NumPy form of :class:`IdentityFeatures`; a named function, so it pickles)"""
+    return inputs
+
+
+class FeatureMap(nn.Module):
+    """
+    A fixed feature map ``phi`` from flattened observations, shape (N, obs_dim), to features, shape (N,
+    ``features_dim``). Subclasses implement ``forward``; they may override :meth:`numpy_form` (a faster NumPy twin)
+    and :meth:`fit` with :attr:`needs_fit` (a map that sets itself from the first batch, such as the RFF bandwidth).
+
+    :param features_dim: the number of features
+    """
+
+    def __init__(self, features_dim: int) -> None:
+        super().__init__()
+        self.features_dim = features_dim
+
+    @property
+    def needs_fit(self) -> bool:
+        """Whether :meth:`fit` must see a batch before the map can be used (False here)."""
+        return False
+
+    def fit(self, observations: th.Tensor) -> None:
+        """
+        Set the map from a batch of (normalized) observations; called once, on the first batch, if :attr:`needs_fit`.
+
+        :param observations: the batch, shape (N, obs_dim)
+        """
+
+    def numpy_form(self) -> Callable[[np.ndarray], np.ndarray]:
+        """
+        :return: the map as a picklable function of a NumPy batch of float32 observations (here the torch form
+            itself, on a frozen copy; subclasses may return a faster NumPy twin)
+        """
+        return TorchAsNumpy(copy.deepcopy(self).eval())
+
+
+class IdentityFeatures(FeatureMap):
+    """
+    ``phi(s) = s``: the linear policy's map.
+
+    :param obs_dim: size of the flattened observation
+    """
+
+    def __init__(self, obs_dim: int) -> None:
+        super().__init__(obs_dim)
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return observations
+
+    def numpy_form(self) -> Callable[[np.ndarray], np.ndarray]:
+        return identity
+
+
+class WrappedFeatureMap(FeatureMap):
+    """
+    Any fixed ``nn.Module`` as a :class:`FeatureMap` (its NumPy form derived from its torch form).
+
+    :param module: the map
+    :param features_dim: its output size
+    """
+
+    def __init__(self, module: nn.Module, features_dim: int) -> None:
+        super().__init__(features_dim)
+        self.module = module
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return self.module(observations)
+
+
+@dataclass(frozen=True, eq=False)
 class NumpyFourierFeatures:
     """
     ``y = sin(s P^T / nu + phi)`` in NumPy (same float32 math as :class:`RandomFourierFeatures`), picklable.
@@ -44,7 +139,7 @@ class NumpyFourierFeatures:
         return np.sin(observations @ self.projection_t + self.phase)
 
 
-class RandomFourierFeatures(nn.Module):
+class RandomFourierFeatures(FeatureMap):
     """
     Random Fourier features of the paper's "RBF" policy (Rajeswaran et al. 2017, eq. 6):
     ``y = sin(P s / nu + phi)`` with ``P ~ N(0, 1)`` of shape (n_features, obs_dim) and ``phi ~ U[-pi, pi)``.
@@ -58,13 +153,13 @@ class RandomFourierFeatures(nn.Module):
     """
 
     def __init__(self, obs_dim: int, n_features: int = 500, bandwidth: float | None = None) -> None:
-        super().__init__()
         if not (isinstance(n_features, int | np.integer) and not isinstance(n_features, bool) and n_features >= 1):
             raise ValueError(f"n_features must be a positive integer, got {n_features!r}")
         number = isinstance(bandwidth, int | float | np.number) and not isinstance(bandwidth, bool)
         if bandwidth is not None and not (number and math.isfinite(bandwidth) and bandwidth > 0):
             raise ValueError(f"bandwidth must be a positive finite number or None, got {bandwidth!r}")
         n_features = int(n_features)
+        super().__init__(n_features)
         self.obs_dim = obs_dim
         self.n_features = n_features
         self.register_buffer("projection", th.randn(n_features, obs_dim))
@@ -75,6 +170,13 @@ class RandomFourierFeatures(nn.Module):
     def bandwidth_is_set(self) -> bool:
         """Whether the bandwidth ``nu`` is known (given or estimated)."""
         return bool(th.isfinite(self.bandwidth))
+
+    @property
+    def needs_fit(self) -> bool:
+        return not self.bandwidth_is_set
+
+    def fit(self, observations: th.Tensor) -> None:
+        self.fit_bandwidth(observations)
 
     def fit_bandwidth(self, observations: th.Tensor) -> float:
         """
@@ -97,10 +199,12 @@ class RandomFourierFeatures(nn.Module):
             )
         return th.sin(observations @ self.projection.T / self.bandwidth + self.phase)
 
-    def numpy_forward(self) -> NumpyFourierFeatures:
+    def numpy_form(self) -> NumpyFourierFeatures:
         """
         :return: a NumPy version of :meth:`forward` for fast per-step rollouts (same float32 math)
         """
+        if not self.bandwidth_is_set:
+            raise RuntimeError("RandomFourierFeatures bandwidth is not set: fit it before asking for its NumPy form")
         projection_t = (self.projection.T / self.bandwidth).detach().cpu().numpy()
         return NumpyFourierFeatures(projection_t, self.phase.detach().cpu().numpy())
 

@@ -96,8 +96,11 @@ def test_rff_bandwidth_is_estimated_from_the_first_rollout():
     model = NPG("RFFPolicy", PENDULUM, n_steps=300, seed=0, policy_kwargs={"n_features": 16})
     assert model.policy.needs_bandwidth
     collect_one_rollout(model)
-    observations = th.as_tensor(model.rollout_buffer.observations.reshape(-1, 3))
-    assert float(model.policy.actor_features.bandwidth) == pytest.approx(float(th.pdist(observations.double()).mean()))
+    raw = model.rollout_buffer.observations.reshape(-1, 3)
+    # estimated on what the actor sees: the first batch, normalized with its own statistics
+    normalized = np.clip((raw - raw.mean(axis=0)) / np.sqrt(raw.var(axis=0) + 1e-8), -10, 10)
+    expected = float(th.pdist(th.as_tensor(normalized, dtype=th.float64)).mean())
+    assert float(model.policy.actor_features.bandwidth) == pytest.approx(expected, rel=1e-4)
 
 
 def test_timeouts_are_bootstrapped_with_the_value_of_the_terminal_observation():

@@ -67,7 +67,7 @@ def test_rff_policy_without_bandwidth_refuses_trained_weights():
     assert th.equal(mean, th.zeros(2, 2))
     with th.no_grad():
         policy.actor.action_net.weight.fill_(1.0)
-    with pytest.raises(RuntimeError, match="no bandwidth"):
+    with pytest.raises(RuntimeError, match="unfitted feature map"):
         policy.mean_and_log_std(th.randn(2, 3))
 
 
@@ -80,10 +80,13 @@ def test_value_function_choices():
         LinearPolicy(OBS, ACT, constant, value_function="cubic")
 
 
-def test_mlp_policy_has_hidden_layers_and_no_numpy_path():
+def test_mlp_policy_has_hidden_layers_and_its_numpy_mean_is_the_torch_mean():
     policy = MlpPolicy(OBS, ACT, constant)
     assert not policy.actor.is_linear
-    assert policy.numpy_mean_action() is None
+    with th.no_grad():
+        policy.actor.action_net.weight.normal_()
+    obs = th.randn(4, 3)
+    np.testing.assert_allclose(policy.numpy_mean_action()(obs.numpy()), policy.mean_and_log_std(obs)[0].detach())
 
 
 @pytest.mark.parametrize(

@@ -316,9 +316,27 @@ def test_bad_sampler_arguments_are_refused(kwargs, match):
         NPG("LinearPolicy", make_vec_env(PENDULUM, n_envs=2), **kwargs)
 
 
-def test_only_linear_head_policies_sample_in_workers():
-    with pytest.raises(ValueError, match="only linear-head policies"):
-        NPG("MlpPolicy", make_vec_env(PENDULUM, n_envs=2), n_workers=2)
+def test_mlp_policies_sample_in_workers_reproducibly():
+    def train() -> dict[str, th.Tensor]:
+        model = NPG("MlpPolicy", make_vec_env(PENDULUM, n_envs=2, seed=0), n_steps=64, n_workers=2, seed=0)
+        model.learn(256)
+        return parameters(model)
+
+    assert_same_parameters(train(), train())
+
+
+def test_workers_give_the_policy_statistics_of_one_process_on_the_same_transitions():
+    models = {}
+    for n_workers in (1, 2):
+        env = make_vec_env("SamplingClock-v0", n_envs=4, seed=0)
+        model = NPG("LinearPolicy", env, n_steps=60, seed=0, n_workers=n_workers)
+        assert model.policy.observation_normalizer is not None  # the default without VecNormalize
+        model.learn(480)
+        models[n_workers] = model.policy.observation_normalizer
+    one, two = models[1], models[2]
+    assert float(one.count) == float(two.count) == pytest.approx(480 + 1e-4)
+    th.testing.assert_close(one.mean, two.mean, rtol=1e-12, atol=0)
+    th.testing.assert_close(one.var, two.var, rtol=1e-12, atol=0)
 
 
 def test_worker_seeds_follow_sb3s_env_seeding_then_the_start_count():

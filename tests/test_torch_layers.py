@@ -30,7 +30,7 @@ def test_rff_numpy_forward_matches_torch():
     th.manual_seed(1)
     layer = RandomFourierFeatures(obs_dim=4, n_features=16, bandwidth=1.7)
     observations = th.randn(10, 4)
-    th.testing.assert_close(th.as_tensor(layer.numpy_forward()(observations.numpy())), layer(observations))
+    th.testing.assert_close(th.as_tensor(layer.numpy_form()(observations.numpy())), layer(observations))
 
 
 def test_bandwidth_estimate_is_the_mean_pairwise_distance():
