@@ -1,6 +1,7 @@
 """Natural Policy Gradient (Rajeswaran, Lowrey, Todorov, Kakade 2017), an SB3 ``OnPolicyAlgorithm``."""
 
 import copy
+import inspect
 import math
 import zipfile
 from collections.abc import Callable
@@ -167,6 +168,12 @@ class NPG(OnPolicyAlgorithm):
         monitor_wrapper: bool = True,
         _init_setup_model: bool = True,
     ) -> None:
+        if not (isinstance(policy, str) or (isinstance(policy, type) and issubclass(policy, NPGPolicy))):
+            raise ValueError(
+                f"NPG: policy must be one of {sorted(self.policy_aliases)} or an NPGPolicy subclass, got {policy!r}"
+            )
+        if seed is not None and not _is_int(seed):
+            raise ValueError(f"NPG: seed must be an integer or None, got {seed!r}")
         _check_hyperparameters(
             learning_rate=learning_rate,
             delta=delta,
@@ -687,6 +694,23 @@ class NPG(OnPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfNPG:
+        """
+        SB3's ``learn``, with ``total_timesteps`` checked first.
+
+        :param total_timesteps: env steps to train for, a positive integer (an integral float such as ``1e6`` is
+            accepted); it is rounded up to whole iterations of ``n_steps * n_envs`` samples
+        :param callback: SB3 callback(s) called at every step
+        :param log_interval: iterations between two logs
+        :param tb_log_name: name of the TensorBoard run
+        :param reset_num_timesteps: start the step count (and the TensorBoard run) anew
+        :param progress_bar: show a progress bar (tqdm and rich)
+        :return: the trained model
+        """
+        integral_float = isinstance(total_timesteps, float) and math.isfinite(total_timesteps)
+        if integral_float and total_timesteps.is_integer():
+            total_timesteps = int(total_timesteps)
+        if not (_is_int(total_timesteps) and total_timesteps >= 1):
+            raise ValueError(f"NPG.learn: total_timesteps must be a positive integer, got {total_timesteps!r}")
         try:
             return super().learn(
                 total_timesteps=total_timesteps,
@@ -745,15 +769,24 @@ class NPG(OnPolicyAlgorithm):
         :return: the model
         """
         _check_model_file(path)
-        model = super().load(
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
+        settable = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env", "_init_setup_model"}
+        unknown = sorted(set(kwargs) - settable)
+        if unknown:
+            raise ValueError(f"NPG.load: unknown keyword argument(s) {unknown}; known: {sorted(settable)}")
+        try:
+            model = super().load(
+                path,
+                env=env,
+                device=device,
+                custom_objects=custom_objects,
+                print_system_info=print_system_info,
+                force_reset=force_reset,
+                **kwargs,
+            )
+        except FileNotFoundError:
+            raise
+        except Exception as error:  # a damaged member (data, policy.pth) surfaces as any of pickle/json/torch errors
+            raise ValueError(f"NPG.load: cannot read the model in {path}: {type(error).__name__}: {error}") from error
         _check_hyperparameters(**{name: getattr(model, name) for name in HYPERPARAMETER_RULES})
         return model
 

@@ -37,9 +37,10 @@ class NonFiniteGuard:
 
     def repair(self, observations: np.ndarray) -> np.ndarray:
         """
-        :param observations: a batch of observations
+        :param observations: a batch of observations (an array, or what ``np.asarray`` makes one of)
         :return: the same, with non-finite entries replaced by 0 (the same object when all are finite)
         """
+        observations = np.asarray(observations)
         finite = np.isfinite(observations)
         if finite.all():
             return observations
@@ -108,5 +109,6 @@ class _RepairObservations(VecEnvWrapper):
         if dones.any():
             for info in infos:
                 if info.get("terminal_observation") is not None:
-                    info["terminal_observation"] = self.guard.repair(info["terminal_observation"][None])[0]
+                    terminal = np.asarray(info["terminal_observation"])  # an env may return a list
+                    info["terminal_observation"] = self.guard.repair(terminal[None])[0]
         return self.guard.repair(observations), rewards, dones, infos

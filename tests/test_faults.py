@@ -249,6 +249,73 @@ def test_set_parameters_refuses_non_finite_weights(saved_model: Path) -> None:
     assert th.equal(before, parameters_to_vector(model.policy.parameters()).detach())
 
 
+@pytest.mark.parametrize(
+    ("name", "value", "match"),
+    [
+        ("actor_features.projection", float("nan"), r"non-finite values in the buffer actor_features\.projection"),
+        ("actor_features.phase", float("inf"), r"non-finite values in the buffer actor_features\.phase"),
+        ("actor_features.bandwidth", -2.0, r"actor_features\.bandwidth = -2\.0"),
+        ("actor_features.bandwidth", float("inf"), r"actor_features\.bandwidth = inf"),
+        ("actor_features.bandwidth", float("nan"), "unfitted feature map"),
+        ("actor.log_std", 100.0, r"log_std outside \[-20\.0, 2\.0\]"),
+        ("observation_normalizer.var", -1.0, "negative observation variance"),
+        ("observation_normalizer.count", 0.0, "observation count"),
+    ],
+)
+def test_set_parameters_refuses_weights_and_buffers_a_policy_cannot_act_with(name, value, match):
+    model = NPG("RFFPolicy", PENDULUM, n_steps=64, seed=0, policy_kwargs={"n_features": 8, "bandwidth": 1.0})
+    with th.no_grad():
+        model.policy.actor.action_net.weight.fill_(0.5)  # trained weights
+    before = {key: tensor.clone() for key, tensor in model.policy.state_dict().items()}
+    params = model.get_parameters()
+    params["policy"][name] = th.full_like(params["policy"][name], value)
+    with pytest.raises(ValueError, match=match):
+        model.set_parameters(params)
+    for key, tensor in model.policy.state_dict().items():
+        assert th.equal(tensor, before[key]), key  # left unchanged
+
+
+def test_load_refuses_an_unknown_keyword(saved_model: Path) -> None:
+    with pytest.raises(ValueError, match=r"unknown keyword argument\(s\) \['bogus'\]"):
+        NPG.load(saved_model, bogus=1)
+    assert NPG.load(saved_model, n_workers=1).n_workers == 1
+
+
+@pytest.mark.parametrize("member", ["data", "policy.pth"])
+def test_a_damaged_member_of_a_model_zip_is_named_with_its_file(saved_model: Path, tmp_path: Path, member: str) -> None:
+    import zipfile
+
+    damaged = tmp_path / "damaged.zip"
+    with zipfile.ZipFile(saved_model) as source, zipfile.ZipFile(damaged, "w") as target:
+        for item in source.namelist():
+            content = source.read(item)
+            target.writestr(item, content[: len(content) // 3] if item == member else content)
+    with pytest.raises(ValueError, match=r"damaged\.zip"):
+        NPG.load(damaged)
+
+
+class ListObservationEnv(gym.Env):
+    """Pendulum-like spaces; observations returned as Python lists (SB3's VecEnv turns them into arrays)."""
+
+    observation_space = spaces.Box(-10.0, 10.0, (3,), np.float32)
+    action_space = spaces.Box(-2.0, 2.0, (1,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[list[float], dict]:
+        super().reset(seed=seed)
+        self.t = 0
+        return [0.0, 1.0, 0.0], {}
+
+    def step(self, action: np.ndarray) -> tuple[list[float], float, bool, bool, dict]:
+        self.t += 1
+        return [float(self.t % 3), 1.0, float(action[0])], -float(action[0] ** 2), self.t >= 7, False, {}
+
+
+def test_an_env_returning_list_observations_trains():
+    model = NPG("LinearPolicy", DummyVecEnv([ListObservationEnv]), n_steps=32, seed=0)
+    model.learn(64)
+    assert model.num_timesteps == 64 and model.n_episodes == 9
+
+
 # -- env arguments: checked in the constructor ---------------------------------------------------------------------
 
 

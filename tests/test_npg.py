@@ -1,6 +1,8 @@
 """Tests of sb3_npg.npg: the NPG algorithm inside SB3 (update, logging, save/load, seeding, errors, learning)."""
 
 import glob
+import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -356,3 +358,63 @@ def test_policy_classes_are_registered():
     assert NPG.policy_aliases["RFFPolicy"] is RFFPolicy
     model = NPG(RFFPolicy, gym.make(PENDULUM), policy_kwargs={"n_features": 10, "bandwidth": 1.0})
     assert model.policy.actor_features.n_features == 10
+
+
+# -- defaults and the policy's own observation normalization -----------------------------------------------------
+
+
+def test_a_new_model_gets_the_documented_defaults():
+    model = NPG("RFFPolicy", PENDULUM)
+    assert (model.n_steps, model.gamma, model.gae_lambda, model.delta) == (16384, 0.99, 0.95, 0.05)
+    assert model.policy.normalize_observations and model.policy.observation_normalizer is not None
+    wrapped = NPG("LinearPolicy", VecNormalize(make_vec_env(PENDULUM), norm_reward=False))
+    assert not wrapped.policy.normalize_observations  # VecNormalize already normalizes: not twice
+    forced = NPG("LinearPolicy", PENDULUM, policy_kwargs={"normalize_observations": False})
+    assert forced.policy.observation_normalizer is None
+
+
+def test_a_model_trained_with_its_own_normalization_acts_the_same_after_load_with_no_other_file(tmp_path):
+    model = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=0)
+    model.learn(600)
+    statistics = model.policy.observation_normalizer
+    assert float(statistics.count) == pytest.approx(600, abs=1e-3)  # every sampled observation
+    assert float(statistics.var.min()) != 1.0
+    model.save(tmp_path / "model.zip")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.zip"]
+    loaded = NPG.load(tmp_path / "model.zip")
+    for name in ("mean", "var", "count"):
+        assert th.equal(getattr(statistics, name), getattr(loaded.policy.observation_normalizer, name))
+    raw = np.random.default_rng(0).uniform(-1, 1, size=(8, 3)).astype(np.float32)
+    np.testing.assert_array_equal(model.predict(raw, deterministic=True)[0], loaded.predict(raw, deterministic=True)[0])
+    loaded.predict(raw)
+    assert th.equal(statistics.count, loaded.policy.observation_normalizer.count)  # frozen in predict
+
+
+@pytest.mark.parametrize("name", ["linear", "rff", "mlp"])
+def test_models_saved_by_the_previous_release_load_and_act_as_they_did(name):
+    data = Path(__file__).parent / "data"
+    recorded = json.loads((data / "pendulum_v0_actions.json").read_text())
+    model = NPG.load(data / f"pendulum_{name}_v0.zip")
+    assert model.policy.observation_normalizer is None  # saved before the policy normalized
+    actions, _ = model.predict(np.array(recorded["observations"], dtype=np.float32), deterministic=True)
+    np.testing.assert_array_equal(actions, np.array(recorded["actions"][name], dtype=np.float32))
+
+
+@pytest.mark.parametrize("steps", [float("inf"), float("nan"), -5, 0, "100", 2.5])
+def test_learn_refuses_a_step_count_that_is_not_a_positive_integer(steps):
+    model = NPG("LinearPolicy", PENDULUM, n_steps=100)
+    with pytest.raises(ValueError, match="total_timesteps must be a positive integer"):
+        model.learn(steps)
+    model.learn(100.0)  # an integral float, as YAML's 1e6 gives
+    assert model.num_timesteps == 100
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [({"seed": 1.5}, "seed must be an integer"), ({"seed": "0"}, "seed")])
+def test_a_non_integer_seed_is_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        NPG("LinearPolicy", PENDULUM, **kwargs)
+
+
+def test_a_policy_that_is_neither_a_name_nor_a_class_is_refused():
+    with pytest.raises(ValueError, match="policy must be one of"):
+        NPG(42, PENDULUM)

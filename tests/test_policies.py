@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 import torch as th
 
-from sb3_npg.policies import LinearPolicy, MlpPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
+from sb3_npg import NPG
+from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
+from sb3_npg.torch_layers import FeatureMap
 
 OBS = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
 ACT = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
@@ -118,3 +120,76 @@ def test_policy_save_load_round_trip(tmp_path):
     np.testing.assert_array_equal(
         policy.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
     )
+
+
+class SquaredFeatures(FeatureMap):
+    """``[s, s * s]``: a new feature map written as CONTRIBUTING.md says (no NumPy twin: it is derived)."""
+
+    def __init__(self, obs_dim: int) -> None:
+        super().__init__(2 * obs_dim)
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return th.cat([observations, observations * observations], dim=-1)
+
+
+class SquaredPolicy(NPGPolicy):
+    def make_actor_features(self, obs_dim: int) -> FeatureMap:
+        return SquaredFeatures(obs_dim)
+
+
+class PlainModulePolicy(NPGPolicy):
+    """The older recipe: a plain module, its size in ``actor_features_dim``."""
+
+    def make_actor_features(self, obs_dim: int) -> th.nn.Module:
+        self.actor_features_dim = obs_dim
+        return th.nn.Tanh()
+
+
+@pytest.mark.parametrize("policy_class", [SquaredPolicy, PlainModulePolicy, LinearPolicy, RFFPolicy, MlpPolicy])
+def test_a_new_feature_map_acts_with_the_mean_the_update_differentiates(policy_class):
+    policy_kwargs = {"log_std_init": -20.0}  # std 2e-9: a sampled action is the mean
+    if policy_class is RFFPolicy:
+        policy_kwargs["n_features"] = 16
+    model = NPG(policy_class, "Pendulum-v1", n_steps=200, seed=0, policy_kwargs=policy_kwargs)
+    model.learn(200)  # the first batch fits the statistics (and the RFF bandwidth); the step moves W
+    with th.no_grad():
+        model.policy.actor.action_net.weight.normal_()  # a mean that depends on the observation
+    model._setup_learn(200, callback=None, reset_num_timesteps=False)
+    model.collect_rollouts(model.env, model._init_callback(None), model.rollout_buffer, model.n_steps)
+    buffer = model.rollout_buffer
+    observations = th.as_tensor(buffer.observations.reshape(-1, 3))
+    with th.no_grad():
+        mean, _ = model.policy.mean_and_log_std(observations)
+    assert mean.abs().max() > 0.5
+    np.testing.assert_allclose(buffer.actions.reshape(-1, 1), mean.numpy(), atol=1e-5)
+
+
+def test_normalized_policy_feeds_normalized_observations_to_actor_and_value_function():
+    policy = LinearPolicy(OBS, ACT, constant, normalize_observations=True)
+    batch = np.random.default_rng(0).normal(loc=5.0, scale=3.0, size=(500, 3))
+    policy.update_observation_statistics(batch)
+    with th.no_grad():
+        policy.actor.action_net.weight.fill_(1.0)
+    obs = th.as_tensor(batch[:4], dtype=th.float32)
+    normalized = (obs.double() - th.as_tensor(batch.mean(0))) / th.sqrt(th.as_tensor(batch.var(0)) + 1e-8)
+    th.testing.assert_close(policy.normalized_observations(obs), normalized.float(), rtol=1e-4, atol=1e-4)
+    th.testing.assert_close(policy.mean_and_log_std(obs)[0], policy.actor(normalized.float())[0], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(policy.numpy_mean_action()(obs.numpy()), policy.mean_and_log_std(obs)[0].detach())
+    # predict reads the statistics, never updates them
+    count = float(policy.observation_normalizer.count)
+    policy.predict(batch[:10].astype(np.float32))
+    assert float(policy.observation_normalizer.count) == count
+
+
+def test_policy_save_load_keeps_the_statistics_bitwise(tmp_path):
+    policy = RFFPolicy(OBS, ACT, constant, n_features=8, bandwidth=1.5, normalize_observations=True)
+    policy.update_observation_statistics(np.random.default_rng(1).normal(size=(100, 3)) * 7)
+    policy.save(tmp_path / "policy.pth")
+    loaded = RFFPolicy.load(tmp_path / "policy.pth")
+    for name in ("mean", "var", "count"):
+        assert th.equal(getattr(policy.observation_normalizer, name), getattr(loaded.observation_normalizer, name))
+
+
+def test_policy_refuses_a_non_boolean_normalize_observations():
+    with pytest.raises(ValueError, match="normalize_observations"):
+        LinearPolicy(OBS, ACT, constant, normalize_observations="yes")
