@@ -47,8 +47,8 @@ class PlanarGetUpMixin:
         :param prone_joint_noise: hinge noise of a lying start (rad)
         :param prone_clearance: gap under the lowest point of a lying start (m)
         :param healthy_ranges: the stock env's ``healthy_*_range`` arguments by name
-        :param stock: the other arguments of the stock env (``forward_reward_weight``, ``ctrl_cost_weight``,
-            ``reset_noise_scale``, ...)
+        :param stock: the other arguments of the stock env (``frame_skip``, ``forward_reward_weight``,
+            ``ctrl_cost_weight``, ``terminate_when_unhealthy``, ``reset_noise_scale``, ...)
         :raise ValueError: naming the first bad argument
         """
         if not 0.0 <= prone_fraction <= 1.0:
@@ -59,6 +59,7 @@ class PlanarGetUpMixin:
                 "height_cost_weight": height_cost_weight,
                 "desired_height": desired_height,
                 "ctrl_cost_weight": stock["ctrl_cost_weight"],
+                "healthy_reward": stock["healthy_reward"],
             },
             non_negative={
                 "reset_noise_scale": stock["reset_noise_scale"],
@@ -67,6 +68,11 @@ class PlanarGetUpMixin:
             },
             ranges={"prone_pitch_range": prone_pitch_range},
             bounds=healthy_ranges,
+            flags={
+                "terminate_when_unhealthy": stock["terminate_when_unhealthy"],
+                "exclude_current_positions_from_observation": stock["exclude_current_positions_from_observation"],
+            },
+            counts={"frame_skip": stock["frame_skip"]},
         )
         self._height_cost_weight = height_cost_weight
         self._desired_height = desired_height

@@ -62,6 +62,29 @@ def torso_id(model: mujoco.MjModel, body_name: str | None = None) -> int:
     return body_id
 
 
+def check_body(model: mujoco.MjModel, name: str, body: object) -> None:
+    """
+    Check a constructor argument that names a body of the robot, by name or index (the stock ``main_body``).
+
+    :param model: the MuJoCo model
+    :param name: the argument's name, for the message
+    :param body: its value: a body name, or an index in ``[1, nbody)`` (0 is the world)
+    :raise ValueError: naming the argument, its value and the model's bodies
+    """
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, index) for index in range(1, model.nbody)]
+    names = [body_name for body_name in names if body_name]  # some bodies have no name
+    if isinstance(body, str):
+        found = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body) >= 1
+    else:
+        found = isinstance(body, int | np.integer) and not isinstance(body, bool | np.bool_) and 1 <= body < model.nbody
+    if found:
+        return
+    raise ValueError(
+        f"{name} must be the name of a body of the model or its index in [1, {model.nbody - 1}], got {body!r} "
+        f"(bodies: {', '.join(names)})"
+    )
+
+
 def heading(model: mujoco.MjModel, data: mujoco.MjData, body_id: int | None = None) -> float:
     """
     Heading of a body: the angle of its local x axis projected on the ground plane.
@@ -262,7 +285,11 @@ def quat_heading(quaternion: np.ndarray) -> float:
     return float(np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z)))
 
 
-def _is_number(value: object) -> bool:
+def is_number(value: object) -> bool:
+    """
+    :param value: anything
+    :return: whether it is a real number (a bool is not one)
+    """
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
 
 
@@ -271,6 +298,8 @@ def check_arguments(
     non_negative: dict[str, float] | None = None,
     ranges: dict[str, tuple[float, float]] | None = None,
     bounds: dict[str, tuple[float, float]] | None = None,
+    flags: dict[str, bool] | None = None,
+    counts: dict[str, int] | None = None,
 ) -> None:
     """
     Check a task's constructor arguments, so that a bad one fails here and not at a later, random reset.
@@ -279,13 +308,21 @@ def check_arguments(
     :param non_negative: arguments that must be finite numbers >= 0 (noise scales, clearances)
     :param ranges: ``(low, high)`` arguments with finite ``low <= high`` (sampling ranges)
     :param bounds: ``(low, high)`` arguments with ``low <= high`` that may be infinite (healthy ranges)
+    :param flags: arguments that must be booleans (``"yes"`` or ``1`` are refused, not read as true)
+    :param counts: arguments that must be integers >= 1 (``frame_skip``)
     :raise ValueError: naming the first bad argument
     """
+    for name, value in (flags or {}).items():
+        if not isinstance(value, bool | np.bool_):
+            raise ValueError(f"{name} must be True or False, got {value!r}")
+    for name, value in (counts or {}).items():
+        if not (isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_) and value >= 1):
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     for name, value in (finite or {}).items():
-        if not (_is_number(value) and np.isfinite(value)):
+        if not (is_number(value) and np.isfinite(value)):
             raise ValueError(f"{name} must be a finite number, got {value!r}")
     for name, value in (non_negative or {}).items():
-        if not (_is_number(value) and np.isfinite(value) and value >= 0):
+        if not (is_number(value) and np.isfinite(value) and value >= 0):
             raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
     for kind, items, allow_inf in (("finite ", ranges, False), ("", bounds, True)):
         for name, value in (items or {}).items():
@@ -293,7 +330,7 @@ def check_arguments(
                 low, high = value
             except (TypeError, ValueError):
                 raise ValueError(f"{name} must be a pair (low, high), got {value!r}") from None
-            numbers = _is_number(low) and _is_number(high) and not (np.isnan(low) or np.isnan(high))
+            numbers = is_number(low) and is_number(high) and not (np.isnan(low) or np.isnan(high))
             if not (numbers and (allow_inf or np.isfinite([low, high]).all()) and low <= high):
                 raise ValueError(f"{name} must be a pair of {kind}numbers (low, high) with low <= high, got {value!r}")
 

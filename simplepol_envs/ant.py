@@ -12,6 +12,7 @@ from gymnasium.envs.mujoco.ant_v5 import DEFAULT_CAMERA_CONFIG, AntEnv
 from simplepol_envs._utils import (
     asset_path,
     check_arguments,
+    check_body,
     height_reward,
     quat_heading,
     quat_yaw_rotation,
@@ -119,10 +120,17 @@ class SimpleAntEnv(AntEnv):
                 "desired_height": desired_height,
                 "desired_heading": desired_heading,
                 "ctrl_cost_weight": ctrl_cost_weight,
+                "healthy_reward": healthy_reward,
             },
             non_negative={"reset_noise_scale": reset_noise_scale},
             ranges={"init_heading_range": init_heading_range},
             bounds={"healthy_z_range": healthy_z_range, "contact_force_range": contact_force_range},
+            flags={
+                "terminate_when_unhealthy": terminate_when_unhealthy,
+                "exclude_current_positions_from_observation": exclude_current_positions_from_observation,
+                "include_cfrc_ext_in_observation": include_cfrc_ext_in_observation,
+            },
+            counts={"frame_skip": frame_skip},
         )
         super().__init__(
             xml_file=asset_path(xml_file),
@@ -162,6 +170,7 @@ class SimpleAntEnv(AntEnv):
             include_cfrc_ext_in_observation=include_cfrc_ext_in_observation,
             **kwargs,
         )
+        check_body(self.model, "main_body", main_body)
         self._height_cost_weight = height_cost_weight
         self._desired_height = desired_height
         set_desired_heading(self, desired_heading, init_heading_range)

@@ -91,6 +91,8 @@ class SimpleSwimmerEnv(SwimmerEnv):
             },
             non_negative={"reset_noise_scale": reset_noise_scale},
             ranges={"init_heading_range": init_heading_range},
+            flags={"exclude_current_positions_from_observation": exclude_current_positions_from_observation},
+            counts={"frame_skip": frame_skip},
         )
         super().__init__(
             xml_file=asset_path(xml_file),

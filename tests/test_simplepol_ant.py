@@ -91,3 +91,14 @@ def test_peaked_headings_are_narrow():
     headings = np.array([env.reset(seed=seed)[1]["heading"] for seed in range(100)])
     assert np.max(np.abs(headings)) < 0.35
     assert np.std(headings) < 0.15
+
+
+@pytest.mark.parametrize("main_body", ["nosuchbody", 99, 0, -1, True, 1.0])
+def test_bad_main_body_fails_in_make_naming_it(main_body):
+    with pytest.raises(ValueError, match=rf"main_body must be .* got {main_body!r} \(bodies: torso, "):
+        gym.make("SimpleAntDiverse-v0", main_body=main_body)
+
+
+@pytest.mark.parametrize("main_body", ["torso", 1, np.int64(2), "front_left_leg"])
+def test_main_body_by_name_or_index(main_body):
+    assert gym.make("SimpleAntDiverse-v0", main_body=main_body).unwrapped._main_body == main_body

@@ -5,6 +5,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import pickle
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -145,3 +146,39 @@ def test_render_rgb_array(env_id):
     assert frame.shape == (48, 64, 3)
     assert frame.std() > 0  # not a blank image
     env.close()
+
+
+TASK_IDS = ["SimpleSwimmerDiverse-v0", "SimpleHopperDiverse-v0", "SimpleWalkerDiverse-v0", "SimpleAntDiverse-v0"]
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+@pytest.mark.parametrize("frame_skip", [-1, 0, 2.5, True, "4"])
+def test_bad_frame_skip_fails_in_make_naming_it(env_id, frame_skip):
+    with pytest.raises(ValueError, match=rf"frame_skip must be an integer >= 1, got {re.escape(repr(frame_skip))}"):
+        gym.make(env_id, frame_skip=frame_skip)
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_frame_skip_sets_the_step_length(env_id):
+    env = gym.make(env_id, frame_skip=np.int64(2)).unwrapped
+    assert env.dt == pytest.approx(2 * env.model.opt.timestep)
+
+
+@pytest.mark.parametrize("env_id", [i for i in TASK_IDS if "Swimmer" not in i])
+@pytest.mark.parametrize("value", ["yes", 1, None])
+def test_non_bool_terminate_when_unhealthy_fails_in_make_naming_it(env_id, value):
+    with pytest.raises(ValueError, match=rf"terminate_when_unhealthy must be True or False, got {value!r}"):
+        gym.make(env_id, terminate_when_unhealthy=value)
+    assert gym.make(env_id, terminate_when_unhealthy=np.bool_(True)).unwrapped._terminate_when_unhealthy
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_non_bool_observation_switch_fails_in_make_naming_it(env_id):
+    with pytest.raises(ValueError, match="exclude_current_positions_from_observation must be True or False, got 'no'"):
+        gym.make(env_id, exclude_current_positions_from_observation="no")
+
+
+@pytest.mark.parametrize("env_id", [i for i in TASK_IDS if "Swimmer" not in i])
+def test_non_finite_healthy_reward_fails_in_make_naming_it(env_id):
+    with pytest.raises(ValueError, match="healthy_reward must be a finite number, got nan"):
+        gym.make(env_id, healthy_reward=float("nan"))
