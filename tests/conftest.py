@@ -1,6 +1,7 @@
 """
-Shared test set-up: one torch thread (2-core machines), headless MuJoCo rendering, the tiny table1 results, and a
-local Ray head (for the runner's and the sampler's Ray paths).
+Shared test set-up: one torch thread (2-core machines), headless MuJoCo rendering, MuJoCo's warnings on stderr only
+(not also appended to a MUJOCO_LOG.TXT in the working directory, the checkout), the tiny table1 results, and a local
+Ray head (for the runner's and the sampler's Ray paths).
 """
 
 import os
@@ -18,11 +19,20 @@ import tempfile
 import time
 from pathlib import Path
 
+import mujoco
 import pytest
 import torch as th
 from runner_helpers import TABLE1_ARGS
 
 th.set_num_threads(1)
+
+
+def _mujoco_warning(message: str) -> None:
+    """MuJoCo's warnings (a NaN action, an unstable simulation) printed, as by default, but written to no log file."""
+    print(f"MuJoCo warning: {message}", file=sys.stderr)
+
+
+mujoco.set_mju_user_warning(_mujoco_warning)
 
 
 @pytest.fixture(scope="session")

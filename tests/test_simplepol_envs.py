@@ -8,6 +8,7 @@ import pickle
 import re
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
@@ -182,3 +183,12 @@ def test_non_bool_observation_switch_fails_in_make_naming_it(env_id):
 def test_non_finite_healthy_reward_fails_in_make_naming_it(env_id):
     with pytest.raises(ValueError, match="healthy_reward must be a finite number, got nan"):
         gym.make(env_id, healthy_reward=float("nan"))
+
+
+def test_mujoco_warnings_leave_no_log_file_in_the_working_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    env = gym.make("SimpleHopperPeaked-v0").unwrapped
+    env.reset(seed=0)
+    env.step(np.full(3, np.nan, dtype=np.float32))
+    assert env.data.warning[mujoco.mjtWarning.mjWARN_BADCTRL].number > 0  # MuJoCo did warn (on stderr)
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
