@@ -19,7 +19,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from simplepol_envs._utils import forward_direction, quat_yaw_rotation, torso_id, yaw_matrix
+from simplepol_envs._utils import forward_direction, is_number, quat_yaw_rotation, torso_id, yaw_matrix
 
 # Tolerance on simulated time, which MuJoCo accumulates in floating point.
 _TIME_EPS = 1e-9
@@ -35,7 +35,7 @@ def checked_turn_angle(angle: float) -> float:
     :raises ValueError: if the angle is not finite or is outside [-pi/2, pi/2]
     """
     half_turn = np.pi / 2
-    if not (np.isfinite(angle) and abs(angle) <= half_turn + _ANGLE_ROUNDING):
+    if not (is_number(angle) and np.isfinite(angle) and abs(angle) <= half_turn + _ANGLE_ROUNDING):
         raise ValueError(f"Turn angle must be in [-pi/2, pi/2] = [-{half_turn:.6f}, {half_turn:.6f}], got {angle}")
     return float(np.clip(angle, -half_turn, half_turn))
 
@@ -69,16 +69,19 @@ class PushPerturbation(gym.Wrapper):
         body_name: str | None = None,
     ):
         super().__init__(env)
-        if duration < 0:
-            raise ValueError(f"Push duration must be non-negative, got {duration}")
-        if start_time < 0:
-            raise ValueError(f"Push start time must be non-negative, got {start_time}")
-        if not np.isfinite(magnitude):
-            raise ValueError(f"Push magnitude must be finite, got {magnitude}")
+        if not (is_number(duration) and np.isfinite(duration) and duration >= 0):
+            raise ValueError(f"Push duration must be non-negative and finite (s), got duration={duration!r}")
+        if not (is_number(start_time) and np.isfinite(start_time) and start_time >= 0):
+            raise ValueError(f"Push start time must be non-negative and finite (s), got start_time={start_time!r}")
+        if not (is_number(magnitude) and np.isfinite(magnitude)):
+            raise ValueError(f"Push magnitude must be finite (N), got magnitude={magnitude!r}")
         vector = np.zeros(3)
-        given = forward_direction(env) if direction is None else np.asarray(direction, dtype=np.float64)
-        if given.shape not in ((2,), (3,)) or np.linalg.norm(given) == 0:
-            raise ValueError(f"Push direction must be a non-zero 2- or 3-vector, got {direction}")
+        try:
+            given = forward_direction(env) if direction is None else np.asarray(direction, dtype=np.float64)
+        except (TypeError, ValueError):
+            given = np.zeros(0)
+        if given.shape not in ((2,), (3,)) or not np.isfinite(given).all() or np.linalg.norm(given) == 0:
+            raise ValueError(f"Push direction must be a finite, non-zero 2- or 3-vector, got direction={direction!r}")
         vector[: given.size] = given / np.linalg.norm(given)
         self.magnitude = float(magnitude)
         self.start_time = float(start_time)
@@ -202,8 +205,8 @@ class TurnPerturbation(gym.Wrapper):
     def __init__(self, env: gym.Env, angle: float, time: float = 1.0, body_name: str | None = None):
         super().__init__(env)
         angle = checked_turn_angle(angle)
-        if time < 0:
-            raise ValueError(f"Turn time must be non-negative, got {time}")
+        if not (is_number(time) and np.isfinite(time) and time >= 0):
+            raise ValueError(f"Turn time must be non-negative and finite (s), got time={time!r}")
         _turn_joints(env.unwrapped.model, torso_id(env.unwrapped.model, body_name))  # fails early
         self.angle = angle
         self.time = float(time)

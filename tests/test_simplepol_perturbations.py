@@ -1,5 +1,7 @@
 """Push and turn perturbations on the simplepol_envs tasks and on the stock v5 envs."""
 
+import re
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -94,6 +96,24 @@ def test_push_bad_arguments():
         PushPerturbation(env, 10.0, body_name="head")
 
 
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"duration": float("nan")}, "duration must be non-negative and finite (s), got duration=nan"),
+        ({"duration": float("inf")}, "duration must be non-negative and finite (s), got duration=inf"),
+        ({"start_time": float("nan")}, "start time must be non-negative and finite (s), got start_time=nan"),
+        ({"start_time": "1"}, "start time must be non-negative and finite (s), got start_time='1'"),
+        ({"direction": (float("nan"), 0.0, 0.0)}, "got direction=(nan, 0.0, 0.0)"),
+        ({"direction": (1.0, float("inf"))}, "got direction=(1.0, inf)"),
+        ({"direction": "x"}, "got direction='x'"),
+        ({"magnitude": float("nan")}, "magnitude must be finite (N), got magnitude=nan"),
+    ],
+)
+def test_push_non_finite_arguments_fail_naming_them(kwargs, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        PushPerturbation(gym.make("SimpleHopperPeaked-v0"), **{"magnitude": 10.0, **kwargs})
+
+
 @pytest.mark.parametrize("env_id", ["SimpleSwimmerPeaked-v0", "Swimmer-v5", "SimpleAntPeaked-v0", "Ant-v5"])
 @pytest.mark.parametrize("angle", [-np.pi / 2, -0.7, 0.3, np.pi / 2])
 def test_turn_changes_heading_by_the_angle(env_id, angle):
@@ -148,6 +168,10 @@ def test_turn_bad_arguments():
     assert TurnPerturbation(swimmer, -1.5708).angle == -np.pi / 2
     with pytest.raises(ValueError, match="time must be non-negative"):
         TurnPerturbation(swimmer, 0.5, time=-1.0)
+    for time in (float("nan"), float("inf"), None):
+        message = f"Turn time must be non-negative and finite (s), got time={time}"
+        with pytest.raises(ValueError, match=re.escape(message)):
+            TurnPerturbation(swimmer, 0.5, time=time)
     hopper = gym.make("SimpleHopperPeaked-v0")
     assert can_turn(swimmer) and not can_turn(hopper)
     with pytest.raises(ValueError, match="cannot turn"):
