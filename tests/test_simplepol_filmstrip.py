@@ -9,6 +9,7 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 from stable_baselines3 import PPO
+from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import simplepol_envs
@@ -24,6 +25,16 @@ class ZeroPolicy:
 
     def predict(self, obs, deterministic=True):
         return np.zeros(3, dtype=np.float32), None
+
+
+class ToyPolicy(ActorCriticPolicy):
+    """A policy class of a package outside SB3 (this module), as sb3_npg's are."""
+
+
+class NPG(PPO):
+    """An algorithm that rl-zoo does not know, defined beside its policy class, as sb3_npg's NPG is."""
+
+    policy_aliases = {"MlpPolicy": ToyPolicy}
 
 
 @pytest.fixture(scope="module")
@@ -73,3 +84,19 @@ def test_lying_start_needs_a_planar_task(zoo_run, tmp_path):
     args += ["--out", str(tmp_path / "s.png")]
     with pytest.raises(ValueError, match="no lying or standing starts"):
         filmstrip.main(args)
+
+
+def test_command_infers_the_algorithm_of_a_zoo_run_folder_of_a_name_rl_zoo_does_not_know(tmp_path, capsys):
+    run = tmp_path / "logs" / "npg" / f"{ENV_ID}_1"
+    (run / ENV_ID).mkdir(parents=True)
+    (run / ENV_ID / "config.yml").write_text(
+        "!!python/object/apply:collections.OrderedDict\n- - - normalize\n    - false\n"
+    )
+    NPG("MlpPolicy", ENV_ID, n_steps=64, batch_size=64, seed=0, device="cpu").save(run / f"{ENV_ID}.zip")
+    out = tmp_path / "strip.png"
+    filmstrip.main(
+        ["--model", str(run), "--env", ENV_ID, "--out", str(out), "--frames", "2", "--every", "2"]
+    )  # no --algo
+    printed = capsys.readouterr()
+    assert f"wrote {out} (2 frames" in printed.out and "no VecNormalize" in printed.out
+    assert printed.err == ""  # the run says it did not normalize

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from stable_baselines3 import PPO
+from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import simplepol_envs
@@ -35,6 +36,16 @@ class StiffPolicy:
 
     def predict(self, obs, deterministic=True):
         return np.clip(-5.0 * obs[2:5] - 0.5 * obs[8:11], -1.0, 1.0).astype(np.float32), None
+
+
+class ToyPolicy(ActorCriticPolicy):
+    """A policy class of a package outside SB3 (this module), as sb3_npg's are."""
+
+
+class NPG(PPO):
+    """An algorithm that rl-zoo does not know, defined beside its policy class, as sb3_npg's NPG is."""
+
+    policy_aliases = {"MlpPolicy": ToyPolicy}
 
 
 class FlailPolicy:
@@ -182,3 +193,15 @@ def test_library_argument_errors():
         getup.evaluate_getup(ZeroPolicy(), HOPPER, within=0.0)
     with pytest.raises(ValueError, match="Observation space mismatch"):
         getup.evaluate_getup(PPO("MlpPolicy", "Pendulum-v1", device="cpu"), HOPPER, n_episodes=1)
+
+
+def test_command_infers_the_algorithm_of_a_zoo_run_folder_of_a_name_rl_zoo_does_not_know(tmp_path, capsys):
+    run = tmp_path / "logs" / "npg" / f"{HOPPER}_1"
+    (run / HOPPER).mkdir(parents=True)
+    NPG("MlpPolicy", HOPPER, n_steps=64, batch_size=64, seed=0, device="cpu").save(run / f"{HOPPER}.zip")
+    args = ["--model", str(run), "--env", HOPPER, "--episodes", "1", "--within", "0.1", "--max-episode-steps", "5"]
+    table = getup.run(args)  # no --algo
+    assert list(table["model"]) == [str(run)]
+    printed = capsys.readouterr()
+    assert f"{run}: {run / HOPPER}.zip (NPG), VecNormalize: None" in printed.out
+    assert "warning: no VecNormalize statistics" in printed.err  # the run has no config.yml to say
