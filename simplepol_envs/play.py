@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -27,9 +28,45 @@ import numpy as np
 
 import simplepol_envs
 from simplepol_envs._utils import video_writer
-from simplepol_envs.loading import add_model_arguments, check_spaces, load_model, policy_fn, resolve_vecnormalize
+from simplepol_envs.loading import (
+    add_model_arguments,
+    check_spaces,
+    load_model,
+    model_file,
+    policy_fn,
+    resolve_vecnormalize,
+)
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn, checked_turn_angle
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
+
+#: A ``MAGNITUDE@TIME`` with a negative magnitude (``-150@5``, ``-1.57@3``), which argparse would take for an option.
+NEGATIVE_EVENT = re.compile(r"-(\d+\.?\d*|\.\d+)(e[+-]?\d+)?@\S*", re.IGNORECASE)
+
+
+def attach_negative_events(argv: Sequence[str], options: Sequence[str] = ("--push", "--turn")) -> list[str]:
+    """
+    Join ``--push -150@5`` into ``--push=-150@5``: argparse reads a value that starts with ``-`` as an option
+    (it lets through plain negative numbers only), so a backward push written the natural way would stop it.
+
+    :param argv: command-line arguments
+    :param options: the options whose value may be a negative ``MAGNITUDE@TIME``
+    :return: the arguments, with each such option and its value as one token
+    """
+    joined: list[str] = []
+    tokens = list(argv)
+    index = 0
+    while index < len(tokens):
+        token = tokens[index]
+        if token == "--":
+            joined += tokens[index:]
+            break
+        if token in options and index + 1 < len(tokens) and NEGATIVE_EVENT.fullmatch(tokens[index + 1]):
+            joined.append(f"{token}={tokens[index + 1]}")
+            index += 2
+        else:
+            joined.append(token)
+            index += 1
+    return joined
 
 
 def parse_event(text: str) -> tuple[float, float]:
@@ -152,12 +189,16 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         prog="python -m simplepol_envs.play",
         description="Watch a trained policy in the MuJoCo viewer, or record it headless with --record.",
     )
-    parser.add_argument("--model", required=True, help="saved SB3 model, .zip")
+    parser.add_argument("--model", required=True, help="saved SB3 model (.zip) or a zoo run folder holding <env>.zip")
     parser.add_argument("--env", required=True, help="gymnasium id")
     add_model_arguments(parser)
     parser.add_argument("--record", metavar="OUT.mp4", help="record a video headless instead of viewing")
-    parser.add_argument("--push", type=parse_event, action="append", default=[], metavar="FORCE@TIME")
-    parser.add_argument("--turn", type=parse_event, action="append", default=[], metavar="ANGLE@TIME")
+    parser.add_argument(
+        "--push", type=parse_event, action="append", default=[], metavar="FORCE@TIME", help="e.g. 150@2 or -150@5"
+    )
+    parser.add_argument(
+        "--turn", type=parse_event, action="append", default=[], metavar="ANGLE@TIME", help="e.g. 1.57@2 or -1.57@2"
+    )
     parser.add_argument("--push-duration", type=float, default=0.5, help="duration of each push (s)")
     parser.add_argument("--no-perturbation", action="store_true", help="record without the default script")
     parser.add_argument("--episodes", type=int, default=1, help="episodes to record")
@@ -173,7 +214,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help=f"MuJoCo camera of the recording (default: the model's {TRACKING_CAMERA!r} camera, which follows the "
         "body, where it has one, else the env's default view)",
     )
-    return parser.parse_args(argv)
+    return parser.parse_args(attach_negative_events(sys.argv[1:] if argv is None else argv))
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -200,14 +241,15 @@ def main(argv: Sequence[str] | None = None) -> None:
             raise ValueError(f"Perturbation magnitudes must be finite, got {magnitude}")
     args.turn = [(checked_turn_angle(angle), when) for angle, when in args.turn]
 
-    model = load_model(args.model, args.algo)
+    path = model_file(args.model, args.env)
+    model = load_model(path, args.algo)
     if args.record:
         env = make_render_env(args.env, args.width, args.height, args.camera)
     else:
         env = simplepol_envs.make(args.env)
-    check_spaces(model, env, model_name=args.model, env_name=args.env)
+    check_spaces(model, env, model_name=path, env_name=args.env)
     _, vec_normalize = resolve_vecnormalize(
-        args.model, args.env, lambda: simplepol_envs.make(args.env), args.vecnormalize, search=not args.no_vecnormalize
+        path, args.env, lambda: simplepol_envs.make(args.env), args.vecnormalize, search=not args.no_vecnormalize
     )
     act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
 

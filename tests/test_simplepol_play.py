@@ -5,6 +5,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse
+import shutil
 import subprocess
 import sys
 
@@ -32,7 +33,7 @@ def test_record_command_writes_a_playable_mp4(swimmer_model, tmp_path):
     command += ["--env", "SimpleSwimmerPeaked-v0", "--record", str(video), "--steps", "40"]
     command += ["--width", "96", "--height", "64", "--turn", "1.5@0.4", "--push", "20@0.2"]
     result = subprocess.run(
-        command, capture_output=True, text=True, timeout=300, env={**os.environ, "MUJOCO_GL": "egl"}
+        command, capture_output=True, text=True, timeout=300, env={**os.environ, "MUJOCO_GL": "egl"}, cwd=tmp_path
     )
     assert result.returncode == 0, result.stderr
     assert "wrote" in result.stdout
@@ -99,3 +100,22 @@ def test_record_films_with_the_tracking_camera_or_the_one_named(swimmer_model, t
     assert cameras == [0]  # the model's "track" camera, not gymnasium's fixed default view (-1)
     with pytest.raises(ValueError, match="no camera 'side'"):
         play.main([*args, "--record", str(tmp_path / "b.mp4"), "--camera", "side"])
+
+
+def test_negative_push_and_turn_values_are_read_as_values():
+    argv = ["--model", "m.zip", "--env", "SimpleHopperPeaked-v0", "--push", "-150@5", "--push", "150@2"]
+    args = play.parse_args([*argv, "--turn", "-1.57@3", "--push=-20@1", "--push", "-.5@0.25", "--push", "-1e2@4"])
+    assert args.push == [(-150.0, 5.0), (150.0, 2.0), (-20.0, 1.0), (-0.5, 0.25), (-100.0, 4.0)]
+    assert args.turn == [(-1.57, 3.0)]
+    assert play.attach_negative_events(["--push", "--", "--push", "-1@2"]) == ["--push", "--", "--push", "-1@2"]
+
+
+def test_record_a_zoo_run_folder_with_a_backward_push(swimmer_model, tmp_path, capsys):
+    run = tmp_path / "logs" / "ppo" / "SimpleSwimmerPeaked-v0_1"
+    (run / "SimpleSwimmerPeaked-v0").mkdir(parents=True)
+    shutil.copy(swimmer_model, run / "SimpleSwimmerPeaked-v0.zip")
+    video = tmp_path / "back.mp4"
+    args = ["--model", str(run), "--env", "SimpleSwimmerPeaked-v0", "--record", str(video), "--steps", "5"]
+    play.main([*args, "--push", "-150@0.1", "--width", "16", "--height", "16"])
+    assert "pushes [(-150.0, 0.1)]" in capsys.readouterr().out
+    assert iio.imread(video).shape[0] == 6
