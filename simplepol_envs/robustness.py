@@ -28,9 +28,9 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
-from simplepol_envs._utils import forward_direction, torso_id
+from simplepol_envs._utils import forward_direction, is_number, torso_id
 from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import check_spaces, load_model, policy_fn, resolve_vecnormalize
+from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn, resolve_vecnormalize, zoo_run
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
 
 try:
@@ -91,10 +91,10 @@ def evaluate_robustness(
     """
     if n_episodes < 1:
         raise ValueError(f"n_episodes must be at least 1, got {n_episodes}")
-    if duration < 0:
-        raise ValueError(f"Push duration must be non-negative, got {duration}")
-    if perturb_time < 0:
-        raise ValueError(f"Perturbation time must be non-negative, got {perturb_time}")
+    if not (is_number(duration) and np.isfinite(duration) and duration >= 0):
+        raise ValueError(f"Push duration must be non-negative and finite (s), got duration={duration!r}")
+    if not (is_number(perturb_time) and np.isfinite(perturb_time) and perturb_time >= 0):
+        raise ValueError(f"Perturbation time must be non-negative and finite (s), got perturb_time={perturb_time!r}")
     if perturbation not in ("auto", "push", "turn"):
         raise ValueError(f"Unknown perturbation {perturbation!r}: expected 'push', 'turn' or 'auto'")
     env = simplepol_envs.make(env_id, **(env_kwargs or {}))
@@ -222,6 +222,17 @@ def plot_robustness(
     return figure
 
 
+def model_label(model: str) -> str:
+    """
+    :param model: a ``--model`` argument
+    :return: its name in the tables: ``<algo>/<env>_<n>`` for a zoo run folder, else the file name without ``.zip``
+    """
+    run = zoo_run(model) if os.path.isdir(model) else None
+    if run is not None:
+        return f"{run.algo}/{os.path.basename(run.folder)}"
+    return os.path.splitext(os.path.basename(os.path.normpath(model)))[0]
+
+
 def _per_model(values: Sequence[str] | None, n_models: int, flag: str) -> list[str | None]:
     if not values:
         return [None] * n_models
@@ -230,6 +241,22 @@ def _per_model(values: Sequence[str] | None, n_models: int, flag: str) -> list[s
     if len(values) != n_models:
         raise ValueError(f"{flag} takes one value or one per model ({n_models}), got {len(values)}")
     return list(values)
+
+
+def seconds(text: str) -> float:
+    """
+    An argparse ``type`` for a time: a finite number of seconds >= 0 (``nan`` would mean a push that never ends).
+
+    :param text: the argument
+    :return: the number
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text!r}")
+    return value
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -243,7 +270,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         prog="python -m simplepol_envs.robustness",
         description="Distance travelled by trained policies under a sweep of pushes or turns (Figure 5).",
     )
-    parser.add_argument("--model", nargs="+", required=True, help="saved SB3 model(s), .zip")
+    parser.add_argument(
+        "--model", nargs="+", required=True, help="saved SB3 model(s) (.zip) or zoo run folders holding <env>.zip"
+    )
     parser.add_argument("--env", required=True, help="gymnasium id of the evaluation env")
     parser.add_argument("--label", nargs="+", help="name of each model in the table and plot")
     parser.add_argument(
@@ -256,8 +285,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--perturbation", choices=("auto", "push", "turn"), default="auto")
     parser.add_argument("--magnitudes", nargs="+", type=float, help="push forces (N) or turn angles (rad)")
     parser.add_argument("--episodes", type=int, default=5, help="episodes per magnitude")
-    parser.add_argument("--time", type=float, default=2.0, help="perturbation start (s of simulated time)")
-    parser.add_argument("--duration", type=float, default=0.5, help="push duration (s)")
+    parser.add_argument("--time", type=seconds, default=2.0, help="perturbation start (s of simulated time)")
+    parser.add_argument("--duration", type=seconds, default=0.5, help="push duration (s)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-steps", type=int, help="cut episodes after this many steps")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
@@ -279,20 +308,17 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    if args.duration < 0:
-        raise ValueError(f"--duration must be non-negative, got {args.duration}")
-    if args.time < 0:
-        raise ValueError(f"--time must be non-negative, got {args.time}")
     n_models = len(args.model)
     labels = _per_model(args.label, n_models, "--label")
-    labels = [
-        label or os.path.splitext(os.path.basename(path))[0] for label, path in zip(labels, args.model, strict=True)
-    ]
+    labels = [label or model_label(given) for label, given in zip(labels, args.model, strict=True)]
+    if len(set(labels)) < n_models:
+        raise ValueError(f"Two models have the same label ({', '.join(labels)}): name them with --label")
     algos = _per_model(args.algo, n_models, "--algo")
     vecnormalize_paths = _per_model(args.vecnormalize, n_models, "--vecnormalize")
 
     tables = []
-    for path, label, algo, vecnormalize_path in zip(args.model, labels, algos, vecnormalize_paths, strict=True):
+    for given, label, algo, vecnormalize_path in zip(args.model, labels, algos, vecnormalize_paths, strict=True):
+        path = model_file(given, args.env)
         model = load_model(path, algo)
         vecnormalize_path, vec_normalize = resolve_vecnormalize(
             path,

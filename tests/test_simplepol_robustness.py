@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+from sb3_contrib import TRPO
 from stable_baselines3 import A2C, PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -68,7 +70,9 @@ def test_cli_writes_csv_and_png(hopper_model, tmp_path):
 def test_module_command_exits_cleanly(hopper_model, tmp_path):
     command = [sys.executable, "-m", "simplepol_envs.robustness", "--model", hopper_model]
     command += ["--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "50", "--episodes", "1", "--max-steps", "10"]
-    result = subprocess.run([*command, "--out-dir", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [*command, "--out-dir", str(tmp_path)], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "SimpleHopperPeaked-v0.csv").exists() and (tmp_path / "SimpleHopperPeaked-v0.png").exists()
 
@@ -104,8 +108,10 @@ def test_bad_inputs(hopper_model, tmp_path):
         robustness.evaluate_robustness(model, "SimpleWalkerPeaked-v0", max_steps=5)
     with pytest.raises(ValueError, match="Unknown environment 'SimpleHoper-v0'"):
         robustness.evaluate_robustness(model, "SimpleHoper-v0", max_steps=5)
-    with pytest.raises(ValueError, match="duration must be non-negative"):
-        robustness.main(["--model", hopper_model, "--env", "SimpleHopperPeaked-v0", "--duration", "-1"])
+    with pytest.raises(ValueError, match="duration must be non-negative and finite"):
+        robustness.evaluate_robustness(model, "SimpleHopperPeaked-v0", duration=float("nan"), max_steps=5)
+    with pytest.raises(ValueError, match="time must be non-negative and finite"):
+        robustness.evaluate_robustness(model, "SimpleHopperPeaked-v0", perturb_time=float("nan"), max_steps=5)
     with pytest.raises(ValueError, match="Unknown algorithm 'nope'"):
         resolve_algo("nope")
     with pytest.raises(ValueError, match="Cannot import module 'not_a_module'"):
@@ -177,3 +183,64 @@ def test_check_spaces_names_both_sides(hopper_model):
     model = PPO.load(hopper_model, device="cpu")
     with pytest.raises(ValueError, match=r"hopper\.zip expects .* but SimpleAntPeaked-v0 gives"):
         check_spaces(model, simplepol_envs.make("SimpleAntPeaked-v0"), "hopper.zip", "SimpleAntPeaked-v0")
+
+
+@pytest.mark.parametrize(
+    ("option", "value"), [("--time", "nan"), ("--time", "-1"), ("--duration", "nan"), ("--duration", "inf")]
+)
+def test_non_finite_or_negative_times_stop_the_parser_naming_the_option(option, value, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        robustness.parse_args(["--model", "m.zip", "--env", "SimpleHopperPeaked-v0", option, value])
+    message = f"argument {option}: must be a finite number of seconds >= 0, got '{value}'"
+    assert stopped.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_a_zip_of_another_algorithm_is_refused(tmp_path):
+    trpo = str(tmp_path / "trpo.zip")
+    TRPO("MlpPolicy", "SimpleHopperPeaked-v0", n_steps=64, batch_size=64, device="cpu").save(trpo)
+    args = ["--model", trpo, "--algo", "ppo", "--env", "SimpleHopperPeaked-v0", "--out-dir", str(tmp_path)]
+    with pytest.raises(ValueError, match=r"trpo\.zip' was not saved by PPO .*it fits trpo: pass --algo trpo"):
+        robustness.run(args)
+    assert not any(tmp_path.glob("*.csv"))
+
+
+def test_zoo_run_folders_as_models(hopper_model, tmp_path, capsys):
+    env_id = "SimpleHopperPeaked-v0"
+    runs = []
+    for algo in ("ppo", "a2c"):  # a PPO zip in an a2c folder: the zip's hyperparameters win over the folder
+        run = tmp_path / "logs" / algo / f"{env_id}_1"
+        (run / env_id).mkdir(parents=True)
+        shutil.copy(hopper_model, run / f"{env_id}.zip")
+        (run / env_id / "config.yml").write_text(
+            "!!python/object/apply:collections.OrderedDict\n- - - normalize\n    - false\n"
+        )
+        runs.append(str(run))
+    args = ["--model", *runs, "--env", env_id, "--magnitudes", "0", "--episodes", "1", "--max-steps", "5"]
+    summary = robustness.run([*args, "--out-dir", str(tmp_path / "out")])
+    assert list(summary["model"]) == [f"ppo/{env_id}_1", f"a2c/{env_id}_1"]
+    printed = capsys.readouterr()
+    assert f"ppo/{env_id}_1: {runs[0]}/{env_id}.zip (PPO), VecNormalize: None" in printed.out
+    assert "warning" not in printed.err  # the runs say they did not normalize
+
+    # A run that normalized, without its statistics: stopped, naming them.
+    (tmp_path / "logs" / "ppo" / f"{env_id}_1" / env_id / "config.yml").write_text(
+        "!!python/object/apply:collections.OrderedDict\n- - - normalize\n    - true\n"
+    )
+    missing = os.path.join(runs[0], env_id, "vecnormalize.pkl")
+    with pytest.raises(ValueError, match=re.escape(f"its VecNormalize statistics {missing!r} are missing")):
+        robustness.run([*args, "--out-dir", str(tmp_path / "out")])
+
+
+def test_models_with_the_same_default_label_need_labels(hopper_model, tmp_path):
+    other = tmp_path / "other" / os.path.basename(hopper_model)
+    other.parent.mkdir()
+    shutil.copy(hopper_model, other)
+    with pytest.raises(ValueError, match=r"same label .*: name them with --label"):
+        robustness.run(["--model", hopper_model, str(other), "--env", "SimpleHopperPeaked-v0"])
+
+
+def test_a_bare_zip_without_statistics_is_evaluated_with_a_warning(hopper_model, tmp_path, capsys):
+    args = ["--model", hopper_model, "--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "--episodes", "1"]
+    robustness.run([*args, "--max-steps", "5", "--out-dir", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert f"warning: no VecNormalize statistics for {hopper_model!r}" in err and "raw observations" in err
