@@ -37,12 +37,14 @@ from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaus
 from sb3_npg.sampling import (
     Sampler,
     SampleRequest,
+    Segment,
     check_sampler_kwargs,
     concatenate,
     env_recipes,
     make_sampler,
     merge_statistics,
     record_episodes,
+    rollout_segment,
 )
 from sb3_npg.sanitize import NonFiniteGuard
 from sb3_npg.value_functions import fit_least_squares, fit_regression
@@ -338,60 +340,26 @@ class NPG(OnPolicyAlgorithm):
             return self.non_finite.repair(flat if normalize is None else normalize(flat)).reshape(raw.shape)
 
         observations = observations_of(batch.observations)
-        rollout_buffer.observations[:] = observations[:-1].reshape(rollout_buffer.observations.shape)
-        rollout_buffer.actions[:] = batch.actions
-        rollout_buffer.rewards[:] = rewards
-        rollout_buffer.episode_starts[0] = self._last_episode_starts
-        rollout_buffer.episode_starts[1:] = batch.dones[:-1]
-
-        terminal_steps: list[tuple[int, int, np.ndarray]] = []
         infos_by_step: dict[int, list[tuple[int, dict[str, Any]]]] = {}
         for step, index, info in batch.done_infos:
             if info.get("terminal_observation") is not None:
                 info["terminal_observation"] = observations_of(info["terminal_observation"])
-                if info.get("TimeLimit.truncated", False):
-                    terminal_steps.append((step, index, info["terminal_observation"]))
             infos_by_step.setdefault(step, []).append((index, info))
 
+        # The callbacks see the batch step by step, as in one process, once it has arrived.
         n_envs = env.num_envs
-        for n_steps in range(n_rollout_steps):
-            self.num_timesteps += n_envs
-            dones = batch.dones[n_steps]
+        for step in range(n_rollout_steps):
             infos: list[dict[str, Any]] = [{} for _ in range(n_envs)]
-            for index, info in infos_by_step.get(n_steps, ()):
+            for index, info in infos_by_step.get(step, ()):
                 infos[index] = info
-            callback.update_locals(
-                {
-                    "env": env,
-                    "callback": callback,
-                    "rollout_buffer": rollout_buffer,
-                    "n_rollout_steps": n_rollout_steps,
-                    "n_steps": n_steps,
-                    "actions": batch.actions[n_steps],
-                    "new_obs": observations[n_steps + 1],
-                    "rewards": rewards[n_steps],
-                    "dones": dones,
-                    "infos": infos,
-                }
-            )
-            if not callback.on_step():
+            new_obs, dones = observations[step + 1], batch.dones[step]
+            if not self._after_step(
+                env, callback, rollout_buffer, step, batch.actions[step], new_obs, rewards[step], dones, infos
+            ):
                 return False
-            if n_steps in infos_by_step:
-                self._update_info_buffer(infos, dones)
-                record_episodes(env, infos_by_step[n_steps])
-
-        self._last_obs = observations[-1]
-        self._last_episode_starts = batch.dones[-1]
-        rollout_buffer.pos, rollout_buffer.full = n_rollout_steps, True
-        self._evaluate_rollout(rollout_buffer, terminal_steps)
-        with th.no_grad():
-            last_values = self.policy.predict_values(self.policy.obs_to_tensor(self._last_obs)[0])
-        rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=batch.dones[-1])
-        self.logger.record("time/episodes", self.n_episodes)
-
-        callback.update_locals({"rollout_buffer": rollout_buffer, "dones": batch.dones[-1]})
-        callback.on_rollout_end()
-        return True
+            if step in infos_by_step:
+                record_episodes(env, infos_by_step[step])
+        return self._store_batch(callback, rollout_buffer, batch, observations, rewards)
 
     def _submit_rollout(self, n_rollout_steps: int) -> None:
         """Send the current policy and VecNormalize statistics to the workers, which start sampling at once."""
@@ -425,11 +393,11 @@ class NPG(OnPolicyAlgorithm):
         """
         Fill ``rollout_buffer`` with ``n_rollout_steps`` steps of every env.
 
-        For linear-head policies the actions come from a NumPy copy of the policy and the exploration noise is
-        drawn for the whole rollout at once, so no PyTorch call happens per step; values, log-likelihoods and
-        the timeout bootstrap ``r += gamma V(s_terminal)`` are computed in one batch after the rollout. This is
-        the same computation as SB3's generic loop (the policy does not change during a rollout), done where it
-        is cheap. Other policies use SB3's loop.
+        The actions come from a NumPy copy of the policy (:meth:`NPGPolicy.numpy_mean_action`) and the exploration
+        noise is drawn for the whole rollout at once, in :func:`~sb3_npg.sampling.rollout_segment`, the loop that the
+        sampling workers run too; values, log-likelihoods and the timeout bootstrap ``r += gamma V(s_terminal)`` are
+        computed in one batch after the rollout (the policy does not change during a rollout), so no PyTorch call
+        happens per step for linear-head policies.
 
         :param env: the training environment
         :param callback: called at every step, and at the rollout's start and end
@@ -440,51 +408,109 @@ class NPG(OnPolicyAlgorithm):
         if self.parallel_sampling:
             return self._collect_sampled_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         env, self._last_obs = self.non_finite.wrap(env, self._last_obs)  # see sb3_npg.sanitize
-        mean_action = self.policy.numpy_mean_action()
         assert self._last_obs is not None, "No previous observation was provided"
+        mean_action = self.policy.numpy_mean_action()
         self.policy.set_training_mode(False)
         rollout_buffer.reset()
         callback.on_rollout_start()
 
-        n_envs = env.num_envs
         std = np.exp(self.policy.actor.log_std.detach().cpu().numpy())
         # One draw of the whole rollout's noise from the seeded PyTorch generator: reproducible and cheap.
-        noise = th.randn(n_rollout_steps, n_envs, std.shape[0]).numpy() * std
-        low, high = self.action_space.low, self.action_space.high
-        terminal_steps: list[tuple[int, int, np.ndarray]] = []
+        noise = th.randn(n_rollout_steps, env.num_envs, std.shape[0]).numpy() * std
 
-        for n_steps in range(n_rollout_steps):
-            actions = (mean_action(self._last_obs) + noise[n_steps]).astype(np.float32)
-            clipped_actions = np.minimum(np.maximum(actions, low), high)  # np.clip costs more per call
-            new_obs, rewards, dones, infos = env.step(clipped_actions)
-            self.num_timesteps += n_envs
+        def on_step(
+            step: int,
+            actions: np.ndarray,
+            new_obs: np.ndarray,
+            rewards: np.ndarray,
+            dones: np.ndarray,
+            infos: list[dict[str, Any]],
+        ) -> bool:
+            return self._after_step(env, callback, rollout_buffer, step, actions, new_obs, rewards, dones, infos)
 
-            callback.update_locals(locals())
-            if not callback.on_step():
-                return False
+        batch = rollout_segment(env, self._last_obs, mean_action, noise, on_step=on_step)
+        if batch is None:
+            return False
+        return self._store_batch(callback, rollout_buffer, batch, batch.observations, batch.rewards)
+
+    def _after_step(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        rollout_buffer: RolloutBuffer,
+        step: int,
+        actions: np.ndarray,
+        new_obs: np.ndarray,
+        rewards: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> bool:
+        """
+        What follows every env step, in one process or replayed from the workers' batch: the step count, the
+        callback's ``on_step`` (with SB3's ``locals``) and the episode statistics.
+
+        :return: False if the callback stops the training
+        """
+        self.num_timesteps += env.num_envs
+        callback.update_locals(
+            {
+                "env": env,
+                "callback": callback,
+                "rollout_buffer": rollout_buffer,
+                "n_rollout_steps": rollout_buffer.buffer_size,
+                "n_steps": step,
+                "actions": actions,
+                "new_obs": new_obs,
+                "rewards": rewards,
+                "dones": dones,
+                "infos": infos,
+            }
+        )
+        if not callback.on_step():
+            return False
+        if dones.any():
             self._update_info_buffer(infos, dones)
+        return True
 
-            if dones.any():
-                for idx in np.flatnonzero(dones):
-                    terminal_obs = infos[idx].get("terminal_observation")
-                    if terminal_obs is not None and infos[idx].get("TimeLimit.truncated", False):
-                        terminal_steps.append((n_steps, idx, terminal_obs))
+    def _store_batch(
+        self,
+        callback: BaseCallback,
+        rollout_buffer: RolloutBuffer,
+        batch: Segment,
+        observations: np.ndarray,
+        rewards: np.ndarray,
+    ) -> bool:
+        """
+        Build the batch, the one way it is built: the segment into ``rollout_buffer``, the values and
+        log-likelihoods, the timeout bootstrap, GAE; then the callback's ``on_rollout_end``.
 
-            rollout_buffer.observations[n_steps] = self._last_obs
-            rollout_buffer.actions[n_steps] = actions
-            rollout_buffer.rewards[n_steps] = rewards
-            rollout_buffer.episode_starts[n_steps] = self._last_episode_starts
-            self._last_obs = new_obs
-            self._last_episode_starts = dones
-
+        :param callback: the training's callback
+        :param rollout_buffer: the buffer to fill
+        :param batch: the segment of every env copy (observations as the env returned them)
+        :param observations: the observations to store, shape (n + 1, k, *obs_shape): the acted-on ones, then the last
+        :param rewards: the rewards to store (normalized where ``VecNormalize`` normalizes them)
+        :return: True
+        """
+        n_rollout_steps = batch.actions.shape[0]
+        rollout_buffer.observations[:] = observations[:-1].reshape(rollout_buffer.observations.shape)
+        rollout_buffer.actions[:] = batch.actions
+        rollout_buffer.rewards[:] = rewards
+        rollout_buffer.episode_starts[0] = self._last_episode_starts
+        rollout_buffer.episode_starts[1:] = batch.dones[:-1]
+        terminal_steps = [
+            (step, index, info["terminal_observation"])
+            for step, index, info in batch.done_infos
+            if info.get("terminal_observation") is not None and info.get("TimeLimit.truncated", False)
+        ]
+        self._last_obs = observations[-1]
+        self._last_episode_starts = batch.dones[-1]
         rollout_buffer.pos, rollout_buffer.full = n_rollout_steps, True
         self._evaluate_rollout(rollout_buffer, terminal_steps)
         with th.no_grad():
-            last_values = self.policy.predict_values(self.policy.obs_to_tensor(new_obs)[0])
-        rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones)
+            last_values = self.policy.predict_values(self.policy.obs_to_tensor(self._last_obs)[0])
+        rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=batch.dones[-1])
         self.logger.record("time/episodes", self.n_episodes)
-
-        callback.update_locals(locals())
+        callback.update_locals({"rollout_buffer": rollout_buffer, "dones": batch.dones[-1]})
         callback.on_rollout_end()
         return True
 

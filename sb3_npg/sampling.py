@@ -210,6 +210,68 @@ def _finite(observations: np.ndarray) -> np.ndarray:
     return observations if finite.all() else np.where(finite, observations, 0).astype(observations.dtype)
 
 
+#: Called after every step of :func:`rollout_segment` with ``(step, actions, new_obs, rewards, dones, infos)``;
+#: returning False stops the rollout (a callback's early stop).
+StepHook = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]], bool]
+
+
+def rollout_segment(
+    env: VecEnv,
+    first_observations: np.ndarray,
+    mean_action: Callable[[np.ndarray], np.ndarray],
+    noise: np.ndarray,
+    normalizer: ObservationNormalizer | None = None,
+    running_returns: tuple[np.ndarray, float] | None = None,
+    on_step: StepHook | None = None,
+) -> Segment | None:
+    """
+    The rollout loop, the one NPG has: in the training process (with ``on_step`` for the callbacks) and in every
+    sampling worker. Acts with ``mean_action + noise``, clipped to the action space, for ``len(noise)`` steps.
+
+    :param env: the env copies to step (they auto-reset, as every ``VecEnv`` does)
+    :param first_observations: the observations the segment starts from, shape (k, *obs_shape)
+    :param mean_action: the policy's NumPy mean action (:meth:`NPGPolicy.numpy_mean_action`)
+    :param noise: the exploration noise, already scaled by the policy's std, shape (n, k, action_dim)
+    :param normalizer: frozen ``VecNormalize`` statistics to apply before acting (a worker's raw copies), or None
+    :param running_returns: ``(returns, gamma)``: VecNormalize's running discounted return per copy, updated in
+        place, and its discount; the segment then carries the returns after each step
+    :param on_step: called after every step; returning False stops the rollout
+    :return: the segment, or None if ``on_step`` stopped it
+    """
+    n_steps, n_envs, action_dim = noise.shape
+    assert isinstance(env.action_space, gym.spaces.Box)
+    low, high = env.action_space.low, env.action_space.high
+    observations = np.empty((n_steps + 1, *first_observations.shape), dtype=first_observations.dtype)
+    observations[0] = first_observations
+    actions = np.empty((n_steps, n_envs, action_dim), dtype=np.float32)
+    rewards = np.empty((n_steps, n_envs), dtype=np.float32)
+    dones = np.empty((n_steps, n_envs), dtype=bool)
+    returns = None if running_returns is None else np.empty((n_steps, n_envs))
+    done_infos: list[tuple[int, int, dict[str, Any]]] = []
+    for step in range(n_steps):
+        # float32, as the rollout buffer stores them and the update sees them: acting on float64 would differ from
+        # the update in the last bits, and make NumPy convert the weights on every step (for RFF on Humanoid, most
+        # of the step's cost).
+        raw = observations[step]
+        acting = raw.astype(np.float32) if normalizer is None else normalizer(raw)
+        actions[step] = mean_action(_finite(acting)) + noise[step]
+        clipped = np.minimum(np.maximum(actions[step], low), high)  # np.clip costs more per call
+        new_obs, rewards[step], dones[step], infos = env.step(clipped)
+        observations[step + 1] = new_obs
+        if running_returns is not None and returns is not None:
+            # VecNormalize._update_reward's running return, then its reset at episode ends.
+            running, gamma = running_returns
+            running *= gamma
+            running += rewards[step]
+            returns[step] = running
+            running[dones[step]] = 0.0
+        if dones[step].any():
+            done_infos += [(step, int(index), infos[index]) for index in np.flatnonzero(dones[step])]
+        if on_step is not None and not on_step(step, actions[step], new_obs, rewards[step], dones[step], infos):
+            return None
+    return Segment(observations, actions, rewards, dones, done_infos, None, returns)
+
+
 class SegmentWorker:
     """
     Owns ``len(recipes)`` env copies and samples segments on them; run in a process or as a Ray actor.
@@ -241,44 +303,23 @@ class SegmentWorker:
         :param request: the policy and normalization to use
         :return: the segment
         """
-        env, n_steps = self.env, request.n_steps
         reset = self.observations is None
         if self.observations is None:
-            self.observations = env.reset()
+            self.observations = self.env.reset()
             self.returns[:] = 0.0
-        observations = np.empty((n_steps + 1, *self.observations.shape), dtype=self.observations.dtype)
-        observations[0] = self.observations
-        action_dim = self.low.shape[0]
         # The whole segment's noise in one draw, as the one-process rollout does.
-        noise = self.rng.standard_normal((n_steps, env.num_envs, action_dim), dtype=np.float32) * request.std
-        actions = np.empty((n_steps, env.num_envs, action_dim), dtype=np.float32)
-        rewards = np.empty((n_steps, env.num_envs), dtype=np.float32)
-        dones = np.empty((n_steps, env.num_envs), dtype=bool)
-        returns = None if request.return_gamma is None else np.empty((n_steps, env.num_envs))
-        done_infos: list[tuple[int, int, dict[str, Any]]] = []
-        normalizer = request.normalizer
-        for step in range(n_steps):
-            # float32, as the buffer stores them and the policy's weights are: a float64 observation would make
-            # NumPy convert the weights on every step (for RFF on Humanoid, most of the step's cost).
-            raw = observations[step]
-            acting = raw.astype(np.float32) if normalizer is None else normalizer(raw)
-            actions[step] = request.mean_action(_finite(acting)) + noise[step]
-            clipped = np.minimum(np.maximum(actions[step], self.low), self.high)  # np.clip costs more per call
-            new_obs, rewards[step], dones[step], infos = env.step(clipped)
-            observations[step + 1] = new_obs
-            if returns is not None:
-                # VecNormalize._update_reward's running return, then its reset at episode ends.
-                self.returns = self.returns * request.return_gamma + rewards[step]
-                returns[step] = self.returns
-                self.returns[dones[step]] = 0.0
-            if dones[step].any():
-                done_infos += [(step, int(index), infos[index]) for index in np.flatnonzero(dones[step])]
+        shape = (request.n_steps, self.env.num_envs, self.low.shape[0])
+        noise = self.rng.standard_normal(shape, dtype=np.float32) * request.std
+        returns = None if request.return_gamma is None else (self.returns, request.return_gamma)
+        segment = rollout_segment(self.env, self.observations, request.mean_action, noise, request.normalizer, returns)
+        assert segment is not None  # no step hook: never stopped
+        observations = segment.observations
         self.observations = observations[-1].copy()
-        moments = None
         if request.observation_moments:
             seen = observations[0 if reset else 1 :].reshape(-1, *observations.shape[2:])
             moments = (seen.mean(axis=0, dtype=np.float64), seen.var(axis=0, dtype=np.float64), seen.shape[0])
-        return Segment(observations, actions, rewards, dones, done_infos, moments, returns)
+            segment.observation_moments = moments
+        return segment
 
     def close(self) -> None:
         self.env.close()

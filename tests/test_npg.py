@@ -107,7 +107,9 @@ def test_rff_bandwidth_is_estimated_from_the_first_rollout():
 
 def test_timeouts_are_bootstrapped_with_the_value_of_the_terminal_observation():
     def rollout_rewards(bias: float) -> np.ndarray:
-        model = NPG("LinearPolicy", PENDULUM, n_steps=450, seed=3, policy_kwargs={"value_function": "quadratic"})
+        model = NPG(
+            "LinearPolicy", PENDULUM, n_steps=450, seed=3, gamma=0.995, policy_kwargs={"value_function": "quadratic"}
+        )
         with th.no_grad():
             model.policy.value_net.bias.fill_(bias)  # V(s) = bias everywhere
         collect_one_rollout(model)
@@ -418,3 +420,28 @@ def test_a_non_integer_seed_is_refused(kwargs, match):
 def test_a_policy_that_is_neither_a_name_nor_a_class_is_refused():
     with pytest.raises(ValueError, match="policy must be one of"):
         NPG(42, PENDULUM)
+
+
+@pytest.mark.parametrize(
+    ("name", "policy", "policy_kwargs", "n_workers"),
+    [
+        ("lin", "LinearPolicy", {}, 1),
+        ("rff", "RFFPolicy", {"n_features": 16}, 1),
+        pytest.param("lin_w2", "LinearPolicy", {}, 2, marks=pytest.mark.slow),
+    ],
+)
+def test_training_gives_the_previous_releases_parameters_bitwise_on_float32_observations(
+    name, policy, policy_kwargs, n_workers
+):
+    # Recorded at commit 0ba6927 with the same call (Pendulum's observations are float32, so acting on them in float32
+    # changes nothing; on float64 observations the one rollout loop now acts on the float32 values the update sees).
+    expected = np.load(Path(__file__).parent / "data" / "pendulum_v0_training.npz")[name]
+    env = make_vec_env(PENDULUM, n_envs=2, seed=0)
+    if n_workers > 1:
+        env = VecNormalize(env, norm_reward=False)
+    policy_kwargs = {**policy_kwargs, "normalize_observations": False}
+    model = NPG(
+        policy, env, n_steps=256, gamma=0.995, gae_lambda=0.97, seed=0, n_workers=n_workers, policy_kwargs=policy_kwargs
+    )
+    model.learn(1024)
+    np.testing.assert_array_equal(parameters_to_vector(model.policy.parameters()).detach().numpy(), expected)
