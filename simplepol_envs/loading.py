@@ -505,6 +505,21 @@ def load_vecnormalize(path: str, make_env: Callable[[], gym.Env]) -> VecNormaliz
     return vec_normalize
 
 
+def normalizes_inside(model_path: str) -> bool:
+    """
+    :param model_path: path of a saved SB3 model (``.zip``)
+    :return: whether its policy normalizes observations itself (``normalize_observations: true`` in the saved
+        ``policy_kwargs``, as sb3-npg's policies record it), so that no VecNormalize statistics are expected
+    """
+    try:
+        with zipfile.ZipFile(model_path) as archive:
+            data = json.loads(archive.read("data"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return False
+    policy_kwargs = data.get("policy_kwargs")
+    return isinstance(policy_kwargs, dict) and policy_kwargs.get("normalize_observations") is True
+
+
 def check_raw_observations(model_path: str, env_id: str, search: bool = True) -> None:
     """
     Say so when a model is to be evaluated on raw observations: an error for a model of an rl-zoo run that
@@ -527,7 +542,7 @@ def check_raw_observations(model_path: str, env_id: str, search: bool = True) ->
                 "or pass --vecnormalize FILE (--no-vecnormalize evaluates it on raw observations)"
             )
         print(f"warning: {trained}; --no-vecnormalize evaluates it on raw observations", file=sys.stderr)
-    elif source is None and search:
+    elif source is None and search and not normalizes_inside(model_path):
         looked = ", ".join(vecnormalize_candidates(model_path, env_id))
         print(
             f"warning: no VecNormalize statistics for {model_path!r} (looked for {looked}): it is evaluated on raw "

@@ -21,6 +21,7 @@ from simplepol_envs.loading import (
     find_vecnormalize,
     load_model,
     model_file,
+    normalizes_inside,
     normalizes_observations,
     read_zoo_file,
     resolve_algo,
@@ -286,3 +287,13 @@ def test_a_checkpoint_gets_its_own_statistics(models, tmp_path):
     assert vecnormalize_candidates(str(checkpoint), ENV_ID)[0] == own
     assert find_vecnormalize(str(checkpoint), ENV_ID) == own
     assert find_vecnormalize(str(run / "best_model.zip"), "SimpleHopperPeaked-v0") == final  # the run's env
+
+
+def test_a_bare_zip_whose_policy_normalizes_itself_gets_no_warning(tmp_path, capsys):
+    # sb3-npg's policies record normalize_observations in their saved policy_kwargs; any SB3 zip may carry it
+    path = tmp_path / "self_normalizing.zip"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("data", json.dumps({"policy_kwargs": {"normalize_observations": True}}))
+    assert normalizes_inside(str(path))
+    assert resolve_vecnormalize(str(path), ENV_ID, lambda: gym.make(ENV_ID)) == (None, None)
+    assert capsys.readouterr().err == ""
