@@ -129,7 +129,7 @@ class NPG(OnPolicyAlgorithm):
     episode; others are empty). Step-counting callbacks (progress bar, ``CheckpointCallback``, ``EvalCallback``,
     ``StopTrainingOnMaxEpisodes``) so keep their frequencies in env steps; they see the VecNormalize statistics of
     the whole batch. A seed and a worker count fix the result (locally and on Ray); another worker count gives
-    other numbers. Only linear-head policies (``LinearPolicy``, ``RFFPolicy``) sample in workers. The workers live
+    other numbers. Every policy samples in workers (an MLP head runs its torch form there). The workers live
     for one ``learn()`` call and start new episodes in the next. The next batch is requested right after the policy
     step, so that the workers sample it while the value function is fitted (before ``on_rollout_start``).
     """
