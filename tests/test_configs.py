@@ -1,4 +1,7 @@
-"""The shipped rl-zoo configs as package data (``sb3_npg/configs.py``), from the source tree and from a built wheel."""
+"""
+The shipped rl-zoo configs as package data (``sb3_npg/configs.py``), from the source tree and from a built wheel; the
+checks of ``-conf`` files and of NPG's sampling-worker layout.
+"""
 
 import os
 import shutil
@@ -11,7 +14,16 @@ import pytest
 import yaml
 from runner_helpers import ROOT
 
-from sb3_npg.configs import CONFIGS, DEFAULT_CONFIG, config_file, config_names, read_config
+from sb3_npg.configs import (
+    CONFIGS,
+    DEFAULT_CONFIG,
+    ConfigError,
+    check_config_file,
+    config_file,
+    config_names,
+    read_config,
+    worker_layout,
+)
 
 SHIPPED = ["npg_linear.yml", "npg_rff.yml", "ppo.yml", "trpo.yml"]
 
@@ -82,3 +94,41 @@ def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> No
 
     listed = _run([python, "-m", "sb3_npg.experiments", "list", "table1"], work, env)
     assert len(listed.splitlines()) == 6 * 3 * 3 and "linear__Hopper-v5__seed0" in listed
+
+
+# -- -conf files the zoo cannot read, and sampling workers --------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("", r"-conf .*bad\.yml is empty: expected env ids mapped to hyperparameters"),
+        ("# only a comment\n", r"-conf .*bad\.yml is empty"),
+        ("Hopper-v5: [1, 2\n", r"-conf .*bad\.yml is not valid YAML: while parsing a flow sequence\n  in \".*bad\.yml"),
+        ("- Hopper-v5\n", r"-conf .*bad\.yml is a YAML list, not env ids mapped to hyperparameters"),
+        ("Hopper-v5: 3\n", r"-conf .*bad\.yml: the entry Hopper-v5 is 3, not a mapping of hyperparameters"),
+    ],
+)
+def test_check_config_file_names_what_is_wrong(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "bad.yml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        check_config_file(path, "Hopper-v5")
+
+
+def test_check_config_file_reads_a_good_config_and_names_a_missing_one(tmp_path: Path) -> None:
+    path = config_file(DEFAULT_CONFIG)
+    assert check_config_file(path, "Hopper-v5") == read_config(DEFAULT_CONFIG)
+    with pytest.raises(ConfigError, match=r"-conf .*nope\.yml: cannot read it \(No such file or directory\)"):
+        check_config_file(tmp_path / "nope.yml")
+
+
+def test_worker_layout_keeps_the_batch_or_says_why_it_cannot() -> None:
+    assert worker_layout(4, 1, 20000) == (4, 5000)
+    assert worker_layout(2, 2, 100) == (2, 100) and worker_layout(3, 4, 100) == (4, 100)  # copies enough already
+    with pytest.raises(
+        ConfigError,
+        match=r"n_workers=3 with n_envs=1 and n_steps=1000: .* the batch of 1000 samples would be 3 copies of "
+        r"333\.333 steps, not an integer; choose n_workers dividing 1000",
+    ):
+        worker_layout(3, 1, 1000)
