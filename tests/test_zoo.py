@@ -15,11 +15,12 @@ import optuna
 import pytest
 import yaml
 from matplotlib import pyplot as plt
+from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from sb3_npg import NPG, zoo
-from sb3_npg.configs import config_file
+from sb3_npg.configs import ConfigError, config_file
 
 STEPS = 3000
 # Small budgets: one env, 1000-step iterations (a full episode of the Simple tasks, which never terminate).
@@ -237,8 +238,25 @@ def test_train_with_sampling_workers_spreads_the_env_copies(tmp_path: Path) -> N
 def test_spread_env_copies_keeps_the_batch_or_leaves_it() -> None:
     hyperparams = {"n_workers": 4, "n_envs": 1, "n_steps": 20000}
     assert zoo.spread_env_copies(hyperparams) and hyperparams == {"n_workers": 4, "n_envs": 4, "n_steps": 5000}
-    for unchanged in ({"n_workers": 2, "n_envs": 2, "n_steps": 100}, {"n_workers": 3, "n_steps": 1000}, {}):
+    for unchanged in ({"n_workers": 2, "n_envs": 2, "n_steps": 100}, {"n_workers": 1, "n_steps": 1000}, {}):
         assert not zoo.spread_env_copies(dict(unchanged))
+    with pytest.raises(ConfigError, match="n_workers=3 with n_envs=1 and n_steps=1000: "):
+        zoo.spread_env_copies({"n_workers": 3, "n_steps": 1000})
+
+
+def test_n_workers_that_do_not_divide_the_batch_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    logs = tmp_path / "logs"
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main([*RFF_HOPPER, "-n", "1000", "-params", "n_steps:1000", "n_workers:3", "-f", str(logs)])
+    assert excinfo.value.code == 2
+    assert (
+        "sb3-npg-zoo train: error: n_workers=3 with n_envs=1 and n_steps=1000: each sampling worker steps whole env "
+        "copies, so the batch of 1000 samples would be 3 copies of 333.333 steps, not an integer; choose n_workers "
+        "dividing 1000, or set n_envs >= n_workers (and n_steps) yourself"
+    ) in capsys.readouterr().err
+    assert not logs.exists()  # stopped before the zoo made its run folder
 
 
 def test_a_lin_delta_decays_to_zero_as_the_zoos_lin_learning_rates() -> None:
@@ -261,6 +279,128 @@ def test_train_with_a_lin_delta_saves_the_schedule_in_the_model(tmp_path: Path) 
 def test_a_bad_delta_schedule_string_names_delta(value: str) -> None:
     with pytest.raises(ValueError, match=f"delta: '{value}' is neither a number nor 'lin_X'"):
         zoo.ExperimentManager._preprocess_schedules({"delta": value})
+
+
+def test_a_params_value_that_does_not_evaluate_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main([*RFF_HOPPER, "-params", "n_steps:1000", "delta:abc", "-f", str(tmp_path / "logs")])
+    assert excinfo.value.code == 2
+    assert (
+        "sb3-npg-zoo train: error: argument -params: 'delta:abc': the value 'abc' is not a Python "
+        "expression that evaluates (NameError: name 'abc' is not defined); the zoo evaluates each value as Python, so "
+        "a string needs quotes: delta:\"'abc'\""
+    ) in capsys.readouterr().err
+    # A quoted string that is no schedule: the schedule's own error, as a usage error.
+    with pytest.raises(SystemExit):
+        zoo.main([*RFF_HOPPER, "-params", "delta:'abc'", "-f", str(tmp_path / "logs")])
+    assert "error: delta: 'abc' is neither a number nor 'lin_X' with X > 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("", "is empty: expected env ids mapped to hyperparameters"),
+        ("Hopper-v5: [1, 2\n", "is not valid YAML: while parsing a flow sequence"),
+        ("- 1\n", "is a YAML list, not env ids mapped to hyperparameters"),
+    ],
+)
+def test_an_empty_or_malformed_conf_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
+) -> None:
+    conf = tmp_path / "conf.yml"
+    conf.write_text(text)
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main(["train", "--algo", "npg", "--env", "Hopper-v5", "-conf", str(conf), "-f", str(tmp_path / "logs")])
+    assert excinfo.value.code == 2
+    assert f"sb3-npg-zoo train: error: -conf {conf} {message}" in capsys.readouterr().err
+
+
+def test_continuing_a_normalized_model_needs_its_vecnormalize_statistics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A model of the normalized npg_rff.yml Hopper config, copied without the statistics beside it.
+    agent = tmp_path / "copied" / "Hopper-v5.zip"
+    agent.parent.mkdir()
+    env = make_vec_env("Hopper-v5", n_envs=1)
+    NPG("RFFPolicy", env, n_steps=1000, device="cpu").save(agent)
+    logs = tmp_path / "logs"
+    args = [*RFF_HOPPER, "-i", str(agent), "-n", "1500", "--num-threads", "1", "-f", str(logs), "--eval-freq", "-1"]
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main([*args, "-params", "n_steps:1000"])
+    assert excinfo.value.code == 2
+    missing = agent.parent / "Hopper-v5" / "vecnormalize.pkl"
+    assert (
+        f"sb3-npg-zoo train: error: -i {agent}: the config normalizes the env (normalize: \"{{'norm_obs': True, "
+        f"'norm_reward': False}}\") but there is no {missing}, where the zoo reads the statistics the model was "
+        "trained with; without it the training would go on with fresh statistics. Copy the run's "
+        "<env>/vecnormalize.pkl there"
+    ) in capsys.readouterr().err
+    assert not logs.exists()
+    # With the statistics there, it continues them; 1500 steps are two whole iterations of 1000, and it says so.
+    missing.parent.mkdir()
+    VecNormalize(env, norm_reward=False).save(missing)
+    zoo.main([*args, "-params", "n_steps:1000"])
+    out = capsys.readouterr().out
+    assert "Loading saved VecNormalize stats" in out
+    assert (
+        "n_timesteps 1500 is not a multiple of n_steps * n_envs = 1000 * 1 = 1000: NPG trains whole iterations, "
+        "2000 steps (2 iterations)"
+    ) in out
+    assert NPG.load(logs / "npg" / "Hopper-v5_1" / "Hopper-v5.zip").num_timesteps == 2000
+
+
+def test_iterations_note_says_what_an_uneven_budget_trains() -> None:
+    # The README's quick start: -n 50000 with 16384-step iterations.
+    model = NPG("LinearPolicy", make_vec_env("Hopper-v5", n_envs=1), n_steps=16384, device="cpu")
+    assert zoo.iterations_note(model, 50000) == (
+        "n_timesteps 50000 is not a multiple of n_steps * n_envs = 16384 * 1 = 16384: NPG trains whole iterations, "
+        "65536 steps (4 iterations)"
+    )
+    assert zoo.iterations_note(model, 4 * 16384) is None
+
+
+def _monitor_folder(folder: Path, episodes: int) -> None:
+    folder.mkdir(parents=True)
+    rows = "".join(f"{float(index)},1000,{float(index)}\n" for index in range(episodes))
+    (folder / "0.monitor.csv").write_text('#{"t_start": 0.0, "env_id": "Hopper-v5"}\nr,l,t\n' + rows)
+
+
+def test_plot_train_names_the_runs_it_does_not_draw(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    logs = tmp_path / "logs"
+    _monitor_folder(logs / "npg" / "Hopper-v5_1", 150)
+    _monitor_folder(logs / "npg" / "Hopper-v5_2", 40)
+    (logs / "npg" / "Hopper-v5_3").mkdir()
+    plt.close("all")
+    zoo.main(["plot_train", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs)])
+    err = capsys.readouterr().err
+    assert f"{logs / 'npg' / 'Hopper-v5_1'}" not in err  # drawn
+    assert (
+        f"sb3-npg-zoo plot_train: {logs / 'npg' / 'Hopper-v5_2'}: 40 finished episodes, fewer than the rolling "
+        "window of 100 (-w/--episode-window): not drawn; -w 40 draws it"
+    ) in err
+    assert f"sb3-npg-zoo plot_train: {logs / 'npg' / 'Hopper-v5_3'} has no Monitor files (*.monitor.csv)" in err
+    (axes,) = plt.gcf().axes
+    assert len(axes.lines) == 1
+    plt.close("all")
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main(["plot_train", "-a", "trpo", "-e", "Hopper-v5", "-f", str(logs)])
+    assert excinfo.value.code == 2 and f"no folder {logs / 'trpo'}" in capsys.readouterr().err
+
+
+def test_all_plots_says_that_it_needs_evaluations(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    logs = tmp_path / "logs"
+    _monitor_folder(logs / "npg" / "Hopper-v5_1", 10)  # trained with --eval-freq -1: no evaluations.npz
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main(["all_plots", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "--no-display"])
+    assert excinfo.value.code == 2
+    assert (
+        f"sb3-npg-zoo all_plots: error: no evaluations.npz in any run folder of Hopper-v5 (npg) in {logs}: all_plots "
+        "draws the evaluations made during training, which the zoo writes only with --eval-freq N > 0 (every N "
+        "steps; --eval-freq -1 turns them off). Train with --eval-freq, or draw the training episodes (Monitor "
+        "files) with `sb3-npg-zoo plot_train`"
+    ) in capsys.readouterr().err
 
 
 def test_bad_algo_gives_the_zoos_error(capsys: pytest.CaptureFixture[str]) -> None:
