@@ -1,6 +1,7 @@
 """
 The experiment runner end to end on tiny budgets: grids, zoo runs, evaluation, reports from the event files,
-resume after an interrupt, damaged runs redone, the Ray path against a local head, and both notebooks.
+resume after an interrupt, damaged runs redone, trainings that end with a killed runner, the command line's errors,
+the Ray path against a local head, and both notebooks.
 """
 
 import ast
@@ -8,9 +9,13 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
+import select
 import shutil
 import signal
+import socket
 import subprocess
+from importlib import metadata
 from pathlib import Path
 
 import nbclient
@@ -30,9 +35,11 @@ from runner_helpers import (
 )
 from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
 
+from sb3_npg import NPG
+from sb3_npg.configs import config_file
 from sb3_npg.experiments import EXPERIMENTS, build_grid, paper, results, tables
 from sb3_npg.experiments.__main__ import main
-from sb3_npg.experiments.execution import checkpoint_freq, newest_checkpoint, run_state
+from sb3_npg.experiments.execution import checkpoint_freq, model_damage, newest_checkpoint, run_state
 from sb3_npg.experiments.grid import hyperparameters, parse_params, parse_policy_kwargs, robustness_env
 from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, model_path, write_json
 from sb3_npg.experiments.markdown import diagnostics_markdown
@@ -120,6 +127,96 @@ def test_grid_errors() -> None:
         robustness_env("Hopper-v5")
 
 
+def test_printed_commands_name_the_installed_config_files(tmp_path: Path) -> None:
+    # `list` and run.json print commands that run from any folder, from a wheel install too (no zoo_configs/ there).
+    for spec in build_grid("table1", seeds=1):
+        command = spec.shell_command("results")
+        assert command.startswith(f"python -m sb3_npg.zoo train --algo {spec.algo} --env {spec.env_id} -conf ")
+        assert f" -conf {config_file(spec.config)} " in command and config_file(spec.config).is_absolute()
+
+
+def test_list_without_an_experiment_lists_the_experiments(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "experiments (`python -m sb3_npg.experiments list NAME` prints the runs of one):"
+    assert out[1:] == [f"  {name:<11} {experiment.description}" for name, experiment in EXPERIMENTS.items()]
+
+
+def test_the_runner_has_a_console_script() -> None:
+    (script,) = [
+        entry for entry in metadata.entry_points(group="console_scripts") if entry.name == "sb3-npg-experiments"
+    ]
+    assert script.value == "sb3_npg.experiments.__main__:main" and script.load() is main
+
+
+def test_a_negative_save_freq_is_a_usage_error(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    with pytest.raises(SystemExit) as excinfo:
+        main(["run", *TABLE1_ARGS, "--save-freq", "-5", "--out", str(tmp_path)])
+    assert excinfo.value.code == 2
+    assert "argument --save-freq: must be an integer >= 0 (0: no checkpoints), got '-5'" in capsys.readouterr().err
+    assert not tmp_path.joinpath("table1").exists()
+
+
+def test_n_workers_that_do_not_divide_a_batch_are_refused_before_training(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    args = ["table1", "--seeds", "1", "--budget", "1e-4", "--only", TABLE1_RUNS[0], "--out", str(tmp_path)]
+    assert main(["run", *args, "--params", "n_steps:1000", "n_workers:3"]) == 2
+    assert (
+        "error: linear__Hopper-v5__seed0: n_workers=3 with n_envs=1 and n_steps=1000: each sampling worker steps "
+        "whole env copies, so the batch of 1000 samples would be 3 copies of 333.333 steps, not an integer; choose "
+        "n_workers dividing 1000, or set n_envs >= n_workers (and n_steps) yourself"
+    ) in capsys.readouterr().err
+    assert not tmp_path.joinpath("table1").exists()
+    assert main(["list", *args, "--params", "n_steps:1000", "n_workers:4"]) == 0  # 4 copies of 250 steps
+
+
+def test_a_ray_address_with_no_cluster_is_named(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    # A bound socket that does not listen: connections to it are refused at once.
+    with socket.socket() as closed:
+        closed.bind(("127.0.0.1", 0))
+        address = f"127.0.0.1:{closed.getsockname()[1]}"
+        assert main(["run", *TABLE1_ARGS, "--ray-address", address, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"error: No Ray cluster answers at {address} (Connection refused): start one there" in err
+    assert not list(tmp_path.glob("table1/*/"))  # no run started
+    assert main(["run", *TABLE1_ARGS, "--ray-address", "head-node", "--out", str(tmp_path)]) == 2
+    assert "--ray-address 'head-node' is not 'host:port' (e.g. 10.0.0.1:6379) nor 'auto'" in capsys.readouterr().err
+
+
+def test_results_folder_resolves_a_relative_path_against_the_folder_jupyter_started_in(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # `SB3_NPG_RESULTS=results jupyter lab notebooks/` from the repository root: the kernel works in notebooks/.
+    (tmp_path / "notebooks").mkdir()
+    monkeypatch.chdir(tmp_path / "notebooks")
+    monkeypatch.setenv("PWD", str(tmp_path))
+    monkeypatch.setenv("SB3_NPG_RESULTS", "results")
+    assert results.results_folder() == tmp_path / "results"
+    monkeypatch.setenv("SB3_NPG_RESULTS", str(tmp_path / "elsewhere"))
+    assert results.results_folder() == tmp_path / "elsewhere"
+    monkeypatch.delenv("PWD")  # not started from a shell: the working directory
+    monkeypatch.setenv("SB3_NPG_RESULTS", "results")
+    assert results.results_folder() == tmp_path / "notebooks" / "results"
+    monkeypatch.delenv("SB3_NPG_RESULTS")  # the default is relative to the notebook's folder
+    assert results.results_folder("../results") == tmp_path / "results"
+
+
+def test_model_damage_sees_a_model_cut_short(tmp_path: Path) -> None:
+    import gymnasium as gym
+
+    path = tmp_path / "model.zip"
+    NPG("LinearPolicy", gym.make("Pendulum-v1"), n_steps=64, device="cpu").save(path)
+    assert model_damage(path) is None
+    whole = path.read_bytes()
+    # Cut to a third, the file still opens as a zip: the last torch archive stored in it (policy.pth, ...).
+    path.write_bytes(whole[: len(whole) // 3])
+    assert model_damage(path) == "damaged (no 'data' member: cut short, or not an SB3 model)"
+    path.write_bytes(whole[:1000])
+    assert model_damage(path) == "damaged (BadZipFile: File is not a zip file)"
+    assert model_damage(tmp_path / "none.zip") == "missing"
+
+
 def test_every_experiment_names_a_report(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     assert {name: get_report(experiment) for name, experiment in EXPERIMENTS.items()} == {
         "table1": REPORTS["table1"],
@@ -174,7 +271,8 @@ def test_runs_are_ordinary_zoo_runs(table1_out: Path) -> None:
         assert (zoo_run / f"{env_id}.zip").is_file()
         assert (zoo_run / env_id / "vecnormalize.pkl").is_file()
         assert (zoo_run / env_id / "config.yml").is_file()
-        assert marker["command"].startswith(f"python -m sb3_npg.zoo train --algo npg --env {env_id} -conf zoo_configs/")
+        config = config_file(marker["spec"]["config"])
+        assert marker["command"].startswith(f"python -m sb3_npg.zoo train --algo npg --env {env_id} -conf {config} ")
         assert marker["num_timesteps"] >= marker["spec"]["n_timesteps"]
         assert {"stable-baselines3", "torch", "rl_zoo3"} <= set(marker["versions"])
         tags = scalars(run_dir)
@@ -419,6 +517,9 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
         elif damage == "truncated-model":
             path = model_path(run_dir, spec)
             path.write_bytes(path.read_bytes()[:1000])
+        elif damage == "model-cut-to-a-third":  # still opens as a zip: the torch archive it was cut in
+            path = model_path(run_dir, spec)
+            path.write_bytes(path.read_bytes()[: path.stat().st_size // 3])
         elif damage == "no-events":
             shutil.rmtree(run_dir / "tb")
         elif damage == "no-evaluation":
@@ -426,7 +527,7 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
         return run_state(spec, out)
 
     # A finished run with a damaged marker or file is "damaged": kept, never redone without --redo-damaged.
-    for damage in ("truncated-marker", "truncated-model", "no-events", "no-evaluation"):
+    for damage in ("truncated-marker", "truncated-model", "model-cut-to-a-third", "no-events", "no-evaluation"):
         assert damaged(damage) == "damaged", damage
     assert run_state(spec, tmp_path / "empty") == "missing"
     # The same folder with another budget: finished, but not this run; `run` refuses instead of deleting it.
@@ -451,6 +552,91 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
     assert refused.returncode == 2 and "other settings" in refused.stderr
     listed = cli("list", *TABLE1_ARGS, "--out", str(table1_out))
     assert listed.returncode == 0 and listed.stdout.count("done ") == 2
+
+
+@pytest.mark.slow
+def test_a_model_cut_to_a_third_is_reported_as_damaged_and_never_used(table1_out: Path, tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    shutil.copytree(table1_out / "table1", out / "table1")
+    run_dir = out / "table1" / TABLE1_RUNS[1]
+    (spec,) = build_grid("table1", budget=1e-4, seeds=1, only=TABLE1_RUNS[1:], extra_params={"n_steps": "1000"})
+    model = model_path(run_dir, dataclasses.replace(spec, eval_episodes=2))
+    model.write_bytes(model.read_bytes()[: model.stat().st_size // 3])
+    damage = f"its model {model} is damaged (no 'data' member: cut short, or not an SB3 model)"
+
+    with pytest.warns(results.LeftOut) as left_out:
+        assert main(["report", "table1", "--out", str(out)]) == 0
+    assert [str(warning.message) for warning in left_out] == [
+        f"{run_dir} is damaged: {damage}; it is left out (`python -m sb3_npg.experiments run table1 ... "
+        "--redo-damaged` trains it again)"
+    ]
+    assert set(pd.read_csv(out / "report" / "table1.csv")["variant"]) == {"linear"}
+    assert f"Left out of this report:\n\n- {run_dir} is damaged: {damage}" in (out / "report" / "table1.md").read_text()
+    # The runner counts it as damaged, not done, and says what is damaged.
+    listed = cli("list", *TABLE1_ARGS, "--out", str(out))
+    assert f"damaged    {TABLE1_RUNS[1]}:" in listed.stdout and f"done       {TABLE1_RUNS[0]}:" in listed.stdout
+    refused = cli("run", *TABLE1_ARGS, "--out", str(out))
+    assert refused.returncode == 2 and f"{run_dir}: {damage}" in refused.stderr, refused.stderr
+
+
+#: As runner_helpers' hold, but the zoo training blocks only once it watches its runner's pipe (the lifeline).
+HOLD_WATCHING_SITECUSTOMIZE = """
+import os, signal, sys
+if "sb3_npg.zoo" in sys.orig_argv:
+    from sb3_npg.experiments import lifeline
+
+    watch = lifeline.watch_parent
+
+    def held():
+        if watch():
+            folder = os.path.dirname(os.path.abspath(__file__))
+            started = os.path.join(folder, f"{os.getpid()}.started")
+            with open(started + ".tmp", "w"):
+                pass
+            os.replace(started + ".tmp", started)
+        while True:
+            signal.pause()
+
+    lifeline.watch_parent = held
+"""
+
+
+def _wait_for_exit(pid: int, timeout: float) -> bool:
+    """Wait until process ``pid`` (not a child of this one) has ended: its pidfd becomes readable then."""
+    try:
+        fd = os.pidfd_open(pid)
+    except ProcessLookupError:
+        return True
+    try:
+        readable, _, _ = select.select([fd], [], [], timeout)
+        return bool(readable)
+    finally:
+        os.close(fd)
+
+
+@pytest.mark.slow
+def test_a_killed_runner_takes_its_training_with_it(tmp_path: Path) -> None:
+    out, hold = tmp_path / "results", tmp_path / "hold"
+    env = hold_env(hold)
+    (hold / "sitecustomize.py").write_text(HOLD_WATCHING_SITECUSTOMIZE)
+    runner = start_runner("run", *TABLE1_ARGS, "--workers", "1", "--out", str(out), env=env)
+    training = None
+    try:
+        training = wait_for_held_training(hold, runner)  # it watches the pipe, and blocks
+        runner.kill()  # SIGKILL: no handler of the runner runs
+        runner.communicate(timeout=60)
+        ended = _wait_for_exit(training, timeout=120)
+    finally:
+        if runner.poll() is None:
+            runner.kill()
+        if training is not None and is_alive(training):
+            os.kill(training, signal.SIGKILL)  # only when the test fails: leave no stray training
+    assert runner.returncode == -signal.SIGKILL
+    assert ended and not is_alive(training)
+    # Nothing goes on writing into the run folder, and the next runner may take it.
+    assert not (out / "table1" / TABLE1_RUNS[0] / "npg" / "Hopper-v5_1" / "Hopper-v5.zip").exists()
+    listed = cli("list", *TABLE1_ARGS, "--out", str(out))
+    assert listed.returncode == 0 and f"incomplete {TABLE1_RUNS[0]}:" in listed.stdout
 
 
 # -- Ray -----------------------------------------------------------------------------------------------------------
@@ -479,7 +665,10 @@ def test_ray_gives_the_same_report_as_the_local_path(
 @pytest.mark.parametrize(("notebook", "fixture"), [("learning_curves", "table1_out"), ("robustness", "robustness_out")])
 def test_notebook_executes(notebook: str, fixture: str, request: pytest.FixtureRequest, monkeypatch) -> None:
     out = request.getfixturevalue(fixture)
-    monkeypatch.setenv("SB3_NPG_RESULTS", str(out))
+    # As `SB3_NPG_RESULTS=<name> jupyter lab notebooks/` from the folder above the results: the kernel works in
+    # notebooks/, and the relative path is read against the folder Jupyter was started in ($PWD).
+    monkeypatch.setenv("PWD", str(out.parent))
+    monkeypatch.setenv("SB3_NPG_RESULTS", out.name)
     book = nbformat.read(ROOT / "notebooks" / f"{notebook}.ipynb", as_version=4)
     client = nbclient.NotebookClient(
         book, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(ROOT / "notebooks")}}
@@ -490,6 +679,7 @@ def test_notebook_executes(notebook: str, fixture: str, request: pytest.FixtureR
     images = [output for output in outputs if "image/png" in output.get("data", {})]
     assert len(images) >= 2
     text = "".join(output.get("text", "") for output in outputs)
+    assert f"results folder: {out}\n" in text
     assert f"2 finished runs in {out}" in text if notebook == "learning_curves" else "2 finished runs" in text
     markdown = [output["data"]["text/markdown"] for output in outputs if "text/markdown" in output.get("data", {})]
     assert markdown and all("| --- |" in table or "|---|" in table for table in markdown)

@@ -1,5 +1,6 @@
 """
-Command line: ``python -m sb3_npg.experiments {list,run,report,evaluate} ...``; see ``--help``.
+Command line: ``sb3-npg-experiments {list,run,report,evaluate} ...`` or ``python -m sb3_npg.experiments ...``; see
+``--help``.
 """
 
 from __future__ import annotations
@@ -11,18 +12,30 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from sb3_npg.experiments import lifeline
 from sb3_npg.experiments.execution import (
     SAVE_FREQ,
+    RayUnreachable,
     RunnerBusy,
     Stopped,
     lock_runs,
     move_aside,
+    run_damage,
     run_local,
     run_ray,
     run_state,
     stop_on_signals,
 )
 from sb3_npg.experiments.grid import EXPERIMENTS, RunSpec, build_grid, get_experiment, parse_params
+
+#: The console script (setup.cfg); ``python -m sb3_npg.experiments`` is the same program.
+SCRIPT = "sb3-npg-experiments"
+
+
+def _prog() -> str:
+    """:return: the program's name as it was called"""
+    return SCRIPT if Path(sys.argv[0]).name == SCRIPT else "python -m sb3_npg.experiments"
+
 
 EPILOG = "experiments:\n" + "\n".join(f"  {name:<11} {e.description}" for name, e in EXPERIMENTS.items())
 
@@ -38,6 +51,17 @@ def positive_int(text: str) -> int:
     return value
 
 
+def non_negative_int(text: str) -> int:
+    """:return: ``text`` as an integer >= 0 (for argparse)"""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (0: no checkpoints), got {text!r}")
+    return value
+
+
 def positive_float(text: str) -> float:
     """:return: ``text`` as a finite number > 0 (for argparse)"""
     try:
@@ -49,8 +73,13 @@ def positive_float(text: str) -> float:
     return value
 
 
-def _grid_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
+def _grid_arguments(parser: argparse.ArgumentParser, optional_name: bool = False) -> None:
+    if optional_name:
+        parser.add_argument(
+            "name", nargs="?", choices=list(EXPERIMENTS), help="the experiment (left out: list the experiments)"
+        )
+    else:
+        parser.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
     parser.add_argument("--seeds", type=positive_int, default=3, help="seeds 0 .. N-1 (default: 3, as the paper)")
     parser.add_argument(
         "--budget", type=positive_float, default=1.0, help="fraction of each config's n_timesteps to train (default: 1)"
@@ -76,7 +105,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     :return: the parsed arguments
     """
     parser = argparse.ArgumentParser(
-        prog="python -m sb3_npg.experiments",
+        prog=_prog(),
         description="Run and report the paper's experiments as rl-zoo trainings.",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -95,15 +124,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     run.add_argument("--ray-address", help="run as Ray tasks on this cluster ('host:port' or 'auto')")
     run.add_argument(
         "--save-freq",
-        type=int,
+        type=non_negative_int,
         default=None,
         metavar="STEPS",
         help="checkpoint every STEPS environment steps (rounded up to whole iterations), so that an interrupted "
         "run continues from its newest checkpoint when the command is run again; 0: no checkpoints "
         "(default: 500000)",
     )
-    show = commands.add_parser("list", help="print the runs of an experiment, their state and commands")
-    _grid_arguments(show)
+    show = commands.add_parser(
+        "list", help="print the runs of an experiment, their state and commands (no experiment: the experiments)"
+    )
+    _grid_arguments(show, optional_name=True)
     report = commands.add_parser("report", help="write tables and plots of the finished runs under OUT/report/")
     report.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
     report.add_argument("--out", default="results", help="results folder (default: results/)")
@@ -117,7 +148,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     :param argv: the arguments (``None``: ``sys.argv[1:]``)
     :return: the exit status
     """
+    lifeline.watch_parent()  # started by a runner: end with it
     args = parse_args(argv)
+    if args.command == "list" and args.name is None:
+        print(f"experiments (`{_prog()} list NAME` prints the runs of one):")
+        print("\n".join(f"  {name:<11} {experiment.description}" for name, experiment in EXPERIMENTS.items()))
+        return 0
     if args.command == "evaluate":
         from sb3_npg.experiments.evaluation import evaluate_run
 
@@ -128,7 +164,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from sb3_npg.experiments.report import write_report
 
         try:
-            written = write_report(args.name, args.out)
+            written = write_report(args.name, args.out)  # a LeftOut warning for each damaged run folder
         except (FileNotFoundError, ValueError) as error:
             print(f"error: {error}", file=sys.stderr)
             return 2
@@ -156,7 +192,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with lock_runs(Path(args.out) / get_experiment(args.name).runs_folder):
             return _run(args, specs)
-    except RunnerBusy as error:
+    except (RunnerBusy, RayUnreachable) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except Stopped as stop:
@@ -191,7 +227,7 @@ def _run(args: argparse.Namespace, specs: list[RunSpec]) -> int:
         print(
             "These run folders hold finished runs whose marker (run.json) or files are damaged; they are kept. "
             "Repair or remove them, or pass --redo-damaged to move them aside and train them again:\n  "
-            + "\n  ".join(str(spec.folder(args.out)) for spec in damaged),
+            + "\n  ".join(f"{spec.folder(args.out)}: {run_damage(spec.folder(args.out))}" for spec in damaged),
             file=sys.stderr,
         )
         return 2

@@ -18,7 +18,8 @@ A folder that got as far as its evaluation (``evaluation.json`` or ``run.json`` 
 its evaluation with no checkpoint to continue from, or made by another spec) is deleted and the run starts again.
 
 One runner at a time per runs folder (``<out>/<experiment>/.lock``, a ``filelock`` lock); SIGINT, SIGTERM and
-SIGHUP stop the runner and the trainings it started.
+SIGHUP stop the runner and the trainings it started. A runner that ends otherwise (SIGKILL, a crash) takes its
+trainings and evaluations with it: each watches a pipe from the runner (:mod:`sb3_npg.experiments.lifeline`).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import pickle
 import platform
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -45,6 +47,7 @@ from typing import Any
 
 from filelock import FileLock, Timeout
 
+from sb3_npg.experiments import lifeline
 from sb3_npg.experiments.grid import RunSpec
 from sb3_npg.experiments.layout import (
     CONTINUATIONS_FILE,
@@ -56,6 +59,7 @@ from sb3_npg.experiments.layout import (
     RESUME_FOLDER,
     ROBUSTNESS_FILE,
     SPEC_FILE,
+    TENSORBOARD_FOLDER,
     checkpoints,
     event_folder,
     model_path,
@@ -96,6 +100,33 @@ class Stopped(KeyboardInterrupt):
 
 class RunnerBusy(RuntimeError):
     """Another runner holds the runs folder's lock."""
+
+
+class RayUnreachable(ConnectionError):
+    """No Ray cluster answers at the address given."""
+
+
+def check_ray_address(address: str, timeout: float = 10.0) -> None:
+    """
+    Check that something listens at a Ray address before ``ray.init``, which waits for minutes on an address where
+    no cluster is (``"auto"`` is left to Ray, which reads the local cluster's address).
+
+    :param address: ``"host:port"``, ``"ray://host:port"`` or ``"auto"``
+    :param timeout: seconds to wait for the connection
+    :raise RayUnreachable: when nothing accepts a connection there
+    """
+    if address == "auto":
+        return
+    host, separator, port = address.removeprefix("ray://").rpartition(":")
+    if not separator or not host or not port.isdigit():
+        raise RayUnreachable(f"--ray-address {address!r} is not 'host:port' (e.g. 10.0.0.1:6379) nor 'auto'")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as error:
+        raise RayUnreachable(
+            f"No Ray cluster answers at {address} ({error.strerror or error}): start one there (`ray start --head "
+            f"--port {port}` on that machine) or pass the address of its head node"
+        ) from None
 
 
 @contextmanager
@@ -166,17 +197,35 @@ def versions() -> dict[str, str]:
     return found
 
 
-def _intact_zip(path: Path) -> bool:
+def model_damage(path: Path) -> str | None:
+    """
+    Check an SB3 model file: its zip opens, every member passes its CRC check and its ``data`` member (the model's
+    attributes) is readable JSON. The last check matters: SB3 stores ``policy.pth`` and the other torch files
+    uncompressed, and they are zip archives too, so a model cut short often still opens, as the archive it was cut in.
+
+    :param path: the model's ``.zip``
+    :return: what is wrong with it, or ``None`` when it is intact
+    """
+    if not path.is_file():
+        return "missing"
     try:
         with zipfile.ZipFile(path) as archive:
-            return archive.testzip() is None
-    except (OSError, zipfile.BadZipFile):
-        return False
+            bad = archive.testzip()
+            if bad is not None:
+                return f"damaged (its member {bad} fails its CRC check)"
+            if "data" not in archive.namelist():
+                return "damaged (no 'data' member: cut short, or not an SB3 model)"
+            data = json.loads(archive.read("data"))
+    except Exception as error:  # a damaged zip raises many kinds of errors (BadZipFile, EOFError, zlib.error, ...)
+        return f"damaged ({type(error).__name__}: {error})"
+    if not isinstance(data, dict):
+        return "damaged (its 'data' member is not an SB3 model's attributes)"
+    return None
 
 
 def _saved_num_timesteps(path: Path) -> int | None:
     """:return: the step count saved in an SB3 model file, or ``None`` when the file is missing or damaged"""
-    if not _intact_zip(path):
+    if model_damage(path) is not None:
         return None
     try:
         with zipfile.ZipFile(path) as archive:
@@ -269,6 +318,32 @@ def _marker_spec(marker: dict[str, Any] | None) -> RunSpec | None:
         return None
 
 
+def run_damage(run_dir: Path) -> str | None:
+    """
+    What is damaged in a run folder that got as far as its evaluation.
+
+    :param run_dir: the run's folder
+    :return: what is wrong (``"its model ... is damaged (...)"``, ...), or ``None`` when the run is intact or did
+        not get that far (no ``run.json`` nor ``evaluation.json``)
+    """
+    finished = _marker_spec(read_marker(run_dir))
+    if finished is None:
+        if (run_dir / MARKER_FILE).exists():
+            return f"its marker {run_dir / MARKER_FILE} is damaged (not a readable run marker)"
+        if (run_dir / EVALUATION_FILE).exists():
+            return f"it has an {EVALUATION_FILE} but no {MARKER_FILE}"
+        return None
+    model = model_path(run_dir, finished)
+    damage = model_damage(model)
+    if damage is not None:
+        return f"its model {model} is {damage}"
+    if event_folder(run_dir) is None:
+        return f"it has no TensorBoard events under {run_dir / TENSORBOARD_FOLDER}"
+    needed = [EVALUATION_FILE] + ([ROBUSTNESS_FILE] if finished.robustness_env else [])
+    missing = [name for name in needed if not (run_dir / name).is_file()]
+    return f"it has no {' nor '.join(missing)}" if missing else None
+
+
 def run_state(spec: RunSpec, out: str | Path) -> str:
     """
     Where a run stands.
@@ -277,18 +352,17 @@ def run_state(spec: RunSpec, out: str | Path) -> str:
     :param out: the results folder
     :return: ``"done"`` (finished, intact), ``"missing"`` (no folder), ``"incomplete"`` (interrupted or failed
         before its evaluation: to redo), ``"damaged"`` (it got to its evaluation, but the marker or a file is
-        damaged: never deleted) or ``"different"`` (finished with another spec, e.g. another budget)
+        damaged, see :func:`run_damage`: never deleted) or ``"different"`` (finished with another spec, e.g.
+        another budget)
     """
     run_dir = spec.folder(out)
     if not run_dir.exists():
         return "missing"
+    if run_damage(run_dir) is not None:
+        return "damaged"
     finished = _marker_spec(read_marker(run_dir))
     if finished is None:
-        evaluated = (run_dir / MARKER_FILE).exists() or (run_dir / EVALUATION_FILE).exists()
-        return "damaged" if evaluated else "incomplete"
-    needed = [run_dir / EVALUATION_FILE] + ([run_dir / ROBUSTNESS_FILE] if spec.robustness_env else [])
-    if not (_intact_zip(model_path(run_dir, finished)) and event_folder(run_dir) and all(p.is_file() for p in needed)):
-        return "damaged"
+        return "incomplete"
     return "done" if finished == spec else "different"
 
 
@@ -317,7 +391,8 @@ def _run_logged(command: Sequence[str], log: Path, env: dict[str, str]) -> int:
     with open(log, "w") as file:
         file.write("$ " + " ".join(command) + "\n")
         file.flush()
-        process = subprocess.Popen(command, stdout=file, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        # The child stops itself when this process ends, even by SIGKILL (see sb3_npg.experiments.lifeline).
+        process, lifeline_end = lifeline.spawn(command, env, file)
         with _live_lock:
             _live.add(process)
         try:
@@ -328,10 +403,11 @@ def _run_logged(command: Sequence[str], log: Path, env: dict[str, str]) -> int:
             if process.poll() is None:
                 process.terminate()
                 try:
-                    process.wait(timeout=10)
+                    process.wait(timeout=lifeline.GRACE_S)
                 except subprocess.TimeoutExpired:
                     process.kill()
                     process.wait()
+            os.close(lifeline_end)
             with _live_lock:
                 _live.discard(process)
 
@@ -487,10 +563,14 @@ def run_ray(
     :param save_freq: checkpoint every this many steps, to continue from after an interruption (0: none)
     :return: the results, in order of completion
     """
+    check_ray_address(address)
     import ray
 
     out = str(Path(out).resolve())
-    ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    try:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    except ConnectionError as error:  # Ray's own errors (ray.exceptions.RayError) are ConnectionErrors here
+        raise RayUnreachable(f"Could not join the Ray cluster at {address}: {error}") from None
     task = ray.remote(num_cpus=1, max_retries=0)(execute_run)
     results: list[RunResult] = []
     try:

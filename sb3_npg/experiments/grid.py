@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import simplepol_envs
-from sb3_npg.configs import config_file, read_config
+from sb3_npg.configs import ConfigError, config_file, read_config, worker_layout
 from sb3_npg.experiments.layout import TENSORBOARD_FOLDER, run_folder
 
 STOCK_ENVS = ("Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5")
@@ -188,10 +188,23 @@ class RunSpec:
     def shell_command(self, out: str | Path) -> str:
         """
         :param out: the results folder
-        :return: :meth:`command` as one shell line to run from the repository root (``python``,
-            ``zoo_configs/``)
+        :return: :meth:`command` as one shell line (``python``, the installed config file's path, so that it runs
+            from any folder, a wheel install's too)
         """
-        return shlex.join(self.command(out, python="python", config_folder="zoo_configs"))
+        return shlex.join(self.command(out, python="python"))
+
+    def check_workers(self) -> None:
+        """
+        :raise ConfigError: when NPG's ``n_workers`` cannot get whole env copies each without changing the batch
+            (see :func:`sb3_npg.configs.worker_layout`)
+        """
+        defaults = {"n_workers": 1, "n_envs": 1, "n_steps": 0}
+        values = [self.hyperparameter(key, default) for key, default in defaults.items()]
+        if self.algo == "npg" and all(isinstance(value, int) and not isinstance(value, bool) for value in values):
+            try:
+                worker_layout(*values)
+            except ConfigError as error:
+                raise ConfigError(f"{self.run_id}: {error}") from None
 
     def to_dict(self) -> dict[str, Any]:
         """:return: a JSON-compatible dict"""
@@ -389,6 +402,7 @@ def make_spec(
     :param eval_episodes: final evaluation episodes per action mode
     :param robustness_episodes: robustness episodes per magnitude
     :return: the spec
+    :raise ValueError: for a budget that is not a positive number
     """
     if not (isinstance(budget, int | float) and math.isfinite(budget) and budget > 0):
         raise ValueError(f"budget must be a finite number > 0, got {budget!r}")
@@ -433,6 +447,8 @@ def build_grid(
     :param eval_episodes: final evaluation episodes per action mode
     :param robustness_episodes: robustness episodes per magnitude
     :return: the runs, env by env, variant by variant, seed by seed
+    :raise ValueError: for an unknown experiment, a bad number, a pattern matching no run, or ``n_workers`` that
+        do not divide a run's batch
     """
     experiment = get_experiment(name)
     for argument, value in (
@@ -456,6 +472,8 @@ def build_grid(
                 f"(run ids look like {specs[0].run_id!r}; `list {name}` prints them)"
             )
         specs = [spec for spec in specs if any(fnmatch.fnmatchcase(spec.run_id, pattern) for pattern in only)]
+    for spec in specs:
+        spec.check_workers()
     return specs
 
 

@@ -9,6 +9,7 @@ The parts: :mod:`~sb3_npg.experiments.results` (reading the runs), :mod:`~sb3_np
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +27,7 @@ from sb3_npg.experiments.markdown import (
     table2_markdown,
 )
 from sb3_npg.experiments.plots import plot_curves, plot_robustness
-from sb3_npg.experiments.results import Run, curves, load_runs
+from sb3_npg.experiments.results import LeftOut, Run, curves, find_runs
 from sb3_npg.experiments.tables import AGREEMENT_TAG, final_returns, robustness, table1, table2, training_diagnostics
 
 if TYPE_CHECKING:
@@ -84,7 +85,8 @@ def get_report(experiment: Experiment) -> Report:
 def write_report(name: str, out: str | Path) -> dict[str, Path]:
     """
     Write the report of an experiment in ``<out>/report/``: ``<name>.md``, ``<name>.csv`` (and
-    ``<name>_curves.csv``, ``<name>_diagnostics.csv``), ``<name>*.png``.
+    ``<name>_curves.csv``, ``<name>_diagnostics.csv``), ``<name>*.png``. Damaged run folders are left out, each with
+    a :class:`~sb3_npg.experiments.results.LeftOut` warning and a line in the markdown.
 
     :param name: the experiment
     :param out: the results folder
@@ -92,7 +94,9 @@ def write_report(name: str, out: str | Path) -> dict[str, Path]:
     """
     experiment = get_experiment(name)
     report = get_report(experiment)
-    runs = load_runs(out, name)
+    runs, left_out = find_runs(out, name)
+    for message in left_out:
+        warnings.warn(message, LeftOut, stacklevel=2)
     if not runs:
         raise ValueError(f"No finished runs of {name} in {Path(out) / experiment.runs_folder}: nothing to report")
     folder = Path(out) / REPORT_FOLDER
@@ -102,6 +106,8 @@ def write_report(name: str, out: str | Path) -> dict[str, Path]:
     written["curves_csv"] = folder / f"{name}_curves.csv"
     learning.to_csv(written["curves_csv"], index=False)
     sections = [f"# {name}\n\n{experiment.description}.", provenance(runs, out)]
+    if left_out:
+        sections.append("Left out of this report:\n\n" + "\n".join(f"- {message}" for message in left_out))
 
     table = report.table(runs)
     sections.append(report.heading)

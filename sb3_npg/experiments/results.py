@@ -10,6 +10,7 @@ The results of finished runs: their TensorBoard scalars (tensorboard's ``EventAc
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_npg.experiments.execution import run_state
+from sb3_npg.experiments.execution import run_damage, run_state
 from sb3_npg.experiments.grid import Experiment, RunSpec, Variant, get_experiment
 from sb3_npg.experiments.layout import MARKER_FILE, event_folder, monitor_files, read_marker, training_parts
 from simplepol_envs.extras import missing_extra
@@ -27,6 +28,8 @@ try:
 except ImportError as error:
     raise missing_extra("pandas", "plots", "the experiments' reports") from error
 
+#: The environment variable that names the notebooks' results folder (see :func:`results_folder`).
+RESULTS_ENV = "SB3_NPG_RESULTS"
 RETURN_TAG = "rollout/ep_rew_mean"
 EPISODES_TAG = "time/episodes"
 FINAL_TAGS = ("final/return_stoc", "final/return_mean", "final/return_stoc_std", "final/return_mean_std")
@@ -53,6 +56,26 @@ class Run:
         """
         table = self.scalars.get(tag)
         return float(table["value"].iloc[-1]) if table is not None and len(table) else math.nan
+
+
+def results_folder(default: str | Path = "../results") -> Path:
+    """
+    The results folder a notebook reads: ``$SB3_NPG_RESULTS``, or ``default`` (relative to the notebook's folder).
+
+    A relative ``$SB3_NPG_RESULTS`` is relative to the folder Jupyter was started in, as in
+    ``SB3_NPG_RESULTS=results jupyter lab notebooks/`` from the repository root: that folder is ``$PWD``, which the
+    shell sets and Jupyter's kernels inherit, while a kernel's working directory is the notebook's folder. Without
+    ``$PWD`` (Jupyter not started from a shell) it is the working directory.
+
+    :param default: the folder when ``$SB3_NPG_RESULTS`` is not set
+    :return: the folder, absolute
+    """
+    value = os.environ.get(RESULTS_ENV)
+    if not value:
+        return Path(default).resolve()
+    launched = os.environ.get("PWD")
+    base = Path(launched) if launched and Path(launched).is_absolute() and Path(launched).is_dir() else Path.cwd()
+    return (base / Path(value).expanduser()).resolve()
 
 
 def read_scalars(folder: str | Path) -> dict[str, pd.DataFrame]:
@@ -82,32 +105,54 @@ def cells(experiment: Experiment) -> list[tuple[str, Variant]]:
     return [(env, variant) for env in experiment.envs for variant in experiment.variants]
 
 
-def load_runs(out: str | Path, name: str) -> list[Run]:
+class LeftOut(UserWarning):
+    """A run folder of the experiment that the report leaves out (damaged, unfinished or not of this grid)."""
+
+
+def find_runs(out: str | Path, name: str) -> tuple[list[Run], list[str]]:
     """
-    The finished runs of an experiment (unfinished or damaged run folders are left out).
+    The finished runs of an experiment, and what was left out: folders with a marker (``run.json``) that are
+    damaged (see :func:`~sb3_npg.experiments.execution.run_damage`: a model cut short, no events, ...) or not runs
+    of this folder.
 
     :param out: the results folder
     :param name: the experiment
-    :return: the runs, in grid order (env, variant, seed)
+    :return: the runs, in grid order (env, variant, seed), and one line per folder left out
     """
     experiment = get_experiment(name)
     folder = Path(out) / experiment.runs_folder
     if not folder.is_dir():
         raise FileNotFoundError(f"No runs folder {folder}: run `python -m sb3_npg.experiments run {name}` first")
-    runs = []
+    runs, left_out = [], []
+    redo = f"`python -m sb3_npg.experiments run {name} ... --redo-damaged` trains it again"
     for marker_file in sorted(folder.glob(f"*/{MARKER_FILE}")):
-        try:
-            spec = RunSpec.from_dict((read_marker(marker_file.parent) or {})["spec"])
-        except (TypeError, ValueError, KeyError, AttributeError):
-            warnings.warn(f"{marker_file} is damaged (not a run marker): its run is left out", stacklevel=2)
+        run_dir = marker_file.parent
+        damage = run_damage(run_dir)
+        if damage is not None:
+            left_out.append(f"{run_dir} is damaged: {damage}; it is left out ({redo})")
             continue
-        if marker_file.parent.name != spec.run_id or run_state(spec, out) != "done":
-            warnings.warn(f"{marker_file.parent} is not a finished, intact run: it is left out", stacklevel=2)
+        spec = RunSpec.from_dict(read_marker(run_dir)["spec"])  # type: ignore[index]  (readable: not damaged)
+        if run_dir.name != spec.run_id or run_state(spec, out) != "done":
+            left_out.append(f"{run_dir} holds the run {spec.run_id}, not a finished run of its folder: it is left out")
             continue
-        runs.append(Run(spec, marker_file.parent, read_scalars(event_folder(marker_file.parent))))
+        runs.append(Run(spec, run_dir, read_scalars(event_folder(run_dir))))
     order = {(env, variant.name): i for i, (env, variant) in enumerate(cells(experiment))}
     runs = [run for run in runs if (run.spec.env_id, run.spec.variant) in order]
-    return sorted(runs, key=lambda run: (order[run.spec.env_id, run.spec.variant], run.spec.seed))
+    return sorted(runs, key=lambda run: (order[run.spec.env_id, run.spec.variant], run.spec.seed)), left_out
+
+
+def load_runs(out: str | Path, name: str) -> list[Run]:
+    """
+    The finished runs of an experiment; a :class:`LeftOut` warning for each damaged or foreign run folder.
+
+    :param out: the results folder
+    :param name: the experiment
+    :return: the runs, in grid order (env, variant, seed)
+    """
+    runs, left_out = find_runs(out, name)
+    for message in left_out:
+        warnings.warn(message, LeftOut, stacklevel=2)
+    return runs
 
 
 def _monitor_episodes(run: Run, steps: np.ndarray) -> np.ndarray:
