@@ -71,29 +71,36 @@ def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> No
     names = zipfile.ZipFile(wheel).namelist()
     assert {f"sb3_npg/zoo_configs/{name}" for name in SHIPPED} <= set(names)
 
-    # A venv that sees this environment's torch, SB3, ... but has sb3-npg itself from the wheel.
-    venv = tmp_path / "venv"
-    _run([sys.executable, "-m", "venv", "--system-site-packages", venv], tmp_path, env)
-    python, zoo = venv / "bin" / "python", venv / "bin" / "sb3-npg-zoo"
-    _run([python, "-m", "pip", "install", "--no-deps", "--force-reinstall", wheel], tmp_path, env)
+    # sb3-npg from the wheel, in a folder of its own first on the path; torch, SB3, ... from this interpreter,
+    # however it was installed (a virtual environment or not), and no checkout on the path (the working directory
+    # is outside it).
+    target = tmp_path / "site"
+    _run([sys.executable, "-m", "pip", "install", "--no-deps", "--target", target, wheel], tmp_path, env)
+    env["PYTHONPATH"] = str(target)
+    zoo, experiments = target / "bin" / "sb3-npg-zoo", target / "bin" / "sb3-npg-experiments"
     work = tmp_path / "work"
     work.mkdir()
     imported = _run(
-        [python, "-c", "import sb3_npg, simplepol_envs; print(sb3_npg.__file__, simplepol_envs.__file__)"], work, env
+        [sys.executable, "-c", "import sb3_npg, simplepol_envs; print(sb3_npg.__file__, simplepol_envs.__file__)"],
+        work,
+        env,
     )
-    assert all(Path(path).is_relative_to(venv) for path in imported.split()), imported
+    assert all(Path(path).is_relative_to(target) for path in imported.split()), imported
 
     # train --algo npg without -conf reads the shipped npg_linear.yml.
     _run([zoo, "train", "--algo", "npg", "--env", "Hopper-v5", "-n", "8192"], work, env)
     saved = work / "logs" / "npg" / "Hopper-v5_1" / "Hopper-v5"
     args = dict(yaml.load((saved / "args.yml").read_text(), Loader=yaml.UnsafeLoader))
-    assert Path(args["conf_file"]).is_relative_to(venv) and Path(args["conf_file"]).name == DEFAULT_CONFIG
+    assert Path(args["conf_file"]).is_relative_to(target) and Path(args["conf_file"]).name == DEFAULT_CONFIG
     config = dict(yaml.load((saved / "config.yml").read_text(), Loader=yaml.UnsafeLoader))
     shipped = read_config(DEFAULT_CONFIG)["Hopper-v5"]
     assert config["n_steps"] == shipped["n_steps"] and config["policy"] == shipped["policy"]
 
-    listed = _run([python, "-m", "sb3_npg.experiments", "list", "table1"], work, env)
+    # The runner's console script; the commands it prints name the installed configs, which run from anywhere.
+    listed = _run([experiments, "list", "table1"], work, env)
     assert len(listed.splitlines()) == 6 * 3 * 3 and "linear__Hopper-v5__seed0" in listed
+    conf = listed.splitlines()[0].split(" -conf ")[1].split()[0]
+    assert Path(conf).is_relative_to(target) and Path(conf).is_file(), listed
 
 
 # -- -conf files the zoo cannot read, and sampling workers --------------------------------------------------------
