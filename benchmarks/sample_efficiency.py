@@ -183,10 +183,14 @@ def summarize(rows: list[dict[str, Any]], baseline: str) -> list[dict[str, Any]]
             for key in ("steps", "episodes", "train_s")
         }
         drops = [row["worst_after"] for row in runs if row["worst_after"] is not None]
+        # The worst seed: the slowest to the threshold, a seed that never reached it the worst of all.
+        worst = max(runs, key=lambda row: math.inf if row["reached"] is None else row["reached"]["steps"])
         summary.append(
             {
                 "entry": entry,
                 "reached": f"{sum(row['reached'] is not None for row in runs)}/{len(runs)}",
+                "worst_seed": worst["seed"],
+                "worst_steps": None if worst["reached"] is None else worst["reached"]["steps"],
                 **medians,
                 "worst_after": min(drops) if drops else None,
             }
@@ -208,15 +212,17 @@ def format_table(summary: list[dict[str, Any]], env_id: str, threshold: float, b
         return missing if value is None else pattern.format(value)
 
     lines = [
-        f"{env_id}, threshold {threshold:g}: medians over seeds; ratios to `{baseline}`",
+        f"{env_id}, threshold {threshold:g}: seeds reaching / seeds run, the worst seed, then medians over seeds; "
+        f"ratios to `{baseline}`",
         "",
-        "| entry | reached | steps | episodes | training wall-clock (s) | steps ratio | wall-clock ratio "
-        "| worst later eval |",
-        "|---|---|---|---|---|---|---|---|",
+        "| entry | reached | worst seed: steps | steps | episodes | training wall-clock (s) | steps ratio "
+        "| wall-clock ratio | worst later eval |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for item in summary:
         lines.append(
-            f"| `{item['entry']}` | {item['reached']} | {show(item['steps'], '{:.0f}')} | "
+            f"| `{item['entry']}` | {item['reached']} | "
+            f"seed {item['worst_seed']}: {show(item['worst_steps'], '{:.0f}')} | {show(item['steps'], '{:.0f}')} | "
             f"{show(item['episodes'], '{:.0f}')} | {show(item['train_s'], '{:.0f}')} | "
             f"{show(item['steps_ratio'], '{:.2f}')} | {show(item['train_s_ratio'], '{:.2f}')} | "
             f"{show(item['worst_after'], '{:.0%} of threshold', 'n/a')} |"
