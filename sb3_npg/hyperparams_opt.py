@@ -12,6 +12,7 @@ a :func:`search_context` around each trial; the sampler reads the config from it
 it, for the manager's ``create_envs``. Contexts are per thread, so ``--n-jobs > 1`` is safe.
 """
 
+import inspect
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -20,9 +21,11 @@ from typing import Any
 
 import optuna
 
-# Normalization choices, written as the zoo's own ``normalize`` config values.
+# Normalization choices, written as the zoo's own ``normalize`` config values: "policy" is NPG's own (no VecNormalize,
+# the policy keeps the statistics), "none" raw observations (the policy's normalization turned off too).
 NORMALIZATION: dict[str, bool | str] = {
     "none": False,
+    "policy": False,
     "obs": "{'norm_obs': True, 'norm_reward': False}",
     "obs_and_reward": True,
 }
@@ -67,14 +70,21 @@ def current_context() -> SearchContext | None:
     return getattr(_local, "context", None)
 
 
-def _policy_name(policy: Any) -> str:
-    return policy if isinstance(policy, str) else getattr(policy, "__name__", str(policy))
+def _searches_n_features(policy: Any) -> bool:
+    """:return: whether the config's policy (a name of ``NPG.policy_aliases`` or a class) takes ``n_features``"""
+    from sb3_npg.npg import NPG
+
+    policy_class = NPG.policy_aliases.get(policy) if isinstance(policy, str) else policy
+    if not isinstance(policy_class, type):
+        return False
+    return "n_features" in inspect.signature(policy_class.__init__).parameters
 
 
 def sample_npg_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """
     Sample NPG hyperparameters: the normalized step ``delta``, CG steps, ``gamma``, GAE ``lambda``, ``n_steps``,
-    initial log-std, observation normalization and, for ``RFFPolicy``, the number of features.
+    initial log-std, observation normalization and, for a policy that takes ``n_features`` (``RFFPolicy``), the
+    number of features.
 
     :param trial: the Optuna trial
     :param n_actions: action dimension (unused)
@@ -91,7 +101,7 @@ def sample_npg_params(trial: optuna.Trial, n_actions: int, n_envs: int, addition
     n_steps_pow = trial.suggest_int("n_steps_pow", 8, 14)
     trial.suggest_float("log_std_init", -2.0, 0.5)
     trial.suggest_categorical("normalization", list(NORMALIZATION))
-    if _policy_name(base.get("policy", "")) == "RFFPolicy":
+    if _searches_n_features(base.get("policy", "")):
         trial.suggest_categorical("n_features", N_FEATURES)
 
     trial.set_user_attr("gamma", 1 - one_minus_gamma)
@@ -115,6 +125,8 @@ def convert_npg_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     :return: hyperparameters in the zoo's config form, ``normalize`` included
     """
     policy_kwargs: dict[str, Any] = {"log_std_init": sampled_params["log_std_init"]}
+    if sampled_params["normalization"] == "none":
+        policy_kwargs["normalize_observations"] = False
     if "n_features" in sampled_params:
         policy_kwargs["n_features"] = sampled_params["n_features"]
     return {

@@ -203,7 +203,7 @@ def test_optimize_into_sqlite_and_resume(tmp_path: Path, monkeypatch: pytest.Mon
         "n_features",  # RFFPolicy only
     }
     # setup_experiment's env has the config's obs normalization; each trial's train and eval envs the sampled one.
-    expected = {"none": (False, False), "obs": (True, False), "obs_and_reward": (True, True)}
+    expected = {"none": (False, False), "policy": (False, False), "obs": (True, False), "obs_and_reward": (True, True)}
     assert envs[0] == (True, False)
     for number, trial in enumerate(study.trials):
         train_env, eval_env = envs[1 + 2 * number], envs[2 + 2 * number]
@@ -430,3 +430,18 @@ def test_command_line() -> None:
         [sys.executable, "-m", "sb3_npg.zoo", "train", "-h"], capture_output=True, text=True, check=True, timeout=60
     )
     assert "npg" in result.stdout and "--conf-file" in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("normalization", "normalize", "policy_normalizes"),
+    [("none", False, False), ("policy", False, True), ("obs", "{'norm_obs': True, 'norm_reward': False}", True)],
+)
+def test_the_searched_normalization_is_vec_normalize_or_the_policys_own(normalization, normalize, policy_normalizes):
+    from sb3_npg.hyperparams_opt import convert_npg_params
+
+    params = {"delta": 0.05, "cg_max_steps": 10, "one_minus_gamma": 0.01, "one_minus_gae_lambda": 0.05}
+    params |= {"n_steps_pow": 10, "log_std_init": 0.0, "normalization": normalization}
+    converted = convert_npg_params(params)
+    assert converted["normalize"] == normalize
+    # the policy's own normalization is on unless turned off; NPG turns it off itself under VecNormalize
+    assert converted["policy_kwargs"].get("normalize_observations", True) is policy_normalizes
