@@ -45,6 +45,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from sb3_npg.normalization import ObservationNormalizer
+from sb3_npg.sanitize import zero_non_finite
 
 #: How SB3's Monitor appears among a spec's wrappers (it records no constructor arguments).
 MONITOR_ENTRY_POINT = f"{Monitor.__module__}:{Monitor.__name__}"
@@ -204,12 +205,6 @@ class SegmentVecEnv(DummyVecEnv):
         return self.buf_obs[None], self.buf_rews, self.buf_dones, list(self.buf_infos)
 
 
-def _finite(observations: np.ndarray) -> np.ndarray:
-    """Non-finite entries set to 0 for acting (as :mod:`sb3_npg.sanitize` does in one process)."""
-    finite = np.isfinite(observations)
-    return observations if finite.all() else np.where(finite, observations, 0).astype(observations.dtype)
-
-
 #: Called after every step of :func:`rollout_segment` with ``(step, actions, new_obs, rewards, dones, infos)``;
 #: returning False stops the rollout (a callback's early stop).
 StepHook = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]], bool]
@@ -254,7 +249,7 @@ def rollout_segment(
         # of the step's cost).
         raw = observations[step]
         acting = raw.astype(np.float32) if normalizer is None else normalizer(raw)
-        actions[step] = mean_action(_finite(acting)) + noise[step]
+        actions[step] = mean_action(zero_non_finite(acting)) + noise[step]  # as sanitize repairs
         clipped = np.minimum(np.maximum(actions[step], low), high)  # np.clip costs more per call
         new_obs, rewards[step], dones[step], infos = env.step(clipped)
         observations[step + 1] = new_obs

@@ -26,6 +26,15 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 BUFFER_ARRAYS = ("observations", "actions", "rewards", "returns", "advantages", "values", "log_probs")
 
 
+def zero_non_finite(observations: np.ndarray) -> np.ndarray:
+    """
+    :param observations: a batch of observations
+    :return: the same, with non-finite entries replaced by 0 (the same object when all are finite)
+    """
+    finite = np.isfinite(observations)
+    return observations if finite.all() else np.where(finite, observations, 0).astype(observations.dtype)
+
+
 class NonFiniteGuard:
     """Counts repaired observations and dropped batches of one model, and reports the first drop."""
 
@@ -41,11 +50,11 @@ class NonFiniteGuard:
         :return: the same, with non-finite entries replaced by 0 (the same object when all are finite)
         """
         observations = np.asarray(observations)
-        finite = np.isfinite(observations)
-        if finite.all():
-            return observations
-        self._repaired_in_rollout += int((~finite).reshape(len(observations), -1).any(axis=1).sum())
-        return np.where(finite, observations, 0).astype(observations.dtype)
+        repaired = zero_non_finite(observations)
+        if repaired is not observations:
+            bad_rows = ~np.isfinite(observations).reshape(len(observations), -1).all(axis=1)
+            self._repaired_in_rollout += int(bad_rows.sum())
+        return repaired
 
     def wrap(self, env: VecEnv, last_obs: np.ndarray) -> tuple[VecEnv, np.ndarray]:
         """
