@@ -1,6 +1,7 @@
 """Natural Policy Gradient (Rajeswaran, Lowrey, Todorov, Kakade 2017), an SB3 ``OnPolicyAlgorithm``."""
 
 import copy
+import functools
 import inspect
 import math
 import zipfile
@@ -418,16 +419,7 @@ class NPG(OnPolicyAlgorithm):
         # One draw of the whole rollout's noise from the seeded PyTorch generator: reproducible and cheap.
         noise = th.randn(n_rollout_steps, env.num_envs, std.shape[0]).numpy() * std
 
-        def on_step(
-            step: int,
-            actions: np.ndarray,
-            new_obs: np.ndarray,
-            rewards: np.ndarray,
-            dones: np.ndarray,
-            infos: list[dict[str, Any]],
-        ) -> bool:
-            return self._after_step(env, callback, rollout_buffer, step, actions, new_obs, rewards, dones, infos)
-
+        on_step = functools.partial(self._after_step, env, callback, rollout_buffer)
         batch = rollout_segment(env, self._last_obs, mean_action, noise, on_step=on_step)
         if batch is None:
             return False
