@@ -579,16 +579,24 @@ def resolve_vecnormalize(
     return path, load_vecnormalize(path, make_env)
 
 
-def add_model_arguments(parser: argparse.ArgumentParser, vecnormalize: bool = True) -> None:
+def add_model_arguments(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup, vecnormalize: bool = True, many: bool = False
+) -> None:
     """
     Add the options that say how to load a model: ``--algo``, ``--vecnormalize`` and ``--no-vecnormalize``.
 
-    :param parser: a command line's parser
-    :param vecnormalize: add ``--vecnormalize`` (a command that takes several models may leave it out)
+    :param parser: a command line's parser, or one of its argument groups
+    :param vecnormalize: add ``--vecnormalize``
+    :param many: for a command of several models: ``--algo`` and ``--vecnormalize`` take one value or one per model
     """
-    parser.add_argument("--algo", help="ppo, sac, ... or module:Class such as sb3_npg:NPG (default: detected)")
+    nargs, each = ("+", " (one, or one per model)") if many else (None, "")
+    parser.add_argument(
+        "--algo", nargs=nargs, help=f"ppo, sac, ... or module:Class such as sb3_npg:NPG{each} (default: detected)"
+    )
     if vecnormalize:
-        parser.add_argument("--vecnormalize", help="VecNormalize .pkl (default: found beside the model)")
+        parser.add_argument(
+            "--vecnormalize", nargs=nargs, help=f"VecNormalize .pkl{each} (default: found beside the model)"
+        )
     parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
 
 

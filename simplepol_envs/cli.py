@@ -1,0 +1,269 @@
+"""
+The command-line convention shared by ``play``, ``getup``, ``filmstrip`` and ``robustness``: one parent parser
+(:func:`common_parser`) with ``--model``, ``--algo``, ``--vecnormalize``/``--no-vecnormalize``, ``--env``,
+``--env-kwargs key:value ...`` (read like rl-zoo's ``StoreDict``), ``--seed``, ``--episodes`` and ``--out DIR``
+(the folder a tool writes its files into, ``<out>/<name>.<suffix>``), and the argparse ``type`` functions that turn
+a bad number into a usage error (exit status 2) instead of a traceback.
+
+The old spellings still work for one release, with a deprecation warning on stderr: ``--out-dir DIR``
+(robustness), a JSON dict as the single ``--env-kwargs`` value, and ``--out FILE`` naming the file itself
+(``getup.csv``, ``filmstrip.png``, ``play.mp4``; see :func:`output_file`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import math
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from simplepol_envs.loading import add_model_arguments
+
+
+def deprecated(old: str, new: str) -> None:
+    """
+    Say on stderr that a spelling is deprecated.
+
+    :param old: the old spelling, as the user wrote it
+    :param new: what to write instead
+    """
+    print(f"warning: {old} is deprecated and will be removed in the next release; use {new}", file=sys.stderr)
+
+
+def _number(text: str, kind: type[int] | type[float]) -> int | float:
+    try:
+        return kind(text)
+    except ValueError:
+        article = "an integer" if kind is int else "a number"
+        raise argparse.ArgumentTypeError(f"expected {article}, got {text!r}") from None
+
+
+def positive_int(text: str) -> int:
+    """
+    An argparse ``type``: an integer >= 1.
+
+    :param text: the argument
+    :return: the number
+    """
+    value = int(_number(text, int))
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """
+    An argparse ``type``: an integer >= 0 (such as a seed).
+
+    :param text: the argument
+    :return: the number
+    """
+    value = int(_number(text, int))
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """
+    An argparse ``type``: a finite number.
+
+    :param text: the argument
+    :return: the number
+    """
+    value = float(_number(text, float))
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    """
+    An argparse ``type``: a finite number >= 0.
+
+    :param text: the argument
+    :return: the number
+    """
+    value = finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """
+    An argparse ``type``: a finite number > 0.
+
+    :param text: the argument
+    :return: the number
+    """
+    value = finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def parse_pairs(values: Sequence[str]) -> dict[str, Any]:
+    """
+    Read ``key:value`` pairs as rl-zoo's ``StoreDict`` does (the key ends at the first ``:``), each value a Python
+    literal (``ast.literal_eval``: ``1``, ``0.5``, ``True``, ``None``, ``"'text'"``, ``[1, 2]``).
+
+    :param values: the pairs
+    :return: the dict
+    :raise ValueError: naming a pair without ``:`` or a value that is not a literal
+    """
+    parsed = {}
+    for pair in values:
+        key, colon, text = pair.partition(":")
+        if not (colon and key):
+            raise ValueError(f"expected key:value, got {pair!r}")
+        try:
+            parsed[key] = ast.literal_eval(text)
+        except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+            raise ValueError(
+                f"the value of {key!r}, {text!r}, is not a Python literal (quote a string: {key}:\"'{text}'\")"
+            ) from None
+    return parsed
+
+
+class StoreDict(argparse.Action):
+    """
+    ``--env-kwargs key:value ...`` as a dict (see :func:`parse_pairs`); a single value that starts with ``{`` is
+    read as the JSON dict of the old spelling, with a deprecation warning.
+    """
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: str | Sequence[Any] | None,
+        option_string: str | None = None,
+    ) -> None:
+        values = [values] if isinstance(values, str) else list(values or [])
+        if len(values) == 1 and values[0].lstrip().startswith("{"):
+            try:
+                parsed = json.loads(values[0])
+            except json.JSONDecodeError as error:
+                parser.error(f"argument {option_string}: {values[0]!r} is not a JSON dict ({error})")
+            if not isinstance(parsed, dict):
+                parser.error(f"argument {option_string}: {values[0]!r} is not a JSON dict")
+            deprecated(f"{option_string} as a JSON dict", f"{option_string} key:value ... (e.g. max_episode_steps:100)")
+        else:
+            try:
+                parsed = parse_pairs(values)
+            except ValueError as error:
+                parser.error(f"argument {option_string}: {error}")
+        setattr(namespace, self.dest, parsed)
+
+
+class DeprecatedAlias(argparse.Action):
+    """An old option that stores into the new one's ``dest``, with a deprecation warning."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str, **kwargs: Any) -> None:
+        """
+        :param option_strings: the old option
+        :param dest: the new option's ``dest``
+        :param new: the new option, for the warning
+        :param kwargs: the other arguments of ``add_argument``
+        """
+        self.new = new
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: str | Sequence[Any] | None,
+        option_string: str | None = None,
+    ) -> None:
+        deprecated(str(option_string), self.new)
+        setattr(namespace, self.dest, values)
+
+
+def common_parser(
+    many_models: bool = False,
+    vecnormalize: bool = True,
+    episodes: int | None = 1,
+    out: str | None = None,
+    name: str | None = None,
+) -> argparse.ArgumentParser:
+    """
+    The parent parser of the tools (``argparse.ArgumentParser(parents=[common_parser()])``); a new one each call,
+    so that a tool's ``set_defaults`` changes only its own.
+
+    :param many_models: ``--model`` takes several models, ``--algo`` and ``--vecnormalize`` one or one per model
+    :param vecnormalize: add ``--vecnormalize``
+    :param episodes: the default of ``--episodes`` (``None``: no ``--episodes``, for a tool of one episode)
+    :param out: the default of ``--out`` (``None``: no files unless asked for)
+    :param name: the default of ``--name``, the stem of the files in ``--out`` (``None``: the tool chooses)
+    :return: the parser, without ``-h``
+    """
+    parser = argparse.ArgumentParser(add_help=False)
+    group = parser.add_argument_group("options shared by the simplepol commands")
+    group.add_argument(
+        "--model",
+        nargs="+" if many_models else None,
+        required=True,
+        help="saved SB3 model" + ("s" if many_models else "") + " (.zip) or rl-zoo run folder(s) holding <env>.zip",
+    )
+    add_model_arguments(group, vecnormalize=vecnormalize, many=many_models)
+    group.add_argument("--env", required=True, help="gymnasium id")
+    group.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        action=StoreDict,
+        default={},
+        metavar="KEY:VALUE",
+        help="constructor arguments of the env, each value a Python literal (e.g. max_episode_steps:100 "
+        "prone_fraction:0.5 \"name:'text'\")",
+    )
+    group.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first episode (default: 0)")
+    if episodes is not None:
+        group.add_argument(
+            "--episodes", type=positive_int, default=episodes, help="number of episodes (default: %(default)s)"
+        )
+    written = "%(default)s" if out is not None else "none written"
+    group.add_argument("--out", metavar="DIR", default=out, help=f"folder to write the files into (default: {written})")
+    group.add_argument("--name", default=name, help="stem of the files written in --out (default: %(default)s)")
+    return parser
+
+
+def output_file(out: str | None, name: str, suffix: str, option: str = "--out") -> str | None:
+    """
+    The file a tool writes: ``<out>/<name><suffix>``; or, for the old spelling ``--out FILE<suffix>`` (when ``out``
+    ends in ``suffix`` and is not a folder), that file, with a deprecation warning.
+
+    :param out: the ``--out`` folder, or ``None``
+    :param name: the file name's stem
+    :param suffix: its suffix, such as ``".csv"``
+    :param option: the option, for the warning
+    :return: the path, or ``None`` when ``out`` is ``None``
+    """
+    if out is None:
+        return None
+    if out.lower().endswith(suffix) and not os.path.isdir(out):
+        folder = os.path.dirname(out) or "."
+        deprecated(f"{option} {out} (a file)", f"{option} {folder} (the folder; it writes {name}{suffix} there)")
+        return out
+    return os.path.join(out, name + suffix)
+
+
+def per_model(values: Sequence[Any] | None, n_models: int, flag: str) -> list[Any]:
+    """
+    :param values: the values of an option that takes one value or one per model, or ``None``
+    :param n_models: the number of models
+    :param flag: the option, for the error
+    :return: one value per model (``None`` each when not given)
+    :raise ValueError: when there are neither one nor ``n_models`` values
+    """
+    if not values:
+        return [None] * n_models
+    if len(values) == 1:
+        return list(values) * n_models
+    if len(values) != n_models:
+        raise ValueError(f"{flag} takes one value or one per model ({n_models}), got {len(values)}")
+    return list(values)
