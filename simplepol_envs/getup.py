@@ -8,7 +8,10 @@ VecNormalize statistics saved with it.
 Example::
 
     python -m simplepol_envs.getup --env SimpleHopperDiverse-v0 \\
-        --model logs/npg/SimpleHopperDiverse-v0_1 logs/ppo/SimpleHopperDiverse-v0_1 --episodes 20 --within 2
+        --model logs/npg/SimpleHopperDiverse-v0_1 logs/ppo/SimpleHopperDiverse-v0_1 --episodes 20 --within 2 \\
+        --out results/getup
+
+writes the table to ``results/getup/getup.csv``.
 
 "Up" means the torso height (``qpos[1]``) above the stock healthy height, the lower end of the env's
 ``healthy_z_range`` (0.7 m for the Hopper, 0.8 m for the Walker).
@@ -17,7 +20,6 @@ Example::
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 from collections.abc import Callable, Sequence
@@ -27,9 +29,9 @@ import gymnasium as gym
 from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
+from simplepol_envs.cli import common_parser, output_file, per_model, positive_float, positive_int
 from simplepol_envs.extras import missing_extra
 from simplepol_envs.loading import (
-    add_model_arguments,
     check_spaces,
     load_model,
     model_file,
@@ -227,33 +229,27 @@ def format_table(table: pd.DataFrame) -> str:
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """
-    Command-line arguments of ``python -m simplepol_envs.getup``.
+    Command-line arguments of ``python -m simplepol_envs.getup`` (the shared ones: see :mod:`simplepol_envs.cli`).
 
     :param argv: arguments (``None``: ``sys.argv``)
-    :return: the parsed arguments
+    :return: the parsed arguments; ``csv`` is the table's file (``None``: none)
     """
     parser = argparse.ArgumentParser(
         prog="python -m simplepol_envs.getup",
         description="Share of lying starts a policy gets up from, how fast, and its speed then against from standing.",
+        parents=[common_parser(many_models=True, episodes=20, name="getup")],
     )
-    parser.add_argument(
-        "--model", nargs="+", required=True, help="saved SB3 model(s) (.zip) or zoo run folders holding <env>.zip"
-    )
-    parser.add_argument("--env", required=True, help="gymnasium id (SimpleHopperDiverse-v0, SimpleWalkerDiverse-v0)")
-    add_model_arguments(parser, vecnormalize=False)
-    parser.add_argument("--episodes", type=int, default=20, help="episodes per start (default: 20)")
-    parser.add_argument("--within", type=float, default=2.0, help="seconds to get up (default: 2)")
-    parser.add_argument("--seed", type=int, default=0, help="episode i is reset with seed + i (default: 0)")
+    parser.add_argument("--within", type=positive_float, default=2.0, help="seconds to get up (default: 2)")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
-    parser.add_argument("--max-episode-steps", type=int, help="time limit (default: the registered one)")
-    parser.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON dict of constructor arguments")
-    parser.add_argument("--out", metavar="CSV", help="also write the table to this CSV file")
-    return parser.parse_args(argv)
+    parser.add_argument("--max-episode-steps", type=positive_int, help="time limit (default: the registered one)")
+    args = parser.parse_args(argv)
+    args.csv = output_file(args.out, args.name, ".csv")
+    return args
 
 
 def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
     """
-    Evaluate each ``--model`` (see :func:`evaluate_getup`) and write ``--out`` if given.
+    Evaluate each ``--model`` (see :func:`evaluate_getup`) and write ``<out>/<name>.csv`` when ``--out`` is given.
 
     :param argv: command-line arguments (``None``: ``sys.argv``)
     :return: one row per model, the columns of :data:`COLUMNS`
@@ -262,19 +258,22 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
-    if not args.within > 0:
-        raise ValueError(f"--within must be positive (seconds), got {args.within}")
+    n_models = len(args.model)
+    algos = per_model(args.algo, n_models, "--algo")
+    vecnormalize_paths = per_model(args.vecnormalize, n_models, "--vecnormalize")
     env = make_env(args.env, "lying", args.env_kwargs)  # a clear error before loading any model
     print(f"up: torso above {healthy_height(env):g} m within {args.within:g} s of a lying start")
     env.close()
     rows = []
-    for given in args.model:
+    for given, algo, vecnormalize_path in zip(args.model, algos, vecnormalize_paths, strict=True):
         path = model_file(given, args.env)
-        model = load_model(path, args.algo)
+        model = load_model(path, algo)
         statistics, vec_normalize = resolve_vecnormalize(
-            path, args.env, lambda: simplepol_envs.make(args.env, **args.env_kwargs), search=not args.no_vecnormalize
+            path,
+            args.env,
+            lambda: simplepol_envs.make(args.env, **args.env_kwargs),
+            vecnormalize_path,
+            search=not args.no_vecnormalize,
         )
         print(f"{given}: {path} ({type(model).__name__}), VecNormalize: {statistics}")
         episodes = evaluate_getup(
@@ -290,9 +289,10 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
         )
         rows.append({"model": given, "env": args.env, **summarize(episodes)})
     table = pd.DataFrame(rows, columns=list(COLUMNS))
-    if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        table.to_csv(args.out, index=False)
+    if args.csv:
+        os.makedirs(os.path.dirname(os.path.abspath(args.csv)), exist_ok=True)
+        table.to_csv(args.csv, index=False)
+        print(f"wrote {args.csv}")
     return table
 
 

@@ -154,13 +154,14 @@ def zoo_run(tmp_path_factory):
 
 
 def test_command_on_zoo_run_folder_and_zip(zoo_run, tmp_path, capsys):
-    out = tmp_path / "tables" / "getup.csv"
+    out = tmp_path / "tables"
     models = [str(zoo_run), str(zoo_run / f"{HOPPER}.zip")]
     args = ["--model", *models, "--env", HOPPER, "--episodes", "2", "--within", "0.1", "--max-episode-steps", "30"]
     getup.main([*args, "--out", str(out)])
-    printed = capsys.readouterr().out
-    assert f"VecNormalize: {zoo_run / HOPPER / 'vecnormalize.pkl'}" in printed and "speed_after_up" in printed
-    table = pd.read_csv(out)
+    printed = capsys.readouterr()
+    assert f"VecNormalize: {zoo_run / HOPPER / 'vecnormalize.pkl'}" in printed.out and "speed_after_up" in printed.out
+    assert f"wrote {out / 'getup.csv'}" in printed.out and "deprecated" not in printed.err
+    table = pd.read_csv(out / "getup.csv")
     assert list(table.columns) == list(getup.COLUMNS)
     assert list(table["model"]) == models and (table["env"] == HOPPER).all() and (table["episodes"] == 2).all()
     # The same model, seeds and statistics give the same numbers.
@@ -168,15 +169,43 @@ def test_command_on_zoo_run_folder_and_zip(zoo_run, tmp_path, capsys):
     assert table.loc[0, "up_share"] == 0.0  # an untrained policy does not get up in 0.1 s
 
 
+def test_command_with_one_statistics_file_per_model_and_the_old_out_file(zoo_run, tmp_path, capsys):
+    statistics = zoo_run / HOPPER / "vecnormalize.pkl"
+    model = str(zoo_run / f"{HOPPER}.zip")
+    out = tmp_path / "old" / "table.csv"
+    args = ["--model", model, model, "--vecnormalize", str(statistics), str(statistics), "--env", HOPPER]
+    args += ["--episodes", "1", "--within", "0.1", "--env-kwargs", "max_episode_steps:10", "--out", str(out)]
+    table = getup.run(args)
+    printed = capsys.readouterr()
+    assert printed.out.count(f"VecNormalize: {statistics}") == 2
+    assert f"--out {out} (a file) is deprecated" in printed.err  # the old spelling still writes that file
+    pd.testing.assert_frame_equal(pd.read_csv(out), table)
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--episodes", "0"], "--episodes must be at least 1"),
-        (["--within", "0"], "--within must be positive"),
-        (["--within", "-1"], "--within must be positive"),
+        (["--episodes", "0"], "argument --episodes: must be an integer >= 1, got '0'"),
+        (["--within", "0"], "argument --within: must be a finite number > 0, got '0'"),
+        (["--within", "-1"], "argument --within: must be a finite number > 0, got '-1'"),
+        (["--within", "nan"], "argument --within: must be a finite number, got 'nan'"),
+        (["--max-episode-steps", "0"], "argument --max-episode-steps: must be an integer >= 1, got '0'"),
+        (["--env-kwargs", "prone_fraction:half"], "argument --env-kwargs: the value of 'prone_fraction', 'half'"),
+    ],
+)
+def test_bad_numbers_are_usage_errors(extra, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        getup.run(["--model", str(tmp_path / "missing.zip"), "--env", HOPPER, *extra])
+    assert stopped.value.code == 2 and message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
         (["--env", "SimpleSwimmerDiverse-v0"], "has no lying starts"),
         (["--env", "SimpleAntDiverse-v0"], "has no lying starts"),
-        (["--env-kwargs", '{"prone_fraction": 0.5}'], "prone_fraction is set by the evaluation"),
+        (["--env-kwargs", "prone_fraction:0.5"], "prone_fraction is set by the evaluation"),
+        (["--env-kwargs", '{"prone_fraction": 0.5}'], "prone_fraction is set by the evaluation"),  # old JSON form
         (["--env", "NoSuchEnv-v0"], "Unknown environment"),
     ],
 )
