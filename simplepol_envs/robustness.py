@@ -6,7 +6,7 @@ Example::
 
     python -m simplepol_envs.robustness --env SimpleHopperPeaked-v0 \\
         --model diverse.zip peaked.zip terminate.zip --label Diverse Peaked Terminate \\
-        --magnitudes -150 -100 -50 0 50 100 150 --episodes 5 --out-dir results/robustness
+        --magnitudes -150 -100 -50 0 50 100 150 --episodes 5 --out results/robustness
 
 Evaluating all training configurations on the same env id with the same seeds starts every policy
 from the same positions and velocities, as in Figure 5.
@@ -15,7 +15,6 @@ from the same positions and velocities, as in Figure 5.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 from collections.abc import Sequence
@@ -29,6 +28,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
 from simplepol_envs._utils import forward_direction, is_number, torso_id
+from simplepol_envs.cli import DeprecatedAlias, common_parser, finite_float, per_model, positive_int
 from simplepol_envs.extras import missing_extra
 from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn, resolve_vecnormalize, zoo_run
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
@@ -233,16 +233,6 @@ def model_label(model: str) -> str:
     return os.path.splitext(os.path.basename(os.path.normpath(model)))[0]
 
 
-def _per_model(values: Sequence[str] | None, n_models: int, flag: str) -> list[str | None]:
-    if not values:
-        return [None] * n_models
-    if len(values) == 1:
-        return list(values) * n_models
-    if len(values) != n_models:
-        raise ValueError(f"{flag} takes one value or one per model ({n_models}), got {len(values)}")
-    return list(values)
-
-
 def seconds(text: str) -> float:
     """
     An argparse ``type`` for a time: a finite number of seconds >= 0 (``nan`` would mean a push that never ends).
@@ -261,7 +251,7 @@ def seconds(text: str) -> float:
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """
-    Command-line arguments of ``python -m simplepol_envs.robustness``.
+    Command-line arguments of ``python -m simplepol_envs.robustness`` (the shared ones: see :mod:`simplepol_envs.cli`).
 
     :param argv: arguments (``None``: ``sys.argv``)
     :return: the parsed arguments
@@ -269,37 +259,25 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m simplepol_envs.robustness",
         description="Distance travelled by trained policies under a sweep of pushes or turns (Figure 5).",
+        parents=[common_parser(many_models=True, episodes=5, out="results/robustness")],
     )
-    parser.add_argument(
-        "--model", nargs="+", required=True, help="saved SB3 model(s) (.zip) or zoo run folders holding <env>.zip"
-    )
-    parser.add_argument("--env", required=True, help="gymnasium id of the evaluation env")
     parser.add_argument("--label", nargs="+", help="name of each model in the table and plot")
-    parser.add_argument(
-        "--algo", nargs="+", help="algorithm per model (ppo, sac, ... or module:Class such as sb3_npg:NPG)"
-    )
-    parser.add_argument(
-        "--vecnormalize", nargs="+", help="VecNormalize .pkl per model (default: found beside the model)"
-    )
-    parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
     parser.add_argument("--perturbation", choices=("auto", "push", "turn"), default="auto")
-    parser.add_argument("--magnitudes", nargs="+", type=float, help="push forces (N) or turn angles (rad)")
-    parser.add_argument("--episodes", type=int, default=5, help="episodes per magnitude")
+    parser.add_argument("--magnitudes", nargs="+", type=finite_float, help="push forces (N) or turn angles (rad)")
     parser.add_argument("--time", type=seconds, default=2.0, help="perturbation start (s of simulated time)")
     parser.add_argument("--duration", type=seconds, default=0.5, help="push duration (s)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--max-steps", type=int, help="cut episodes after this many steps")
+    parser.add_argument("--max-steps", type=positive_int, help="cut episodes after this many steps")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
-    parser.add_argument("--env-kwargs", type=json.loads, default={}, help="JSON dict of gym.make arguments")
-    parser.add_argument("--out-dir", default="results/robustness", help="folder for the outputs")
-    parser.add_argument("--name", help="file name stem (default: the env id)")
+    parser.add_argument(
+        "--out-dir", dest="out", action=DeprecatedAlias, new="--out", metavar="DIR", help="deprecated: --out"
+    )
     return parser.parse_args(argv)
 
 
 def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
     """
     Run the evaluation and write ``<name>.csv`` (summary per magnitude), ``<name>_episodes.csv``
-    and ``<name>.png`` in ``--out-dir``.
+    and ``<name>.png`` (``<name>``: ``--name``, else the env id) in the ``--out`` folder.
 
     :param argv: command-line arguments (``None``: ``sys.argv``)
     :return: the summary table
@@ -309,12 +287,12 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
     torch.set_num_threads(1)
     args = parse_args(argv)
     n_models = len(args.model)
-    labels = _per_model(args.label, n_models, "--label")
+    labels = per_model(args.label, n_models, "--label")
     labels = [label or model_label(given) for label, given in zip(labels, args.model, strict=True)]
     if len(set(labels)) < n_models:
         raise ValueError(f"Two models have the same label ({', '.join(labels)}): name them with --label")
-    algos = _per_model(args.algo, n_models, "--algo")
-    vecnormalize_paths = _per_model(args.vecnormalize, n_models, "--vecnormalize")
+    algos = per_model(args.algo, n_models, "--algo")
+    vecnormalize_paths = per_model(args.vecnormalize, n_models, "--vecnormalize")
 
     tables = []
     for given, label, algo, vecnormalize_path in zip(args.model, labels, algos, vecnormalize_paths, strict=True):
@@ -349,9 +327,9 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
     if not episodes["perturbed"].all():
         print(f"warning: {int((~episodes['perturbed']).sum())} episode(s) ended before the perturbation at --time")
 
-    os.makedirs(args.out_dir, exist_ok=True)
+    os.makedirs(args.out, exist_ok=True)
     name = args.name or args.env.split(":")[-1]
-    stem = os.path.join(args.out_dir, name)
+    stem = os.path.join(args.out, name)
     episodes.to_csv(stem + "_episodes.csv", index=False)
     summary.to_csv(stem + ".csv", index=False)
     kind = summary["perturbation"].iloc[0]

@@ -48,7 +48,7 @@ def test_cli_writes_csv_and_png(hopper_model, tmp_path):
     out = tmp_path / "out"
     args = ["--model", hopper_model, hopper_model, "--label", "first", "second", "--env", "SimpleHopperPeaked-v0"]
     args += ["--magnitudes", "-300", "0", "300", "--episodes", "2", "--time", "0.2", "--max-steps", "150"]
-    summary = robustness.run([*args, "--out-dir", str(out), "--name", "hopper"])
+    summary = robustness.run([*args, "--out", str(out), "--name", "hopper"])
 
     table = pd.read_csv(out / "hopper.csv")
     assert list(table["magnitude"]) == [-300.0, 0.0, 300.0] * 2
@@ -71,7 +71,7 @@ def test_module_command_exits_cleanly(hopper_model, tmp_path):
     command = [sys.executable, "-m", "simplepol_envs.robustness", "--model", hopper_model]
     command += ["--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "50", "--episodes", "1", "--max-steps", "10"]
     result = subprocess.run(
-        [*command, "--out-dir", str(tmp_path)], capture_output=True, text=True, timeout=300, cwd=tmp_path
+        [*command, "--out", str(tmp_path)], capture_output=True, text=True, timeout=300, cwd=tmp_path
     )
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "SimpleHopperPeaked-v0.csv").exists() and (tmp_path / "SimpleHopperPeaked-v0.png").exists()
@@ -175,7 +175,7 @@ def test_vecnormalize_from_zoo_layout(hopper_model, tmp_path):
 
     # The CLI finds and uses the statistics by itself.
     args = ["--model", str(model_path), "--env", env_id, "--magnitudes", "0", "--episodes", "1"]
-    summary = robustness.run([*args, "--max-steps", "20", "--out-dir", str(tmp_path / "out")])
+    summary = robustness.run([*args, "--max-steps", "20", "--out", str(tmp_path / "out")])
     assert len(summary) == 1 and os.path.exists(tmp_path / "out" / f"{env_id}.png")
 
 
@@ -198,7 +198,7 @@ def test_non_finite_or_negative_times_stop_the_parser_naming_the_option(option, 
 def test_a_zip_of_another_algorithm_is_refused(tmp_path):
     trpo = str(tmp_path / "trpo.zip")
     TRPO("MlpPolicy", "SimpleHopperPeaked-v0", n_steps=64, batch_size=64, device="cpu").save(trpo)
-    args = ["--model", trpo, "--algo", "ppo", "--env", "SimpleHopperPeaked-v0", "--out-dir", str(tmp_path)]
+    args = ["--model", trpo, "--algo", "ppo", "--env", "SimpleHopperPeaked-v0", "--out", str(tmp_path)]
     with pytest.raises(ValueError, match=r"trpo\.zip' was not saved by PPO .*it fits trpo: pass --algo trpo"):
         robustness.run(args)
     assert not any(tmp_path.glob("*.csv"))
@@ -216,7 +216,7 @@ def test_zoo_run_folders_as_models(hopper_model, tmp_path, capsys):
         )
         runs.append(str(run))
     args = ["--model", *runs, "--env", env_id, "--magnitudes", "0", "--episodes", "1", "--max-steps", "5"]
-    summary = robustness.run([*args, "--out-dir", str(tmp_path / "out")])
+    summary = robustness.run([*args, "--out", str(tmp_path / "out")])
     assert list(summary["model"]) == [f"ppo/{env_id}_1", f"a2c/{env_id}_1"]
     printed = capsys.readouterr()
     assert f"ppo/{env_id}_1: {runs[0]}/{env_id}.zip (PPO), VecNormalize: None" in printed.out
@@ -228,7 +228,7 @@ def test_zoo_run_folders_as_models(hopper_model, tmp_path, capsys):
     )
     missing = os.path.join(runs[0], env_id, "vecnormalize.pkl")
     with pytest.raises(ValueError, match=re.escape(f"its VecNormalize statistics {missing!r} are missing")):
-        robustness.run([*args, "--out-dir", str(tmp_path / "out")])
+        robustness.run([*args, "--out", str(tmp_path / "out")])
 
 
 def test_models_with_the_same_default_label_need_labels(hopper_model, tmp_path):
@@ -241,6 +241,36 @@ def test_models_with_the_same_default_label_need_labels(hopper_model, tmp_path):
 
 def test_a_bare_zip_without_statistics_is_evaluated_with_a_warning(hopper_model, tmp_path, capsys):
     args = ["--model", hopper_model, "--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "--episodes", "1"]
-    robustness.run([*args, "--max-steps", "5", "--out-dir", str(tmp_path)])
+    robustness.run([*args, "--max-steps", "5", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert f"warning: no VecNormalize statistics for {hopper_model!r}" in err and "raw observations" in err
+
+
+def test_the_old_out_dir_still_names_the_folder_with_a_deprecation_warning(hopper_model, tmp_path, capsys):
+    args = ["--model", hopper_model, "--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "--episodes", "1"]
+    robustness.run([*args, "--max-steps", "5", "--no-vecnormalize", "--out-dir", str(tmp_path / "old")])
+    assert (tmp_path / "old" / "SimpleHopperPeaked-v0.csv").exists()
+    assert (
+        "warning: --out-dir is deprecated and will be removed in the next release; use --out" in capsys.readouterr().err
+    )
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--magnitudes", "nan", "must be a finite number, got 'nan'"),
+        ("--episodes", "0", "must be an integer >= 1, got '0'"),
+        ("--max-steps", "-5", "must be an integer >= 1, got '-5'"),
+        ("--seed", "-1", "must be an integer >= 0, got '-1'"),
+    ],
+)
+def test_bad_numbers_stop_the_parser_naming_the_option(option, value, message, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        robustness.parse_args(["--model", "m.zip", "--env", "SimpleHopperPeaked-v0", option, value])
+    assert stopped.value.code == 2 and f"argument {option}: {message}" in capsys.readouterr().err
+
+
+def test_env_kwargs_are_key_value_pairs(hopper_model, tmp_path):
+    args = ["--model", hopper_model, "--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "--episodes", "1"]
+    summary = robustness.run([*args, "--env-kwargs", "max_episode_steps:7", "--out", str(tmp_path)])
+    assert summary["length_mean"].tolist() == [7.0]
