@@ -6,7 +6,9 @@ Stable-Baselines3 model (through ``model.predict``) and the VecNormalize statist
 Headless (``MUJOCO_GL=egl``)::
 
     MUJOCO_GL=egl python -m simplepol_envs.filmstrip --model logs/npg/SimpleHopperDiverse-v0_1 \\
-        --env SimpleHopperDiverse-v0 --out hopper_getup.png --video hopper_getup.mp4
+        --env SimpleHopperDiverse-v0 --out figures --name hopper_getup --video
+
+writes ``figures/hopper_getup.png`` and ``figures/hopper_getup.mp4``.
 """
 
 from __future__ import annotations
@@ -22,9 +24,9 @@ import numpy as np
 
 import simplepol_envs
 from simplepol_envs._utils import video_writer
+from simplepol_envs.cli import common_parser, deprecated, output_file, positive_float, positive_int
 from simplepol_envs.extras import missing_extra
 from simplepol_envs.loading import (
-    add_model_arguments,
     check_spaces,
     load_model,
     model_file,
@@ -169,34 +171,36 @@ def save_filmstrip(strip: Filmstrip, path: str, title: str | None = None, dpi: i
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """
-    Command-line arguments of ``python -m simplepol_envs.filmstrip``.
+    Command-line arguments of ``python -m simplepol_envs.filmstrip`` (the shared ones: see :mod:`simplepol_envs.cli`).
 
     :param argv: arguments (``None``: ``sys.argv``)
-    :return: the parsed arguments
+    :return: the parsed arguments; ``png`` and ``mp4`` are the files to write (``mp4``: ``None`` without ``--video``)
     """
     parser = argparse.ArgumentParser(
         prog="python -m simplepol_envs.filmstrip",
         description="A row of frames of one episode from a lying start (the paper's Figure 2), and an mp4 of it.",
+        parents=[common_parser(episodes=None, out=".", name="filmstrip")],
     )
-    parser.add_argument("--model", required=True, help="saved SB3 model (.zip) or a zoo run folder holding <env>.zip")
-    parser.add_argument("--env", required=True, help="gymnasium id")
-    parser.add_argument("--out", required=True, metavar="OUT.png", help="the filmstrip image")
-    parser.add_argument("--video", metavar="OUT.mp4", help="also write the episode as an mp4")
-    parser.add_argument("--video-steps", type=int, help="steps in the video (default: to the last frame)")
-    add_model_arguments(parser)
+    parser.add_argument(
+        "--video",
+        nargs="?",
+        const="",
+        metavar="OUT.mp4",
+        help="also write the episode as <out>/<name>.mp4 (a file named here: deprecated)",
+    )
+    parser.add_argument("--video-steps", type=positive_int, help="steps in the video (default: to the last frame)")
     parser.add_argument(
         "--start",
         choices=sorted(STARTS),
         default="lying",
         help="lying or standing start of the Hopper/Walker tasks, or the env's own (default: lying)",
     )
-    parser.add_argument("--frames", type=int, default=8, help="frames in the filmstrip (default: 8)")
-    parser.add_argument("--every", type=int, default=25, help="steps between two frames (default: 25)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the episode")
+    parser.add_argument("--frames", type=positive_int, default=8, help="frames in the filmstrip (default: 8)")
+    parser.add_argument("--every", type=positive_int, default=25, help="steps between two frames (default: 25)")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
-    parser.add_argument("--width", type=int, default=240)
-    parser.add_argument("--height", type=int, default=240)
-    parser.add_argument("--fps", type=float, default=30.0, help="approximate video frame rate")
+    parser.add_argument("--width", type=positive_int, default=240)
+    parser.add_argument("--height", type=positive_int, default=240)
+    parser.add_argument("--fps", type=positive_float, default=30.0, help="approximate video frame rate")
     parser.add_argument("--title", help="title above the filmstrip")
     parser.add_argument(
         "--camera",
@@ -204,7 +208,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help=f"MuJoCo camera to film with (default: the model's {TRACKING_CAMERA!r} camera, which follows the body, "
         "where it has one, else the env's default view)",
     )
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    args.png = output_file(args.out, args.name, ".png")
+    args.mp4 = None
+    if args.video:
+        deprecated(f"--video {args.video} (a file)", "--video (it writes <out>/<name>.mp4)")
+        args.mp4 = args.video
+    elif args.video is not None:
+        args.mp4 = os.path.splitext(args.png)[0] + ".mp4"
+    if args.start != "any" and "prone_fraction" in args.env_kwargs:
+        parser.error(f"argument --env-kwargs: prone_fraction is set by --start {args.start} (use --start any)")
+    return args
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -221,26 +235,30 @@ def main(argv: Sequence[str] | None = None) -> None:
     model = load_model(path, args.algo)
     start = STARTS[args.start]
     try:
-        env = make_render_env(args.env, args.width, args.height, args.camera, **start)
+        env = make_render_env(args.env, args.width, args.height, args.camera, **args.env_kwargs, **start)
     except TypeError as error:
         raise ValueError(f"{args.env} has no lying or standing starts; use --start any ({error})") from error
     check_spaces(model, env, model_name=path, env_name=args.env)
     statistics, vec_normalize = resolve_vecnormalize(
-        path, args.env, lambda: simplepol_envs.make(args.env), args.vecnormalize, search=not args.no_vecnormalize
+        path,
+        args.env,
+        lambda: simplepol_envs.make(args.env, **args.env_kwargs),
+        args.vecnormalize,
+        search=not args.no_vecnormalize,
     )
     act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
     strip = record_episode(
-        env, act, args.frames, args.every, args.seed, args.video, args.video_steps, target_fps=args.fps
+        env, act, args.frames, args.every, args.seed, args.mp4, args.video_steps, target_fps=args.fps
     )
-    save_filmstrip(strip, args.out, title=args.title)
+    save_filmstrip(strip, args.png, title=args.title)
     healthy_z = getattr(env.unwrapped, "_healthy_z_range", None)
-    message = f"wrote {args.out} ({len(strip.frames)} frames, every {args.every * strip.dt:.3f} s"
+    message = f"wrote {args.png} ({len(strip.frames)} frames, every {args.every * strip.dt:.3f} s"
     message += f"; VecNormalize {statistics})" if statistics else "; no VecNormalize)"
     if healthy_z is not None:
         when = up_time(strip, healthy_z[0])
         message += f"; torso above {healthy_z[0]} m " + (f"at {when:.2f} s" if when is not None else "never")
-    if args.video:
-        message += f"; wrote {args.video} ({strip.video_frames} frames)"
+    if args.mp4:
+        message += f"; wrote {args.mp4} ({strip.video_frames} frames)"
     print(message)
     env.close()
 

@@ -70,18 +70,55 @@ def test_record_episode_from_a_lying_start(tmp_path):
 
 
 def test_command_on_a_zoo_run_folder(zoo_run, tmp_path, capsys):
-    out, video = tmp_path / "figures" / "getup.png", tmp_path / "figures" / "getup.mp4"
-    args = ["--model", str(zoo_run), "--env", ENV_ID, "--out", str(out), "--video", str(video)]
+    out = tmp_path / "figures"
+    args = ["--model", str(zoo_run), "--env", ENV_ID, "--out", str(out), "--video"]
     filmstrip.main([*args, "--frames", "3", "--every", "8", "--width", "32", "--height", "32"])
-    printed = capsys.readouterr().out
-    assert f"VecNormalize {zoo_run / ENV_ID / 'vecnormalize.pkl'}" in printed and "torso above 0.7 m" in printed
-    assert iio.imread(out).shape[1] == 3 * 32
-    assert iio.imread(video).shape[0] == 5  # steps 0, 4, 8, 12, 16
+    printed = capsys.readouterr()
+    assert f"VecNormalize {zoo_run / ENV_ID / 'vecnormalize.pkl'}" in printed.out and "torso above 0.7 m" in printed.out
+    assert "deprecated" not in printed.err
+    assert iio.imread(out / "filmstrip.png").shape[1] == 3 * 32
+    assert iio.imread(out / "filmstrip.mp4").shape[0] == 5  # steps 0, 4, 8, 12, 16
+
+
+def test_the_old_out_and_video_files_are_still_written_with_deprecation_warnings(zoo_run, tmp_path, capsys):
+    out, video = tmp_path / "old" / "getup.png", tmp_path / "old" / "getup.mp4"
+    args = ["--model", str(zoo_run), "--env", ENV_ID, "--out", str(out), "--video", str(video)]
+    filmstrip.main([*args, "--frames", "2", "--every", "4", "--width", "16", "--height", "16"])
+    err = capsys.readouterr().err
+    assert f"--out {out} (a file) is deprecated" in err and f"--video {video} (a file) is deprecated" in err
+    assert out.read_bytes()[:8] == PNG_SIGNATURE and iio.imread(video).shape[0] == 2  # steps 0 and 4
+
+
+def test_name_and_env_kwargs_of_the_command(tmp_path):
+    args = filmstrip.parse_args(["--model", "m.zip", "--env", ENV_ID, "--out", str(tmp_path), "--name", "hop"])
+    assert (args.png, args.mp4) == (str(tmp_path / "hop.png"), None)
+    args = filmstrip.parse_args(["--model", "m.zip", "--env", ENV_ID, "--name", "hop", "--video"])
+    assert (args.png, args.mp4) == (os.path.join(".", "hop.png"), os.path.join(".", "hop.mp4"))
+    args = filmstrip.parse_args(
+        ["--model", "m.zip", "--env", ENV_ID, "--start", "any", "--env-kwargs", "prone_fraction:0.5"]
+    )
+    assert args.env_kwargs == {"prone_fraction": 0.5}
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--frames", "0"], "argument --frames: must be an integer >= 1, got '0'"),
+        (["--every", "-2"], "argument --every: must be an integer >= 1, got '-2'"),
+        (["--fps", "inf"], "argument --fps: must be a finite number, got 'inf'"),
+        (["--width", "wide"], "argument --width: expected an integer, got 'wide'"),
+        (["--env-kwargs", "prone_fraction:0.5"], "prone_fraction is set by --start lying (use --start any)"),
+    ],
+)
+def test_bad_values_are_usage_errors(extra, message, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        filmstrip.parse_args(["--model", "m.zip", "--env", ENV_ID, *extra])
+    assert stopped.value.code == 2 and message in capsys.readouterr().err
 
 
 def test_lying_start_needs_a_planar_task(zoo_run, tmp_path):
     args = ["--model", str(zoo_run / f"{ENV_ID}.zip"), "--env", "SimpleSwimmerDiverse-v0"]
-    args += ["--out", str(tmp_path / "s.png")]
+    args += ["--out", str(tmp_path)]
     with pytest.raises(ValueError, match="no lying or standing starts"):
         filmstrip.main(args)
 
@@ -95,7 +132,20 @@ def test_command_infers_the_algorithm_of_a_zoo_run_folder_of_a_name_rl_zoo_does_
     NPG("MlpPolicy", ENV_ID, n_steps=64, batch_size=64, seed=0, device="cpu").save(run / f"{ENV_ID}.zip")
     out = tmp_path / "strip.png"
     filmstrip.main(
-        ["--model", str(run), "--env", ENV_ID, "--out", str(out), "--frames", "2", "--every", "2"]
+        [
+            "--model",
+            str(run),
+            "--env",
+            ENV_ID,
+            "--out",
+            str(tmp_path),
+            "--name",
+            "strip",
+            "--frames",
+            "2",
+            "--every",
+            "2",
+        ]
     )  # no --algo
     printed = capsys.readouterr()
     assert f"wrote {out} (2 frames" in printed.out and "no VecNormalize" in printed.out
