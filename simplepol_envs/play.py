@@ -6,16 +6,19 @@ twist it with Ctrl + left-drag; scripted ``--push`` / ``--turn`` perturbations a
 
     python -m simplepol_envs.play --model hopper.zip --env SimpleHopperDiverse-v0
 
-Headless (``MUJOCO_GL=egl``), record an mp4 with scripted perturbations (default: a 100 N push at
+Headless (``MUJOCO_GL=egl``), ``--out DIR`` records an mp4 with scripted perturbations (default: a 100 N push at
 2 s, or a pi/2 turn at 2 s for a body that can turn)::
 
     MUJOCO_GL=egl python -m simplepol_envs.play --model hopper.zip --env SimpleHopperDiverse-v0 \\
-        --record hopper.mp4 --push 150@2 --push -150@5
+        --out videos --push 150@2 --push -150@5
+
+writes ``videos/play.mp4``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import sys
@@ -28,8 +31,15 @@ import numpy as np
 
 import simplepol_envs
 from simplepol_envs._utils import video_writer
+from simplepol_envs.cli import (
+    common_parser,
+    deprecated,
+    non_negative_float,
+    output_file,
+    positive_float,
+    positive_int,
+)
 from simplepol_envs.loading import (
-    add_model_arguments,
     check_spaces,
     load_model,
     model_file,
@@ -71,7 +81,8 @@ def attach_negative_events(argv: Sequence[str], options: Sequence[str] = ("--pus
 
 def parse_event(text: str) -> tuple[float, float]:
     """
-    Parse a scripted perturbation ``MAGNITUDE@TIME`` (e.g. ``150@2.0``, ``-1.57@3``).
+    Parse a scripted perturbation ``MAGNITUDE@TIME`` (e.g. ``150@2.0``, ``-1.57@3``): a finite magnitude at a
+    finite time >= 0 (s).
 
     :param text: the argument
     :return: ``(magnitude, time)``
@@ -80,6 +91,10 @@ def parse_event(text: str) -> tuple[float, float]:
         magnitude, when = (float(part) for part in text.split("@"))
     except ValueError as error:
         raise argparse.ArgumentTypeError(f"expected MAGNITUDE@TIME such as 100@2.0, got {text!r}") from error
+    if not math.isfinite(magnitude):
+        raise argparse.ArgumentTypeError(f"the magnitude must be finite, got {text!r}")
+    if not (math.isfinite(when) and when >= 0):
+        raise argparse.ArgumentTypeError(f"the time must be a finite number of seconds >= 0, got {text!r}")
     return magnitude, when
 
 
@@ -158,13 +173,13 @@ def view(env: gym.Env, act: Callable[[Any], Any], seed: int = 0, n_steps: int | 
     import mujoco.viewer
 
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise RuntimeError("No display for the MuJoCo viewer; record a video headless with --record out.mp4")
+        raise RuntimeError("No display for the MuJoCo viewer; record a video headless with --out DIR")
     unwrapped = env.unwrapped
     obs, _ = env.reset(seed=seed)
     try:
         viewer = mujoco.viewer.launch_passive(unwrapped.model, unwrapped.data)
     except Exception as error:  # no display, or no GL
-        raise RuntimeError(f"Cannot open the MuJoCo viewer ({error}); use --record out.mp4 headless") from error
+        raise RuntimeError(f"Cannot open the MuJoCo viewer ({error}); use --out DIR headless") from error
     episode, step = 0, 0
     with viewer:
         while viewer.is_running():
@@ -180,41 +195,51 @@ def view(env: gym.Env, act: Callable[[Any], Any], seed: int = 0, n_steps: int | 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """
-    Command-line arguments of ``python -m simplepol_envs.play``.
+    Command-line arguments of ``python -m simplepol_envs.play`` (the shared ones: see :mod:`simplepol_envs.cli`).
 
     :param argv: arguments (``None``: ``sys.argv``)
-    :return: the parsed arguments
+    :return: the parsed arguments; ``mp4`` is the video to record (``None``: the interactive viewer)
     """
     parser = argparse.ArgumentParser(
         prog="python -m simplepol_envs.play",
-        description="Watch a trained policy in the MuJoCo viewer, or record it headless with --record.",
+        description="Watch a trained policy in the MuJoCo viewer, or record it headless into --out.",
+        parents=[common_parser(episodes=1, name="play")],
     )
-    parser.add_argument("--model", required=True, help="saved SB3 model (.zip) or a zoo run folder holding <env>.zip")
-    parser.add_argument("--env", required=True, help="gymnasium id")
-    add_model_arguments(parser)
-    parser.add_argument("--record", metavar="OUT.mp4", help="record a video headless instead of viewing")
+    parser.add_argument(
+        "--record", metavar="OUT.mp4", help="deprecated: --out DIR records <out>/<name>.mp4 (this writes OUT.mp4)"
+    )
     parser.add_argument(
         "--push", type=parse_event, action="append", default=[], metavar="FORCE@TIME", help="e.g. 150@2 or -150@5"
     )
     parser.add_argument(
         "--turn", type=parse_event, action="append", default=[], metavar="ANGLE@TIME", help="e.g. 1.57@2 or -1.57@2"
     )
-    parser.add_argument("--push-duration", type=float, default=0.5, help="duration of each push (s)")
+    parser.add_argument("--push-duration", type=non_negative_float, default=0.5, help="duration of each push (s)")
     parser.add_argument("--no-perturbation", action="store_true", help="record without the default script")
-    parser.add_argument("--episodes", type=int, default=1, help="episodes to record")
-    parser.add_argument("--steps", type=int, help="steps per episode at most")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--steps", type=positive_int, help="steps per episode at most")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
-    parser.add_argument("--width", type=int, default=480)
-    parser.add_argument("--height", type=int, default=480)
-    parser.add_argument("--fps", type=float, default=30.0, help="approximate video frame rate")
+    parser.add_argument("--width", type=positive_int, default=480)
+    parser.add_argument("--height", type=positive_int, default=480)
+    parser.add_argument("--fps", type=positive_float, default=30.0, help="approximate video frame rate")
     parser.add_argument(
         "--camera",
         default=None,
         help=f"MuJoCo camera of the recording (default: the model's {TRACKING_CAMERA!r} camera, which follows the "
         "body, where it has one, else the env's default view)",
     )
-    return parser.parse_args(attach_negative_events(sys.argv[1:] if argv is None else argv))
+    args = parser.parse_args(attach_negative_events(sys.argv[1:] if argv is None else argv))
+    try:
+        args.turn = [(checked_turn_angle(angle), when) for angle, when in args.turn]
+    except ValueError as error:
+        parser.error(f"argument --turn: {error}")
+    if args.record is not None:
+        if args.out is not None:
+            parser.error("argument --record: give --out DIR alone (--record FILE is its deprecated spelling)")
+        deprecated(f"--record {args.record}", "--out DIR (it records <out>/<name>.mp4)")
+        args.mp4 = args.record
+    else:
+        args.mp4 = output_file(args.out, args.name, ".mp4")
+    return args
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -227,34 +252,24 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    if not (np.isfinite(args.push_duration) and args.push_duration >= 0):
-        raise ValueError(f"--push-duration must be non-negative and finite, got {args.push_duration}")
-    if not (np.isfinite(args.fps) and args.fps > 0):
-        raise ValueError(f"--fps must be a finite number > 0, got {args.fps}")
-    for name in ("episodes", "width", "height") + (("steps",) if args.steps is not None else ()):
-        if getattr(args, name) < 1:
-            raise ValueError(f"--{name} must be at least 1, got {getattr(args, name)}")
-    for magnitude, when in args.push + args.turn:
-        if not (np.isfinite(when) and when >= 0):
-            raise ValueError(f"Perturbation times must be non-negative and finite, got {when}")
-        if not np.isfinite(magnitude):
-            raise ValueError(f"Perturbation magnitudes must be finite, got {magnitude}")
-    args.turn = [(checked_turn_angle(angle), when) for angle, when in args.turn]
-
     path = model_file(args.model, args.env)
     model = load_model(path, args.algo)
-    if args.record:
-        env = make_render_env(args.env, args.width, args.height, args.camera)
+    if args.mp4:
+        env = make_render_env(args.env, args.width, args.height, args.camera, **args.env_kwargs)
     else:
-        env = simplepol_envs.make(args.env)
+        env = simplepol_envs.make(args.env, **args.env_kwargs)
     check_spaces(model, env, model_name=path, env_name=args.env)
     _, vec_normalize = resolve_vecnormalize(
-        path, args.env, lambda: simplepol_envs.make(args.env), args.vecnormalize, search=not args.no_vecnormalize
+        path,
+        args.env,
+        lambda: simplepol_envs.make(args.env, **args.env_kwargs),
+        args.vecnormalize,
+        search=not args.no_vecnormalize,
     )
     act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
 
     pushes, turns = args.push, args.turn
-    if args.record and not (pushes or turns or args.no_perturbation):
+    if args.mp4 and not (pushes or turns or args.no_perturbation):
         pushes, turns = ([], [(np.pi / 2, 2.0)]) if can_turn(env) else ([(100.0, 2.0)], [])
     if args.steps is not None:
         length = args.steps * env.unwrapped.dt
@@ -266,9 +281,9 @@ def main(argv: Sequence[str] | None = None) -> None:
                 "raise --steps or move the perturbation earlier"
             )
     env = scripted_env(env, pushes, turns, args.push_duration)
-    if args.record:
-        frames = record(env, act, args.record, args.steps, args.episodes, args.seed, args.fps)
-        print(f"wrote {args.record} ({frames} frames; pushes {pushes}, turns {turns})")
+    if args.mp4:
+        frames = record(env, act, args.mp4, args.steps, args.episodes, args.seed, args.fps)
+        print(f"wrote {args.mp4} ({frames} frames; pushes {pushes}, turns {turns})")
     else:
         view(env, act, args.seed, args.steps)
     env.close()
