@@ -1,0 +1,201 @@
+"""The command-line convention shared by the simplepol commands: the parent parser, its types and old spellings."""
+
+import argparse
+import configparser
+import importlib
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from simplepol_envs import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+TOOLS = ("play", "getup", "filmstrip", "robustness")
+BASE = ["--model", "m.zip", "--env", "SimpleHopperDiverse-v0"]
+
+
+def parser(**kwargs) -> argparse.ArgumentParser:
+    return argparse.ArgumentParser(prog="tool", parents=[cli.common_parser(**kwargs)])
+
+
+def usage_error(argv, capsys, **kwargs) -> str:
+    """:return: the error message of a command line that must stop with argparse's usage error (exit status 2)"""
+    with pytest.raises(SystemExit) as stopped:
+        parser(**kwargs).parse_args(argv)
+    assert stopped.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_cli_env_kwargs_pairs_are_read_as_python_literals(capsys):
+    argv = [*BASE, "--env-kwargs", "max_episode_steps:100", "prone_fraction:0.5", "name:'a:b'", "flag:True"]
+    args = parser().parse_args([*argv, "size:[1, 2]", "none:None", "shift:-1e-3"])
+    assert args.env_kwargs == {
+        "max_episode_steps": 100,
+        "prone_fraction": 0.5,
+        "name": "a:b",  # the key ends at the first colon, as in rl-zoo's StoreDict
+        "flag": True,
+        "size": [1, 2],
+        "none": None,
+        "shift": -0.001,
+    }
+    assert parser().parse_args(BASE).env_kwargs == {}
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(
+    ("pair", "message"),
+    [
+        ("name:text", "the value of 'name', 'text', is not a Python literal (quote a string: name:\"'text'\")"),
+        ("call:__import__('os')", "the value of 'call', \"__import__('os')\", is not a Python literal"),
+        ("steps:", "the value of 'steps', '', is not a Python literal"),
+        ("steps=100", "expected key:value, got 'steps=100'"),
+        (":1", "expected key:value, got ':1'"),
+    ],
+)
+def test_cli_env_kwargs_that_do_not_parse_are_usage_errors_naming_the_value(pair, message, capsys):
+    assert f"argument --env-kwargs: {message}" in usage_error([*BASE, "--env-kwargs", pair], capsys)
+
+
+def test_cli_env_kwargs_as_a_json_dict_are_still_read_with_a_deprecation_warning(capsys):
+    args = parser().parse_args([*BASE, "--env-kwargs", '{"prone_fraction": 1.0, "name": "x"}'])
+    assert args.env_kwargs == {"prone_fraction": 1.0, "name": "x"}
+    assert "warning: --env-kwargs as a JSON dict is deprecated" in capsys.readouterr().err
+    assert "is not a JSON dict" in usage_error([*BASE, "--env-kwargs", '{"prone_fraction": }'], capsys)
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--episodes", "0", "must be an integer >= 1, got '0'"),
+        ("--episodes", "-3", "must be an integer >= 1, got '-3'"),
+        ("--episodes", "2.5", "expected an integer, got '2.5'"),
+        ("--episodes", "many", "expected an integer, got 'many'"),
+        ("--seed", "-1", "must be an integer >= 0, got '-1'"),
+        ("--seed", "one", "expected an integer, got 'one'"),
+    ],
+)
+def test_cli_bad_numbers_are_usage_errors_naming_the_option(option, value, message, capsys):
+    assert f"argument {option}: {message}" in usage_error([*BASE, option, value], capsys)
+
+
+@pytest.mark.parametrize(
+    ("function", "good", "bad"),
+    [
+        (cli.positive_int, {"1": 1, "12": 12}, ("0", "-1", "1.0", "x")),
+        (cli.non_negative_int, {"0": 0, "7": 7}, ("-1", "nan", "")),
+        (cli.finite_float, {"-1.5": -1.5, "0": 0.0, "1e3": 1000.0}, ("nan", "inf", "-inf", "x")),
+        (cli.non_negative_float, {"0": 0.0, "2.5": 2.5}, ("-0.1", "nan", "inf")),
+        (cli.positive_float, {"0.1": 0.1, "30": 30.0}, ("0", "-1", "nan", "inf")),
+    ],
+)
+def test_cli_number_types_accept_their_range_and_refuse_the_rest(function, good, bad):
+    for text, value in good.items():
+        assert function(text) == value
+    for text in bad:
+        with pytest.raises(argparse.ArgumentTypeError, match=re.escape(repr(text))):
+            function(text)
+
+
+def test_cli_shared_parser_defaults_and_options_per_tool():
+    args = parser().parse_args(BASE)
+    assert (args.model, args.algo, args.vecnormalize, args.no_vecnormalize) == ("m.zip", None, None, False)
+    assert (args.env, args.env_kwargs, args.seed, args.episodes, args.out, args.name) == (
+        "SimpleHopperDiverse-v0",
+        {},
+        0,
+        1,
+        None,
+        None,
+    )
+    many = parser(many_models=True, episodes=20, out="results", name="stem")
+    argv = ["--model", "a.zip", "b.zip", "--algo", "ppo", "--vecnormalize", "a.pkl", "b.pkl", *BASE[2:]]
+    args = many.parse_args(argv)
+    assert (args.model, args.algo, args.vecnormalize) == (["a.zip", "b.zip"], ["ppo"], ["a.pkl", "b.pkl"])
+    assert (args.episodes, args.out, args.name) == (20, "results", "stem")
+    args = parser(vecnormalize=False, episodes=None).parse_args(BASE)
+    assert not hasattr(args, "vecnormalize") and not hasattr(args, "episodes")
+
+
+def test_cli_each_call_gives_a_new_parser_so_defaults_stay_per_tool():
+    first = argparse.ArgumentParser(parents=[cli.common_parser()])
+    first.set_defaults(episodes=9)
+    assert first.parse_args(BASE).episodes == 9 and parser().parse_args(BASE).episodes == 1
+
+
+def test_cli_out_is_a_folder_the_tool_names_its_file_in(tmp_path, capsys):
+    assert cli.output_file(str(tmp_path), "getup", ".csv") == str(tmp_path / "getup.csv")
+    assert cli.output_file(None, "getup", ".csv") is None
+    folder = tmp_path / "tables.csv"
+    folder.mkdir()  # a folder whose name ends like the file: still the folder
+    assert cli.output_file(str(folder), "getup", ".csv") == str(folder / "getup.csv")
+    assert capsys.readouterr().err == ""
+
+
+def test_cli_out_naming_a_file_is_still_that_file_with_a_deprecation_warning(tmp_path, capsys):
+    path = str(tmp_path / "table.csv")
+    assert cli.output_file(path, "getup", ".csv") == path
+    err = capsys.readouterr().err
+    assert f"warning: --out {path} (a file) is deprecated" in err and f"use --out {tmp_path}" in err
+
+
+def test_cli_deprecated_alias_stores_into_the_new_option_with_a_warning(capsys):
+    command = parser(out="results")
+    command.add_argument("--out-dir", dest="out", action=cli.DeprecatedAlias, new="--out")
+    assert command.parse_args(BASE).out == "results" and capsys.readouterr().err == ""
+    assert command.parse_args([*BASE, "--out-dir", "old"]).out == "old"
+    warning = "warning: --out-dir is deprecated and will be removed in the next release; use --out"
+    assert warning in capsys.readouterr().err
+
+
+def test_cli_per_model_takes_one_value_or_one_per_model():
+    assert cli.per_model(None, 2, "--algo") == [None, None]
+    assert cli.per_model(["ppo"], 3, "--algo") == ["ppo"] * 3
+    assert cli.per_model(["ppo", "sac"], 2, "--algo") == ["ppo", "sac"]
+    with pytest.raises(ValueError, match=r"--algo takes one value or one per model \(3\), got 2"):
+        cli.per_model(["ppo", "sac"], 3, "--algo")
+
+
+@pytest.mark.parametrize("tool", TOOLS)
+def test_cli_every_tool_builds_on_the_shared_parser(tool, tmp_path, capsys):
+    module = importlib.import_module(f"simplepol_envs.{tool}")
+    argv = [*BASE, "--env-kwargs", "max_episode_steps:50", "--seed", "3", "--out", str(tmp_path)]
+    args = module.parse_args(argv)
+    assert (args.model if isinstance(args.model, str) else args.model[0]) == "m.zip"
+    assert (args.env_kwargs, args.seed, args.out) == ({"max_episode_steps": 50}, 3, str(tmp_path))
+    with pytest.raises(SystemExit) as stopped:
+        module.parse_args([*BASE, "--seed", "-2"])
+    assert stopped.value.code == 2 and "argument --seed: must be an integer >= 0" in capsys.readouterr().err
+
+
+def test_cli_every_tool_has_a_console_script():
+    config = configparser.ConfigParser()
+    config.read(ROOT / "setup.cfg")
+    scripts = dict(
+        line.replace(" ", "").split("=", 1)
+        for line in config["options.entry_points"]["console_scripts"].splitlines()
+        if line.strip()
+    )
+    for tool in TOOLS:
+        assert scripts[f"simplepol-{tool}"] == f"simplepol_envs.{tool}:main"
+
+
+def example_commands() -> list[tuple[str, list[str]]]:
+    """:return: the ``python -m simplepol_envs.<tool>`` commands of the README and of the tools' docstrings"""
+    texts = [(ROOT / "simplepol_envs" / "README.md").read_text()]
+    texts += [importlib.import_module(f"simplepol_envs.{tool}").__doc__ or "" for tool in TOOLS]
+    commands = []
+    for text in texts:
+        joined = re.sub(r"\\{1,2}\n\s*", " ", text)  # continuation lines (a docstring writes the backslash twice)
+        for match in re.finditer(rf"python -m simplepol_envs\.({'|'.join(TOOLS)}) ([^\n`#]*)", joined):
+            commands.append((match[1], shlex.split(match[2])))
+    return commands
+
+
+def test_cli_readme_and_docstring_examples_parse_as_written_without_old_spellings(capsys):
+    commands = example_commands()
+    assert {tool for tool, _ in commands} == set(TOOLS)
+    for tool, argv in commands:
+        importlib.import_module(f"simplepol_envs.{tool}").parse_args(argv)
+        assert capsys.readouterr().err == "", (tool, argv)
