@@ -1,5 +1,6 @@
 """Model loading: the algorithm of a zip or an rl-zoo run folder, zips of another algorithm, VecNormalize statistics."""
 
+import argparse
 import importlib.metadata
 import json
 import re
@@ -297,3 +298,16 @@ def test_a_bare_zip_whose_policy_normalizes_itself_gets_no_warning(tmp_path, cap
     assert normalizes_inside(str(path))
     assert resolve_vecnormalize(str(path), ENV_ID, lambda: gym.make(ENV_ID)) == (None, None)
     assert capsys.readouterr().err == ""
+
+
+def test_add_model_arguments_takes_one_value_or_one_per_model():
+    single, many = argparse.ArgumentParser(), argparse.ArgumentParser()
+    loading.add_model_arguments(single)
+    loading.add_model_arguments(many, many=True)
+    argv = ["--algo", "ppo", "--vecnormalize", "a.pkl"]
+    assert vars(single.parse_args(argv)) == {"algo": "ppo", "vecnormalize": "a.pkl", "no_vecnormalize": False}
+    parsed = many.parse_args([*argv, "b.pkl", "--no-vecnormalize"])
+    assert vars(parsed) == {"algo": ["ppo"], "vecnormalize": ["a.pkl", "b.pkl"], "no_vecnormalize": True}
+    without = argparse.ArgumentParser()
+    loading.add_model_arguments(without, vecnormalize=False)
+    assert vars(without.parse_args([])) == {"algo": None, "no_vecnormalize": False}
