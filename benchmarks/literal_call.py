@@ -57,18 +57,18 @@ def train(policy: str, env_id: str, seed: int, steps: int, run: Path, save_freq:
     return final
 
 
-def getup(model: Path, env_id: str, out: Path) -> dict[str, float]:
+def getup(model: Path, env_id: str) -> dict[str, float]:
     """:return: the get-up summary of ``python -m simplepol_envs.getup`` for one model (run as users run it)"""
     command = [sys.executable, "-m", "simplepol_envs.getup", "--model", str(model), "--env", env_id]
-    command += ["--algo", "sb3_npg:NPG", "--episodes", "20", "--within", "2", "--out", str(out)]
+    command += ["--algo", "sb3_npg:NPG", "--episodes", "20", "--within", "2", "--out", str(model.parent)]
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
-    return pd.read_csv(out).iloc[0].to_dict()
+    return pd.read_csv(model.parent / "getup.csv").iloc[0].to_dict()
 
 
 def one_seed(policy: str, env_id: str, seed: int, steps: int, out: Path, save_freq: int) -> dict[str, float]:
     run = out / f"{policy}_seed{seed}"
     model = train(policy, env_id, seed, steps, run, save_freq)
-    return {"policy": policy, "seed": seed, **getup(model, env_id, run / "getup.csv")}
+    return {"policy": policy, "seed": seed, **getup(model, env_id)}
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -390,16 +390,18 @@ def test_zoo_n_must_be_positive(capsys: pytest.CaptureFixture) -> None:
         assert stopped.value.code == 2 and "-n/--n-timesteps must be an integer >= 1" in capsys.readouterr().err
 
 
-def test_play_numbers_are_checked(tmp_path: Path) -> None:
-    model, video = tmp_path / "swimmer.zip", str(tmp_path / "video.mp4")
+def test_play_numbers_are_checked(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    model, video = tmp_path / "swimmer.zip", str(tmp_path / "play.mp4")
     NPG("LinearPolicy", "SimpleSwimmerPeaked-v0", n_steps=64, seed=0).save(model)
-    base = ["--model", str(model), "--algo", "sb3_npg:NPG", "--env", "SimpleSwimmerPeaked-v0", "--record", video]
-    with pytest.raises(ValueError, match="--fps"):
-        play.main([*base, "--fps", "0"])
-    with pytest.raises(ValueError, match="--steps"):
-        play.main([*base, "--steps", "0"])
-    with pytest.raises(ValueError, match="magnitudes must be finite"):
-        play.main([*base, "--push", "nan@1"])
+    base = ["--model", str(model), "--algo", "sb3_npg:NPG", "--env", "SimpleSwimmerPeaked-v0", "--out", str(tmp_path)]
+    for extra, message in (
+        (("--fps", "0"), "--fps: must be a finite number > 0"),
+        (("--steps", "0"), "--steps: must be an integer >= 1"),
+        (("--push", "nan@1"), "magnitude must be finite"),
+    ):
+        with pytest.raises(SystemExit) as stopped:
+            play.main([*base, *extra])
+        assert stopped.value.code == 2 and message in capsys.readouterr().err
     truncated = tmp_path / "truncated.zip"
     truncated.write_bytes(model.read_bytes()[:1000])
     with pytest.raises(ValueError, match="not an intact SB3 model zip"):
