@@ -37,10 +37,16 @@ from tensorboard.backend.event_processing.event_accumulator import SCALARS, Even
 
 from sb3_npg import NPG
 from sb3_npg.configs import config_file
-from sb3_npg.experiments import EXPERIMENTS, build_grid, paper, results, tables
+from sb3_npg.experiments import EXPERIMENTS, Experiment, Variant, build_grid, paper, results, tables
 from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.execution import checkpoint_freq, model_damage, newest_checkpoint, run_state
-from sb3_npg.experiments.grid import hyperparameters, parse_params, parse_policy_kwargs, robustness_env
+from sb3_npg.experiments.grid import (
+    algorithm_class,
+    hyperparameters,
+    parse_params,
+    parse_policy_kwargs,
+    robustness_env,
+)
 from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, model_path, write_json
 from sb3_npg.experiments.markdown import diagnostics_markdown
 from sb3_npg.experiments.report import REPORTS, get_report, write_report
@@ -125,6 +131,27 @@ def test_grid_errors() -> None:
         parse_policy_kwargs("dict(a=os.system('x'))")
     with pytest.raises(ValueError, match="is not a simplepol_envs id"):
         robustness_env("Hopper-v5")
+
+
+def test_algorithms_resolve_as_the_zoo_resolves_them() -> None:
+    from rl_zoo3.utils import ALGOS
+    from sb3_contrib import TRPO
+    from stable_baselines3 import PPO
+
+    assert algorithm_class("npg") is NPG and algorithm_class("trpo") is TRPO and algorithm_class("ppo") is PPO
+    assert all(algorithm_class(name) is cls for name, cls in ALGOS.items())
+    with pytest.raises(ValueError, match=r"unknown algorithm 'ppo2': the zoo trains one of a2c, ars, .*npg, ppo, "):
+        algorithm_class("ppo2")
+
+
+def test_an_unknown_algorithm_is_named_before_any_training(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    bogus = Experiment("bogus", "an unknown algorithm", ("Hopper-v5",), (Variant("x", "ppo2", "ppo.yml"),))
+    monkeypatch.setitem(EXPERIMENTS, "bogus", bogus)
+    assert main(["run", "bogus", "--seeds", "1", "--out", str(tmp_path)]) == 2
+    assert "error: x__Hopper-v5__seed0: unknown algorithm 'ppo2': the zoo trains one of " in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
 
 
 def test_printed_commands_name_the_installed_config_files(tmp_path: Path) -> None:
@@ -322,6 +349,28 @@ def test_report_numbers_come_from_the_event_files(table1_out: Path) -> None:
     assert "not reached in" in (folder / "table2.md").read_text()
     for png in ("table1_curves.png", "table2_curves.png"):
         assert (folder / png).read_bytes()[:8] == PNG_SIGNATURE
+
+
+@pytest.mark.slow
+def test_a_ppo_variant_trains_and_is_evaluated(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from stable_baselines3 import PPO
+
+    variant = Variant("ppo", "ppo", "ppo.yml", label="PPO MLP")
+    monkeypatch.setitem(EXPERIMENTS, "ppo", Experiment("ppo", "PPO on the Hopper", ("Hopper-v5",), (variant,)))
+    # 1e-4 of the config's 1e6 steps: one iteration of 256 steps (minibatches of 32).
+    args = ["ppo", "--seeds", "1", "--budget", "1e-4", "--params", "n_steps:256", "--eval-episodes", "2"]
+    assert main(["run", *args, "--workers", "1", "--out", str(tmp_path)]) == 0
+    run_dir = tmp_path / "ppo" / "ppo__Hopper-v5__seed0"
+    evaluation = json.loads((run_dir / "evaluation.json").read_text())
+    assert evaluation["num_timesteps"] == 256 and evaluation["vecnormalize"]
+    assert all(len(evaluation[mode]["returns"]) == 2 for mode in ("stoc", "mean"))
+    (run,) = results.load_runs(tmp_path, "ppo")
+    assert PPO.load(model_path(run_dir, run.spec), device="cpu").num_timesteps == 256
+    assert scalars(run_dir)["final/return_mean"][-1][1] == pytest.approx(evaluation["mean"]["return_mean"])
+    assert main(["report", "ppo", "--out", str(tmp_path)]) == 0
+    table = pd.read_csv(tmp_path / "report" / "ppo.csv").set_index("metric")
+    assert table.loc["stoc", "mean"] == pytest.approx(evaluation["stoc"]["return_mean"], rel=1e-6)
+    assert "| Hopper-v5 | PPO MLP | 1 |" in (tmp_path / "report" / "ppo.md").read_text()
 
 
 @pytest.mark.slow

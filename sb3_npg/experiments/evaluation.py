@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_npg.experiments.grid import RunSpec
+from sb3_npg.experiments.grid import RunSpec, algorithm_class
 from sb3_npg.experiments.layout import (
     EVALUATION_FILE,
     ROBUSTNESS_FILE,
@@ -31,8 +31,6 @@ from sb3_npg.experiments.layout import (
 
 #: Seed of the first evaluation episode is ``EVAL_SEED + run seed`` (training episodes use other seeds).
 EVAL_SEED = 10_000
-#: The classes of the runs' algorithms, as :func:`simplepol_envs.loading.load_model` names them.
-ALGO_CLASSES = {"npg": "sb3_npg:NPG", "trpo": "trpo"}
 
 
 def load_spec(run_dir: Path) -> RunSpec:
@@ -59,7 +57,7 @@ def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     import simplepol_envs
-    from simplepol_envs.loading import load_model, load_vecnormalize
+    from simplepol_envs.loading import check_algo, load_vecnormalize
     from simplepol_envs.robustness import evaluate_robustness
 
     th.set_num_threads(1)
@@ -68,7 +66,9 @@ def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
     path = model_path(run_dir, spec)
     if not path.is_file():
         raise FileNotFoundError(f"No saved model at {path}")
-    model = load_model(str(path), ALGO_CLASSES[spec.algo], device="cpu")
+    algorithm = algorithm_class(spec.algo)
+    check_algo(str(path), algorithm)
+    model = algorithm.load(str(path), device="cpu")
     if model.num_timesteps < spec.n_timesteps:
         raise RuntimeError(
             f"{path} was trained for {model.num_timesteps} steps, fewer than the {spec.n_timesteps} asked for "

@@ -11,16 +11,21 @@ from __future__ import annotations
 import ast
 import fnmatch
 import math
+import os
 import shlex
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import simplepol_envs
 from sb3_npg.configs import ConfigError, config_file, read_config, worker_layout
 from sb3_npg.experiments.layout import TENSORBOARD_FOLDER, run_folder
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
 STOCK_ENVS = ("Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5")
 #: The training configurations of Figure 5 (:data:`simplepol_envs.TASKS`), in the order of its legends.
@@ -33,7 +38,7 @@ class Variant:
     One line of an experiment's plots: an algorithm, a config file and overrides.
 
     :param name: short name, used in run folder names (no ``__``)
-    :param algo: ``"npg"`` or ``"trpo"``
+    :param algo: the zoo's ``--algo``: a key of rl_zoo3's ``ALGOS`` or ``"npg"`` (see :func:`algorithm_class`)
     :param config: file name in ``zoo_configs/``
     :param label: legend label (default: ``name``)
     :param params: hyperparameter overrides, as ``-params key:value`` (value: a Python literal)
@@ -91,7 +96,7 @@ class RunSpec:
     :param variant: the variant's name
     :param env_id: the env id
     :param seed: the random seed
-    :param algo: ``"npg"`` or ``"trpo"``
+    :param algo: the zoo's ``--algo`` (see :func:`algorithm_class`)
     :param config: file name in ``zoo_configs/``
     :param n_timesteps: the step budget (``-n``)
     :param params: ``-params`` overrides, ``(key, Python expression)`` pairs
@@ -206,6 +211,13 @@ class RunSpec:
             except ConfigError as error:
                 raise ConfigError(f"{self.run_id}: {error}") from None
 
+    def check_algo(self) -> None:
+        """:raise ValueError: when the zoo knows no algorithm ``algo`` (see :func:`algorithm_class`)"""
+        try:
+            algorithm_class(self.algo)
+        except ValueError as error:
+            raise ValueError(f"{self.run_id}: {error}") from None
+
     def to_dict(self) -> dict[str, Any]:
         """:return: a JSON-compatible dict"""
         data = asdict(self)
@@ -221,6 +233,29 @@ class RunSpec:
         data = dict(data)
         data["params"] = tuple((str(key), str(value)) for key, value in data.get("params", ()))
         return cls(**data)
+
+
+@cache
+def algorithms() -> dict[str, type[BaseAlgorithm]]:
+    """:return: the algorithms the runs may train, as the zoo resolves ``--algo``: rl_zoo3's ``ALGOS`` and ``npg``"""
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")  # as sb3_npg.zoo: before huggingface_hub is imported by rl_zoo3
+    from rl_zoo3.utils import ALGOS
+
+    from sb3_npg import NPG
+
+    return {**ALGOS, "npg": NPG}
+
+
+def algorithm_class(algo: str) -> type[BaseAlgorithm]:
+    """
+    :param algo: the zoo's ``--algo`` (``"npg"``, ``"trpo"``, ``"ppo"``, ...)
+    :return: the class that trains it, and that loads its saved models
+    :raise ValueError: when the zoo does not know it
+    """
+    known = algorithms()
+    if algo not in known:
+        raise ValueError(f"unknown algorithm {algo!r}: the zoo trains one of {', '.join(sorted(known))}")
+    return known[algo]
 
 
 def _npg(name: str, config: str = "npg_linear.yml", label: str = "", **params: Any) -> Variant:
@@ -447,8 +482,8 @@ def build_grid(
     :param eval_episodes: final evaluation episodes per action mode
     :param robustness_episodes: robustness episodes per magnitude
     :return: the runs, env by env, variant by variant, seed by seed
-    :raise ValueError: for an unknown experiment, a bad number, a pattern matching no run, or ``n_workers`` that
-        do not divide a run's batch
+    :raise ValueError: for an unknown experiment, a bad number, a pattern matching no run, an algorithm the zoo
+        does not know (see :func:`algorithm_class`), or ``n_workers`` that do not divide a run's batch
     """
     experiment = get_experiment(name)
     for argument, value in (
@@ -473,6 +508,7 @@ def build_grid(
             )
         specs = [spec for spec in specs if any(fnmatch.fnmatchcase(spec.run_id, pattern) for pattern in only)]
     for spec in specs:
+        spec.check_algo()
         spec.check_workers()
     return specs
 
