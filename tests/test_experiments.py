@@ -92,7 +92,7 @@ def test_every_experiment_builds_its_grid(name: str, tmp_path: Path) -> None:
         assert command[command.index("-n") + 1] == str(spec.n_timesteps)
         for _, value in spec.params:
             ast.parse(value, mode="eval")  # the zoo evaluates every -params value
-        assert (spec.robustness_env is not None) == experiment.robustness
+        assert (spec.robustness_env is not None) == ("robustness" in experiment.evaluations)
 
 
 def test_grids_hold_the_papers_settings() -> None:

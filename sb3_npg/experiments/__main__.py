@@ -158,7 +158,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from sb3_npg.experiments.evaluation import evaluate_run
 
         evaluation = evaluate_run(args.run_dir)
-        print(f"stoc {evaluation['stoc']['return_mean']:.2f}, mean {evaluation['mean']['return_mean']:.2f}")
+        if "stoc" in evaluation:  # the returns
+            print(f"stoc {evaluation['stoc']['return_mean']:.2f}, mean {evaluation['mean']['return_mean']:.2f}")
         return 0
     if args.command == "report":
         from sb3_npg.experiments.report import write_report

@@ -48,6 +48,7 @@ from typing import Any
 from filelock import FileLock, Timeout
 
 from sb3_npg.experiments import lifeline
+from sb3_npg.experiments.evaluations import get_evaluation
 from sb3_npg.experiments.grid import RunSpec
 from sb3_npg.experiments.layout import (
     CONTINUATIONS_FILE,
@@ -57,7 +58,6 @@ from sb3_npg.experiments.layout import (
     LOCK_FILE,
     MARKER_FILE,
     RESUME_FOLDER,
-    ROBUSTNESS_FILE,
     SPEC_FILE,
     TENSORBOARD_FOLDER,
     checkpoints,
@@ -339,7 +339,10 @@ def run_damage(run_dir: Path) -> str | None:
         return f"its model {model} is {damage}"
     if event_folder(run_dir) is None:
         return f"it has no TensorBoard events under {run_dir / TENSORBOARD_FOLDER}"
-    needed = [EVALUATION_FILE] + ([ROBUSTNESS_FILE] if finished.robustness_env else [])
+    try:
+        needed = [EVALUATION_FILE, *(file for name in finished.evaluations for file in get_evaluation(name).files)]
+    except ValueError as error:  # an evaluation this version does not have
+        return f"its marker names an evaluation this version does not have ({error})"
     missing = [name for name in needed if not (run_dir / name).is_file()]
     return f"it has no {' nor '.join(missing)}" if missing else None
 
@@ -475,7 +478,7 @@ def execute_run(spec_data: dict[str, Any], out: str, save_freq: int = SAVE_FREQ)
             return vars(RunResult(spec.run_id, "failed", time.time() - start, f"exit code {code}, see {log}"))
     with open(run_dir / EVALUATION_FILE) as file:
         evaluation = json.load(file)
-    marker = {
+    marker: dict[str, Any] = {
         "spec": spec.to_dict(),
         "command": spec.shell_command(out),
         "started": started_at,
@@ -484,10 +487,11 @@ def execute_run(spec_data: dict[str, Any], out: str, save_freq: int = SAVE_FREQ)
         "host": platform.node(),
         "versions": versions(),
         "num_timesteps": evaluation["num_timesteps"],
-        "return_stoc": evaluation["stoc"]["return_mean"],
-        "return_mean": evaluation["mean"]["return_mean"],
-        "continued_from": [entry["from_step"] for entry in read_continuations(run_dir)],
     }
+    for name in spec.evaluations:
+        summary = get_evaluation(name).marker
+        marker |= summary(evaluation) if summary is not None else {}
+    marker["continued_from"] = [entry["from_step"] for entry in read_continuations(run_dir)]
     write_json(run_dir / MARKER_FILE, marker)
     return vars(RunResult(spec.run_id, "done", time.time() - start))
 

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import simplepol_envs
 from sb3_npg.configs import ConfigError, config_file, read_config, worker_layout
+from sb3_npg.experiments.evaluations import get_evaluation, legacy_evaluations
 from sb3_npg.experiments.layout import TENSORBOARD_FOLDER, run_folder
 
 if TYPE_CHECKING:
@@ -68,7 +69,9 @@ class Experiment:
     :param envs: the env ids
     :param variants: the variants
     :param folder: the folder of its runs under ``--out`` (experiments sharing runs share it)
-    :param robustness: evaluate each trained policy under perturbations (on the task's Peaked configuration)
+    :param evaluations: what each trained run gets, keys of :data:`sb3_npg.experiments.evaluations.EVALUATIONS`
+        (``"returns"``: the final returns; ``"robustness"``: the distance under perturbations, on the task's Peaked
+        configuration)
     :param report: its report's main table, a key of :data:`sb3_npg.experiments.report.REPORTS` (``"finals"``:
         final returns; ``"table1"`` and ``"table2"``: the paper's tables beside its numbers)
     """
@@ -78,7 +81,7 @@ class Experiment:
     envs: tuple[str, ...]
     variants: tuple[Variant, ...]
     folder: str = ""
-    robustness: bool = False
+    evaluations: tuple[str, ...] = ("returns",)
     report: str = "finals"
 
     @property
@@ -103,6 +106,8 @@ class RunSpec:
     :param eval_episodes: episodes of the final evaluation, per action mode (sampled and mean)
     :param robustness_env: evaluate robustness on this env id after training (``None``: no robustness)
     :param robustness_episodes: episodes per perturbation magnitude
+    :param evaluations: the evaluations it gets after training, keys of
+        :data:`sb3_npg.experiments.evaluations.EVALUATIONS`
     """
 
     experiment: str
@@ -116,6 +121,7 @@ class RunSpec:
     eval_episodes: int = 10
     robustness_env: str | None = None
     robustness_episodes: int = 5
+    evaluations: tuple[str, ...] = ("returns",)
 
     @property
     def run_id(self) -> str:
@@ -222,16 +228,22 @@ class RunSpec:
         """:return: a JSON-compatible dict"""
         data = asdict(self)
         data["params"] = [list(pair) for pair in self.params]
+        data["evaluations"] = list(self.evaluations)
         return data
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunSpec:
         """
-        :param data: output of :meth:`to_dict`
+        :param data: output of :meth:`to_dict` (one written before specs named their evaluations gets those its run
+            got: the returns, and the robustness where it has a ``robustness_env``)
         :return: the spec
         """
         data = dict(data)
         data["params"] = tuple((str(key), str(value)) for key, value in data.get("params", ()))
+        if "evaluations" in data:
+            data["evaluations"] = tuple(str(name) for name in data["evaluations"])
+        else:
+            data["evaluations"] = legacy_evaluations(data.get("robustness_env"))
         return cls(**data)
 
 
@@ -328,7 +340,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                 if configuration in simplepol_envs.TASKS[task][1]  # the Swimmer has no Terminate
             ),
             (LINEAR, RFF),
-            robustness=True,
+            evaluations=("returns", "robustness"),
         ),
         Experiment(
             "step_size",
@@ -437,10 +449,11 @@ def make_spec(
     :param eval_episodes: final evaluation episodes per action mode
     :param robustness_episodes: robustness episodes per magnitude
     :return: the spec
-    :raise ValueError: for a budget that is not a positive number
+    :raise ValueError: for a budget that is not a positive number, or an unknown evaluation
     """
     if not (isinstance(budget, int | float) and math.isfinite(budget) and budget > 0):
         raise ValueError(f"budget must be a finite number > 0, got {budget!r}")
+    evaluations = tuple(name for name in experiment.evaluations if get_evaluation(name).applies(env_id))
     entry = hyperparameters(variant.config, env_id)
     params: dict[str, str] = {key: repr(value) for key, value in variant.params.items()}
     if variant.policy_kwargs:
@@ -457,8 +470,10 @@ def make_spec(
         n_timesteps=max(1, round(budget * float(entry["n_timesteps"]))),
         params=tuple(params.items()),
         eval_episodes=eval_episodes,
-        robustness_env=robustness_env(env_id) if experiment.robustness else None,
+        # The robustness evaluation's env, a field of the specs written before they named their evaluations.
+        robustness_env=robustness_env(env_id) if "robustness" in evaluations else None,
         robustness_episodes=robustness_episodes,
+        evaluations=evaluations,
     )
 
 
@@ -482,8 +497,9 @@ def build_grid(
     :param eval_episodes: final evaluation episodes per action mode
     :param robustness_episodes: robustness episodes per magnitude
     :return: the runs, env by env, variant by variant, seed by seed
-    :raise ValueError: for an unknown experiment, a bad number, a pattern matching no run, an algorithm the zoo
-        does not know (see :func:`algorithm_class`), or ``n_workers`` that do not divide a run's batch
+    :raise ValueError: for an unknown experiment, a bad number, a pattern matching no run, an unknown evaluation,
+        an algorithm the zoo does not know (see :func:`algorithm_class`), or ``n_workers`` that do not divide a
+        run's batch
     """
     experiment = get_experiment(name)
     for argument, value in (

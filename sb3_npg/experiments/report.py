@@ -1,6 +1,8 @@
 """
 The report of an experiment, in ``<out>/report/``: markdown with the tables beside the paper's numbers, CSV tables
-and PNG plots (mean and spread over seeds), from the finished runs' TensorBoard events and robustness files.
+and PNG plots (mean and spread over seeds), from the finished runs' TensorBoard events and the files of their
+evaluations (a section for each of ``Experiment.evaluations`` that has one, see
+:mod:`~sb3_npg.experiments.evaluations`).
 
 The parts: :mod:`~sb3_npg.experiments.results` (reading the runs), :mod:`~sb3_npg.experiments.tables`,
 :mod:`~sb3_npg.experiments.plots` and :mod:`~sb3_npg.experiments.markdown`; each experiment names its main table
@@ -16,19 +18,19 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from sb3_npg.experiments import paper
+from sb3_npg.experiments.evaluations import get_evaluation
 from sb3_npg.experiments.grid import Experiment, get_experiment
 from sb3_npg.experiments.layout import REPORT_FOLDER
 from sb3_npg.experiments.markdown import (
     diagnostics_markdown,
     finals_markdown,
     provenance,
-    robustness_markdown,
     table1_markdown,
     table2_markdown,
 )
-from sb3_npg.experiments.plots import plot_curves, plot_robustness
+from sb3_npg.experiments.plots import plot_curves
 from sb3_npg.experiments.results import LeftOut, Run, curves, find_runs
-from sb3_npg.experiments.tables import AGREEMENT_TAG, final_returns, robustness, table1, table2, training_diagnostics
+from sb3_npg.experiments.tables import AGREEMENT_TAG, final_returns, table1, table2, training_diagnostics
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -119,22 +121,21 @@ def write_report(name: str, out: str | Path) -> dict[str, Path]:
     figure.savefig(written["curves_png"], dpi=120)
     sections.append(f"![learning curves against {report.x}]({written['curves_png'].name})")
 
-    if experiment.robustness:
-        episodes, summary = robustness(runs)
-        written["robustness_csv"] = folder / f"{name}_distance.csv"
-        summary.to_csv(written["robustness_csv"], index=False)
-        episodes.to_csv(folder / f"{name}_distance_episodes.csv", index=False)
-        figure = plot_robustness(summary)
-        written["robustness_png"] = folder / f"{name}_distance.png"
-        figure.savefig(written["robustness_png"], dpi=120)
+    for evaluation in map(get_evaluation, experiment.evaluations):
+        section = evaluation.section
+        if section is None:  # the returns: in the main table
+            continue
+        rows, summary = section.table(runs)
+        written[f"{evaluation.name}_csv"] = folder / f"{name}_{section.suffix}.csv"
+        summary.to_csv(written[f"{evaluation.name}_csv"], index=False)
+        rows.to_csv(folder / f"{name}_{section.suffix}_episodes.csv", index=False)
         if len(summary):
-            sections.append(
-                "## Distance travelled (m) under perturbations, mean ± std over seeds and episodes\n\n"
-                "Every policy is evaluated on its task's Peaked configuration (same starting states); columns: push "
-                "force (N, for 0.5 s) or heading change (rad)."
-            )
-            sections.append(robustness_markdown(summary))
-        sections.append(f"![distance travelled]({written['robustness_png'].name})")
+            sections.append(section.heading)
+            sections.append(section.markdown(summary))
+        if section.plot is not None:
+            written[f"{evaluation.name}_png"] = folder / f"{name}_{section.suffix}.png"
+            section.plot(summary).savefig(written[f"{evaluation.name}_png"], dpi=120)
+            sections.append(f"![{section.caption or section.suffix}]({written[f'{evaluation.name}_png'].name})")
 
     diagnostics = training_diagnostics(runs)
     written["diagnostics_csv"] = folder / f"{name}_diagnostics.csv"

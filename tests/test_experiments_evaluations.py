@@ -1,0 +1,108 @@
+"""
+The experiments' evaluations registry: the entries the experiments name, the specs that name them (and those
+written before they did), and a new entry run, checked by the resume logic and reported without touching the rest.
+"""
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from runner_helpers import TABLE1_RUNS
+
+from sb3_npg.experiments import EXPERIMENTS, RunSpec, build_grid
+from sb3_npg.experiments.__main__ import main
+from sb3_npg.experiments.evaluation import evaluate_run
+from sb3_npg.experiments.evaluations import EVALUATIONS, Context, Evaluation, Section, get_evaluation
+from sb3_npg.experiments.execution import run_damage, run_state
+from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, write_json
+from sb3_npg.experiments.report import write_report
+
+
+def test_evaluations_hold_returns_and_robustness_and_every_experiment_names_registered_ones() -> None:
+    assert list(EVALUATIONS) == ["returns", "robustness"]
+    assert all(name == evaluation.name for name, evaluation in EVALUATIONS.items())
+    assert EVALUATIONS["robustness"].files == ("robustness.csv",) and EVALUATIONS["returns"].files == ()
+    for name, experiment in EXPERIMENTS.items():
+        assert experiment.evaluations[0] == "returns" and set(experiment.evaluations) <= set(EVALUATIONS), name
+        assert all(spec.evaluations == experiment.evaluations for spec in build_grid(name, seeds=1))
+    assert EXPERIMENTS["robustness"].evaluations == ("returns", "robustness")
+    with pytest.raises(ValueError, match="Unknown evaluation 'getup2': expected one of returns, robustness"):
+        get_evaluation("getup2")
+
+
+def test_specs_written_before_specs_named_evaluations_read_as_the_same_runs() -> None:
+    for name in ("table1", "robustness"):
+        spec = build_grid(name, seeds=1)[0]
+        old = spec.to_dict()
+        del old["evaluations"]
+        assert RunSpec.from_dict(old) == spec
+        assert RunSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
+
+
+def test_an_unknown_evaluation_is_named_before_any_training(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(EXPERIMENTS, "gae", dataclasses.replace(EXPERIMENTS["gae"], evaluations=("returns", "x")))
+    assert main(["run", "gae", "--seeds", "1", "--out", str(tmp_path)]) == 2
+    assert "error: Unknown evaluation 'x': expected one of returns, robustness" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def _steps(context: Context) -> dict[str, int]:
+    """A toy evaluation: the mean action's first coordinate over 3 env steps, written as steps.csv."""
+    env = context.make_env(context.spec.env_id)
+    env.seed(0)
+    observation, rows = env.reset(), []
+    for step in range(3):
+        action, _ = context.model.predict(observation, deterministic=True)
+        rows.append({"step": step, "action": float(action[0][0])})
+        observation, *_ = env.step(action)
+    pd.DataFrame(rows).to_csv(context.run_dir / "steps.csv", index=False)
+    return {"steps_evaluated": 3}
+
+
+def _steps_table(runs: list) -> tuple[pd.DataFrame, pd.DataFrame]:
+    rows = pd.concat([pd.read_csv(run.folder / "steps.csv").assign(variant=run.spec.variant) for run in runs])
+    return rows, rows.groupby("variant", as_index=False)["action"].mean()
+
+
+@pytest.mark.slow
+def test_a_registered_evaluation_runs_is_checked_on_resume_and_is_reported(
+    table1_out: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    section = Section("steps", "## First actions", _steps_table, lambda table: table.to_string(index=False))
+    monkeypatch.setitem(EVALUATIONS, "steps", Evaluation("steps", _steps, files=("steps.csv",), section=section))
+    evaluations = ("returns", "steps")
+    monkeypatch.setitem(EXPERIMENTS, "table1", dataclasses.replace(EXPERIMENTS["table1"], evaluations=evaluations))
+    out = tmp_path / "results"
+    shutil.copytree(table1_out / "table1", out / "table1")
+    for run_id in TABLE1_RUNS:  # the finished runs, as if their experiment had always named the new evaluation
+        run_dir = out / "table1" / run_id
+        before = json.loads((run_dir / "evaluation.json").read_text())
+        spec = dataclasses.replace(
+            RunSpec.from_dict(json.loads((run_dir / SPEC_FILE).read_text())), evaluations=evaluations
+        )
+        write_json(run_dir / SPEC_FILE, spec.to_dict())
+        assert run_damage(run_dir) is None
+        marker = json.loads((run_dir / MARKER_FILE).read_text())
+        write_json(run_dir / MARKER_FILE, marker | {"spec": spec.to_dict()})
+        assert run_damage(run_dir) == "it has no steps.csv"
+        evaluation = evaluate_run(run_dir)
+        assert evaluation["steps_evaluated"] == 3 and evaluation["stoc"] == before["stoc"]  # the returns unchanged
+        assert len(pd.read_csv(run_dir / "steps.csv")) == 3
+        assert run_damage(run_dir) is None and run_state(spec, out) == "done"
+    written = write_report("table1", out)
+    summary = pd.read_csv(written["steps_csv"])
+    assert written["steps_csv"] == out / "report" / "table1_steps.csv" and sorted(summary["variant"]) == [
+        "linear",
+        "rff",
+    ]
+    assert len(pd.read_csv(out / "report" / "table1_steps_episodes.csv")) == 6
+    assert "steps_png" not in written
+    markdown = written["markdown"].read_text()
+    assert "## First actions\n\nvariant" in markdown and markdown.index("## First actions") > markdown.index(
+        "table1_curves"
+    )
