@@ -1,6 +1,7 @@
 """
 The experiments' evaluations registry: the entries the experiments name, the specs that name them (and those
-written before they did), and a new entry run, checked by the resume logic and reported without touching the rest.
+written before they did), a new entry run, checked by the resume logic and reported without touching the rest, and
+the get-up entry on a tiny Diverse Hopper run.
 """
 
 import dataclasses
@@ -10,26 +11,26 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from runner_helpers import TABLE1_RUNS
+from runner_helpers import FAST, TABLE1_RUNS
 
 from sb3_npg.experiments import EXPERIMENTS, RunSpec, build_grid
 from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.evaluation import evaluate_run
-from sb3_npg.experiments.evaluations import EVALUATIONS, Context, Evaluation, Section, get_evaluation
+from sb3_npg.experiments.evaluations import EVALUATIONS, GETUP_STARTS, Context, Evaluation, Section, get_evaluation
 from sb3_npg.experiments.execution import run_damage, run_state
 from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, write_json
 from sb3_npg.experiments.report import write_report
 
 
-def test_evaluations_hold_returns_and_robustness_and_every_experiment_names_registered_ones() -> None:
-    assert list(EVALUATIONS) == ["returns", "robustness"]
+def test_evaluations_hold_returns_robustness_getup_and_every_experiment_names_registered_ones() -> None:
+    assert list(EVALUATIONS) == ["returns", "robustness", "getup"]
     assert all(name == evaluation.name for name, evaluation in EVALUATIONS.items())
     assert EVALUATIONS["robustness"].files == ("robustness.csv",) and EVALUATIONS["returns"].files == ()
     for name, experiment in EXPERIMENTS.items():
         assert experiment.evaluations[0] == "returns" and set(experiment.evaluations) <= set(EVALUATIONS), name
         assert all(spec.evaluations == experiment.evaluations for spec in build_grid(name, seeds=1))
     assert EXPERIMENTS["robustness"].evaluations == ("returns", "robustness")
-    with pytest.raises(ValueError, match="Unknown evaluation 'getup2': expected one of returns, robustness"):
+    with pytest.raises(ValueError, match="Unknown evaluation 'getup2': expected one of returns, robustness, getup"):
         get_evaluation("getup2")
 
 
@@ -47,7 +48,7 @@ def test_an_unknown_evaluation_is_named_before_any_training(
 ) -> None:
     monkeypatch.setitem(EXPERIMENTS, "gae", dataclasses.replace(EXPERIMENTS["gae"], evaluations=("returns", "x")))
     assert main(["run", "gae", "--seeds", "1", "--out", str(tmp_path)]) == 2
-    assert "error: Unknown evaluation 'x': expected one of returns, robustness" in capsys.readouterr().err
+    assert "error: Unknown evaluation 'x': expected one of returns, robustness, getup" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
 
 
@@ -106,3 +107,37 @@ def test_a_registered_evaluation_runs_is_checked_on_resume_and_is_reported(
     assert "## First actions\n\nvariant" in markdown and markdown.index("## First actions") > markdown.index(
         "table1_curves"
     )
+
+
+def test_getup_applies_to_the_diverse_hopper_and_walker_only() -> None:
+    applies = EVALUATIONS["getup"].applies
+    assert applies("SimpleHopperDiverse-v0") and applies("SimpleWalkerDiverse-v0")
+    assert not any(applies(env) for env in ("SimpleHopperPeaked-v0", "SimpleSwimmerDiverse-v0", "Hopper-v5"))
+
+
+@pytest.mark.slow
+def test_getup_writes_its_episodes_and_a_report_table(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from simplepol_envs.getup import summarize
+
+    named = dataclasses.replace(EXPERIMENTS["robustness"], evaluations=("returns", "getup"))
+    monkeypatch.setitem(EXPERIMENTS, "robustness", named)
+    args = ["robustness", *FAST, "--only", "linear__SimpleHopperDiverse-v0__*", "linear__SimpleHopperPeaked-v0__*"]
+    assert main(["run", *args, "--workers", "2", "--out", str(tmp_path)]) == 0
+    diverse, peaked = (
+        tmp_path / "robustness" / f"linear__SimpleHopper{name}-v0__seed0" for name in ("Diverse", "Peaked")
+    )
+    episodes = pd.read_csv(diverse / "getup.csv")
+    assert sorted(episodes["start"].value_counts().items()) == [("lying", GETUP_STARTS), ("standing", GETUP_STARTS)]
+    assert json.loads((diverse / "evaluation.json").read_text())["getup"] == pytest.approx(
+        summarize(episodes), nan_ok=True
+    )
+    assert not (peaked / "getup.csv").exists() and not (peaked / "robustness.csv").exists()
+    assert main(["report", "robustness", "--out", str(tmp_path)]) == 0
+    (row,) = pd.read_csv(tmp_path / "report" / "robustness_getup.csv").itertuples()
+    assert (row.env, row.variant, row.seeds, row.episodes) == ("SimpleHopperDiverse-v0", "linear", 1, GETUP_STARTS)
+    assert row.up_share == pytest.approx(summarize(episodes)["up_share"])
+    markdown = (tmp_path / "report" / "robustness.md").read_text()
+    assert "## Getting up from lying starts" in markdown
+    assert f"| SimpleHopperDiverse-v0 | linear | 1 | {GETUP_STARTS} | {row.up_share:.2f} |" in markdown
+    (diverse / "getup.csv").unlink()
+    assert run_damage(diverse) == "it has no getup.csv"

@@ -8,7 +8,9 @@ the report loop over a run's entries.
   frozen VecNormalize statistics, in ``evaluation.json`` and as ``final/*`` TensorBoard scalars (the report's main
   tables read them: ``Experiment.report``);
 - ``"robustness"``: the distance travelled under pushes or turns (:mod:`simplepol_envs.robustness`) on the task's
-  Peaked configuration, ``robustness.csv``, Figure 5.
+  Peaked configuration, ``robustness.csv``, Figure 5;
+- ``"getup"``: on the Diverse Hopper and Walker runs, the share of lying starts the policy gets up from, how fast,
+  and its speed then against from standing starts (:mod:`simplepol_envs.getup`), ``getup.csv``.
 
 Adding one: write what it runs on the model (an :class:`Evaluation`'s ``run``, writing its files into the run
 folder) and, for the report, how its rows become a table (a :class:`Section`), then add it to :data:`EVALUATIONS`
@@ -194,6 +196,86 @@ def _robustness_plot(summary: pd.DataFrame) -> Figure:
     return plot_robustness(summary)
 
 
+#: The file :func:`evaluate_getup` writes into the run folder: one row per episode.
+GETUP_FILE = "getup.csv"
+#: The tasks the get-up evaluation applies to (their Diverse configuration): the planar ones that fall.
+GETUP_TASKS = ("Hopper", "Walker")
+#: Lying starts, and as many standing ones, of the get-up evaluation.
+GETUP_STARTS = 20
+
+
+def _getup_applies(env_id: str) -> bool:
+    import simplepol_envs
+
+    return env_id in {simplepol_envs.env_id(task, "Diverse") for task in GETUP_TASKS}
+
+
+def evaluate_getup(context: Context) -> dict[str, Any]:
+    """
+    :data:`GETUP_STARTS` lying and as many standing starts on the run's env (episode ``i`` of each reset with seed
+    ``EVAL_SEED + i``), every episode into ``getup.csv`` (see :func:`simplepol_envs.getup.evaluate_getup`).
+
+    :param context: the trained run
+    :return: :func:`simplepol_envs.getup.summarize` of its episodes, as ``{"getup": ...}``
+    """
+    from simplepol_envs.getup import evaluate_getup as run_starts
+    from simplepol_envs.getup import summarize
+
+    env_id = context.spec.env_id
+    episodes = run_starts(
+        context.model,
+        env_id,
+        n_episodes=GETUP_STARTS,
+        seed=EVAL_SEED,
+        vec_normalize=context.make_env(env_id) if context.normalized else None,
+    )
+    episodes.to_csv(context.run_dir / GETUP_FILE, index=False)
+    return {"getup": summarize(episodes)}
+
+
+def getup_table(runs: Sequence[Run]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    :param runs: finished runs
+    :return: ``(episodes, summary)``: every episode of the runs with a ``getup.csv`` (``env``, ``variant`` and
+        ``seed`` columns added), and :func:`simplepol_envs.getup.summarize` per env and variant over its seeds'
+        episodes, with ``seeds``
+    """
+    import pandas as pd
+
+    from simplepol_envs.getup import summarize
+
+    tables = [
+        pd.read_csv(run.folder / GETUP_FILE).assign(env=run.spec.env_id, variant=run.spec.variant, seed=run.spec.seed)
+        for run in runs
+        if "getup" in run.spec.evaluations
+    ]
+    columns = ["env", "variant", "seeds", "episodes", "up_share", "time_to_up", "speed_after_up", "speed_standing"]
+    if not tables:
+        return pd.DataFrame(), pd.DataFrame(columns=[*columns, "ratio"])
+    episodes = pd.concat(tables, ignore_index=True)
+    rows = [
+        {"env": env, "variant": variant, "seeds": group["seed"].nunique()} | summarize(group)
+        for (env, variant), group in episodes.groupby(["env", "variant"], sort=False)
+    ]
+    return episodes, pd.DataFrame(rows, columns=[*columns, "ratio"])
+
+
+def getup_markdown(summary: pd.DataFrame) -> str:
+    """
+    :param summary: the summary of :func:`getup_table`
+    :return: a row per env and variant: lying starts per seed, the share up in time, the time to get up, the speeds
+    """
+    from sb3_npg.experiments.markdown import markdown_table
+
+    def number(value: float, digits: int) -> str:
+        return "" if value != value else f"{value:.{digits}f}"  # NaN: blank
+
+    columns = ("up_share", "time_to_up", "speed_after_up", "speed_standing", "ratio")
+    return markdown_table(
+        summary.assign(**{column: [number(value, 2) for value in summary[column]] for column in columns})
+    )
+
+
 EVALUATIONS: dict[str, Evaluation] = {
     evaluation.name: evaluation
     for evaluation in (
@@ -211,6 +293,21 @@ EVALUATIONS: dict[str, Evaluation] = {
                 _robustness_markdown,
                 _robustness_plot,
                 caption="distance travelled",
+            ),
+        ),
+        Evaluation(
+            "getup",
+            evaluate_getup,
+            files=(GETUP_FILE,),
+            applies=_getup_applies,
+            section=Section(
+                "getup",
+                "## Getting up from lying starts (Diverse Hopper and Walker)\n\n"
+                f"{GETUP_STARTS} lying and {GETUP_STARTS} standing starts per seed, mean actions; `up_share`: lying "
+                "starts with the torso above the stock healthy height within 2 s; `time_to_up` (s) and "
+                "`speed_after_up` (m/s): over those; `ratio`: `speed_after_up / speed_standing`.",
+                getup_table,
+                getup_markdown,
             ),
         ),
     )
