@@ -449,6 +449,32 @@ def test_interrupted_grid_resumes_and_finishes_only_the_rest(table1_out: Path, t
     assert again.returncode == 0 and "2 done, 0 to run" in again.stdout
 
 
+@pytest.mark.slow
+def test_a_finished_run_with_other_evaluation_settings_is_evaluated_again_with_its_model_kept(
+    table1_out: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "results"
+    shutil.copytree(table1_out / "table1", out / "table1")
+    run_dir = out / "table1" / TABLE1_RUNS[0]
+    trained = _digests(run_dir / "npg")
+    args = [*TABLE1_ARGS[:-2], TABLE1_RUNS[0], "--eval-episodes", "3", "--out", str(out)]  # was 2
+    (spec,) = build_grid("table1", budget=1e-4, seeds=1, only=TABLE1_RUNS[:1], extra_params={"n_steps": "1000"})
+    assert run_state(dataclasses.replace(spec, eval_episodes=3), out) == "unevaluated"
+    assert cli("list", *args).stdout.startswith(f"unevaluated {TABLE1_RUNS[0]}:")
+    assert main(["run", *args]) == 0
+    assert run_state(dataclasses.replace(spec, eval_episodes=3), out) == "done"
+    assert run_state(dataclasses.replace(spec, eval_episodes=2), out) == "unevaluated"
+    evaluation = json.loads((run_dir / "evaluation.json").read_text())
+    assert (
+        len(evaluation["stoc"]["returns"]) == 3 and json.loads((run_dir / SPEC_FILE).read_text())["eval_episodes"] == 3
+    )
+    assert _digests(run_dir / "npg") == trained and sorted(path.name for path in run_dir.glob("train*.log")) == [
+        "train.log"
+    ]
+    # Another budget trains another model: still refused.
+    assert run_state(dataclasses.replace(spec, n_timesteps=2 * spec.n_timesteps), out) == "different"
+
+
 def _digests(folder: Path) -> dict[Path, str]:
     return {path: hashlib.sha256(path.read_bytes()).hexdigest() for path in folder.rglob("*") if path.is_file()}
 

@@ -28,8 +28,11 @@ def test_evaluations_hold_returns_robustness_getup_and_every_experiment_names_re
     assert EVALUATIONS["robustness"].files == ("robustness.csv",) and EVALUATIONS["returns"].files == ()
     for name, experiment in EXPERIMENTS.items():
         assert experiment.evaluations[0] == "returns" and set(experiment.evaluations) <= set(EVALUATIONS), name
-        assert all(spec.evaluations == experiment.evaluations for spec in build_grid(name, seeds=1))
-    assert EXPERIMENTS["robustness"].evaluations == ("returns", "robustness")
+        for spec in build_grid(name, seeds=1):
+            assert spec.evaluations == tuple(e for e in experiment.evaluations if EVALUATIONS[e].applies(spec.env_id))
+    assert EXPERIMENTS["robustness"].evaluations == ("returns", "robustness", "getup")
+    getup = {spec.env_id for spec in build_grid("robustness", seeds=1) if "getup" in spec.evaluations}
+    assert getup == {"SimpleHopperDiverse-v0", "SimpleWalkerDiverse-v0"}
     with pytest.raises(ValueError, match="Unknown evaluation 'getup2': expected one of returns, robustness, getup"):
         get_evaluation("getup2")
 

@@ -12,6 +12,8 @@ line up; see :func:`newest_checkpoint`) with ``-i`` for the steps left, in a new
 files are kept. A continued run has made one update fewer per continuation than an uninterrupted one (a
 checkpoint is written at the end of a rollout, before the update on it) and reseeds its envs, so its numbers are
 not bit-identical to an uninterrupted run's.
+A finished run whose spec differs only in its evaluations (another ``--eval-episodes``, an evaluation added to its
+experiment) is "unevaluated": it is evaluated again, with its model kept.
 A folder that got as far as its evaluation (``evaluation.json`` or ``run.json`` present) but is not intact is
 "damaged": it is never deleted; the runner refuses it, or with ``--redo-damaged`` moves it to
 ``<runs folder>/damaged/`` and trains the run again. Any other existing run folder (interrupted or crashed before
@@ -303,10 +305,11 @@ def prepare_continuation(spec: RunSpec, run_dir: Path, checkpoint: tuple[Path, P
     return staging / model.name
 
 
-def _same_spec(spec: RunSpec, run_dir: Path) -> bool:
+def _same_training(spec: RunSpec, run_dir: Path) -> bool:
+    """:return: whether the run folder's ``spec.json`` trains the same model as ``spec`` (:meth:`RunSpec.training`)"""
     try:
         with open(run_dir / SPEC_FILE) as file:
-            return RunSpec.from_dict(json.load(file)) == spec
+            return RunSpec.from_dict(json.load(file)).training() == spec.training()
     except (OSError, ValueError, TypeError):
         return False
 
@@ -354,7 +357,8 @@ def run_state(spec: RunSpec, out: str | Path) -> str:
     :param spec: the run
     :param out: the results folder
     :return: ``"done"`` (finished, intact), ``"missing"`` (no folder), ``"incomplete"`` (interrupted or failed
-        before its evaluation: to redo), ``"damaged"`` (it got to its evaluation, but the marker or a file is
+        before its evaluation: to redo), ``"unevaluated"`` (finished, intact, with other evaluation settings: to
+        evaluate again), ``"damaged"`` (it got to its evaluation, but the marker or a file is
         damaged, see :func:`run_damage`: never deleted) or ``"different"`` (finished with another spec, e.g.
         another budget)
     """
@@ -366,7 +370,9 @@ def run_state(spec: RunSpec, out: str | Path) -> str:
     finished = _marker_spec(read_marker(run_dir))
     if finished is None:
         return "incomplete"
-    return "done" if finished == spec else "different"
+    if finished == spec:
+        return "done"
+    return "unevaluated" if finished.training() == spec.training() else "different"
 
 
 def move_aside(spec: RunSpec, out: str | Path) -> Path:
@@ -422,7 +428,8 @@ def _training_command(spec: RunSpec, out: str, run_dir: Path, save_freq: int) ->
     :return: the command and its log, or ``None`` when a model of the full budget is saved (only to evaluate)
     """
     save_freq = checkpoint_freq(spec, save_freq)
-    if run_dir.exists() and _same_spec(spec, run_dir):
+    if run_dir.exists() and _same_training(spec, run_dir):
+        write_json(run_dir / SPEC_FILE, spec.to_dict())  # the evaluation reads its settings there
         trained = _saved_num_timesteps(model_path(run_dir, spec))
         if trained is not None and trained >= spec.n_timesteps:
             return None

@@ -9,6 +9,7 @@ Every run is one ``python -m sb3_npg.zoo train ...`` command (see :meth:`RunSpec
 from __future__ import annotations
 
 import ast
+import dataclasses
 import fnmatch
 import math
 import os
@@ -217,6 +218,13 @@ class RunSpec:
             except ConfigError as error:
                 raise ConfigError(f"{self.run_id}: {error}") from None
 
+    def training(self) -> RunSpec:
+        """
+        :return: this spec without its evaluation settings (``eval_episodes``, ``robustness_env``,
+            ``robustness_episodes``, ``evaluations``): two runs with equal ones train the same model
+        """
+        return dataclasses.replace(self, eval_episodes=0, robustness_env=None, robustness_episodes=0, evaluations=())
+
     def check_algo(self) -> None:
         """:raise ValueError: when the zoo knows no algorithm ``algo`` (see :func:`algorithm_class`)"""
         try:
@@ -340,7 +348,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                 if configuration in simplepol_envs.TASKS[task][1]  # the Swimmer has no Terminate
             ),
             (LINEAR, RFF),
-            evaluations=("returns", "robustness"),
+            evaluations=("returns", "robustness", "getup"),  # getup: on the Diverse Hopper and Walker
         ),
         Experiment(
             "step_size",
