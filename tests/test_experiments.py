@@ -457,6 +457,7 @@ def test_a_finished_run_with_other_evaluation_settings_is_evaluated_again_with_i
     shutil.copytree(table1_out / "table1", out / "table1")
     run_dir = out / "table1" / TABLE1_RUNS[0]
     trained = _digests(run_dir / "npg")
+    before = {name: (run_dir / name).read_bytes() for name in ("run.json", "evaluation.json", SPEC_FILE)}
     args = [*TABLE1_ARGS[:-2], TABLE1_RUNS[0], "--eval-episodes", "3", "--out", str(out)]  # was 2
     (spec,) = build_grid("table1", budget=1e-4, seeds=1, only=TABLE1_RUNS[:1], extra_params={"n_steps": "1000"})
     assert run_state(dataclasses.replace(spec, eval_episodes=3), out) == "unevaluated"
@@ -471,6 +472,9 @@ def test_a_finished_run_with_other_evaluation_settings_is_evaluated_again_with_i
     assert _digests(run_dir / "npg") == trained and sorted(path.name for path in run_dir.glob("train*.log")) == [
         "train.log"
     ]
+    # The finished evaluation is kept, never overwritten: copied aside before the new one.
+    (kept,) = (run_dir / "previous_evaluations").iterdir()
+    assert {name: (kept / name).read_bytes() for name in before} == before
     # Another budget trains another model: still refused.
     assert run_state(dataclasses.replace(spec, n_timesteps=2 * spec.n_timesteps), out) == "different"
 

@@ -59,6 +59,7 @@ from sb3_npg.experiments.layout import (
     EVALUATION_FILE,
     LOCK_FILE,
     MARKER_FILE,
+    PREVIOUS_EVALUATIONS_FOLDER,
     RESUME_FOLDER,
     SPEC_FILE,
     TENSORBOARD_FOLDER,
@@ -375,6 +376,25 @@ def run_state(spec: RunSpec, out: str | Path) -> str:
     return "unevaluated" if finished.training() == spec.training() else "different"
 
 
+def keep_previous_evaluation(run_dir: Path) -> Path:
+    """
+    Copy a finished run's evaluation (every file at the top of its folder: ``run.json``, ``evaluation.json``,
+    ``spec.json``, the evaluations' tables, the logs) to ``<run>/previous_evaluations/<UTC time>/`` before it is
+    evaluated again, so that a finished result is never overwritten. A copy, not a move: the run stays finished if
+    the new evaluation is interrupted.
+
+    :param run_dir: the run's folder
+    :return: the folder the files were copied to
+    """
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S")
+    target = run_dir / PREVIOUS_EVALUATIONS_FOLDER / stamp
+    target.mkdir(parents=True, exist_ok=False)
+    for path in run_dir.iterdir():
+        if path.is_file():
+            shutil.copy2(path, target / path.name)
+    return target
+
+
 def move_aside(spec: RunSpec, out: str | Path) -> Path:
     """
     Move a damaged run folder to ``<runs folder>/damaged/<run id>-<UTC time>`` (nothing is deleted).
@@ -466,6 +486,9 @@ def execute_run(spec_data: dict[str, Any], out: str, save_freq: int = SAVE_FREQ)
     if _stopping.is_set():
         return vars(RunResult(spec.run_id, "interrupted"))
     run_dir = spec.folder(out)
+    if state == "unevaluated":
+        kept = keep_previous_evaluation(run_dir)
+        print(f"{spec.run_id}: evaluated again with other settings; the previous evaluation is kept in {kept}")
     training = _training_command(spec, out, run_dir, save_freq)
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
     env.setdefault("MUJOCO_GL", "egl")

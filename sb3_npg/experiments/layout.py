@@ -40,6 +40,8 @@ RESUME_FOLDER = "resume"
 LOCK_FILE = ".lock"
 #: Where ``--redo-damaged`` moves damaged run folders, under the runs folder.
 DAMAGED_FOLDER = "damaged"
+#: In a run folder: earlier evaluations, kept when a finished run is evaluated again (``<UTC time>/``).
+PREVIOUS_EVALUATIONS_FOLDER = "previous_evaluations"
 REPORT_FOLDER = "report"
 #: The zoo's ``--save-freq`` checkpoints (``CheckpointCallback``'s names).
 CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip")
