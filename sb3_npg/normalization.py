@@ -11,7 +11,7 @@ Augmented Random Search (Mania et al. 2018) normalizes its linear policies' inpu
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch as th
@@ -40,6 +40,11 @@ class ObservationNormalizer:
     var: np.ndarray
     epsilon: float
     clip_obs: float
+    std: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        # Computed once, not at every env step: the same float64 sqrt VecNormalize takes, so the same numbers.
+        object.__setattr__(self, "std", np.sqrt(self.var + self.epsilon))
 
     @classmethod
     def of(cls, vec_normalize: VecNormalize | None) -> ObservationNormalizer | None:
@@ -52,7 +57,7 @@ class ObservationNormalizer:
     def __call__(self, observations: np.ndarray) -> np.ndarray:
         # VecNormalize._normalize_obs and normalize_obs's float32 cast, with statistics that do not move: it needs a
         # VecNormalize instance (and wraps a VecEnv), which a worker does not have.
-        normalized = (observations - self.mean) / np.sqrt(self.var + self.epsilon)
+        normalized = (observations - self.mean) / self.std
         return np.clip(normalized, -self.clip_obs, self.clip_obs).astype(np.float32)
 
 
