@@ -7,6 +7,9 @@ A stopped run continues from its newest checkpoint (every ``--save-freq`` steps)
 a finished one (its ``model.zip`` exists) is only evaluated. Example::
 
     python benchmarks/literal_call.py --policy RFFPolicy --seeds 0 1 2 3 4 --steps 2000000 --out results/literal
+
+``--npg-kwargs delta:0.1`` (rl-zoo's ``k:v`` syntax) tries a candidate default: the call becomes
+``NPG(policy, env_id, seed=s, delta=0.1)``, everything else unchanged.
 """
 
 from __future__ import annotations
@@ -18,11 +21,15 @@ import sys
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
+from rl_zoo3.utils import StoreDict
 
 
-def train(policy: str, env_id: str, seed: int, steps: int, run: Path, save_freq: int) -> Path:
+def train(
+    policy: str, env_id: str, seed: int, steps: int, run: Path, save_freq: int, npg_kwargs: dict[str, Any]
+) -> Path:
     """
     Train one seed (or continue it from its newest checkpoint) and save ``run/model.zip``.
 
@@ -32,6 +39,7 @@ def train(policy: str, env_id: str, seed: int, steps: int, run: Path, save_freq:
     :param steps: total env steps
     :param run: the run's folder
     :param save_freq: checkpoint every this many steps
+    :param npg_kwargs: candidate defaults passed to ``NPG`` (empty for the literal call)
     :return: the saved model
     """
     import torch as th
@@ -51,7 +59,7 @@ def train(policy: str, env_id: str, seed: int, steps: int, run: Path, save_freq:
         model = NPG.load(checkpoints[-1], env=make_vec_env(env_id, seed=seed), tensorboard_log=str(run / "tb"))
         model.learn(steps - model.num_timesteps, callback=callback, reset_num_timesteps=False)
     else:
-        model = NPG(policy, env_id, seed=seed, tensorboard_log=str(run / "tb"))  # the literal call
+        model = NPG(policy, env_id, seed=seed, tensorboard_log=str(run / "tb"), **npg_kwargs)  # the literal call
         model.learn(steps, callback=callback)
     model.save(final)
     return final
@@ -65,9 +73,11 @@ def getup(model: Path, env_id: str) -> dict[str, float]:
     return pd.read_csv(model.parent / "getup.csv").iloc[0].to_dict()
 
 
-def one_seed(policy: str, env_id: str, seed: int, steps: int, out: Path, save_freq: int) -> dict[str, float]:
+def one_seed(
+    policy: str, env_id: str, seed: int, steps: int, out: Path, save_freq: int, npg_kwargs: dict[str, Any]
+) -> dict[str, float]:
     run = out / f"{policy}_seed{seed}"
-    model = train(policy, env_id, seed, steps, run, save_freq)
+    model = train(policy, env_id, seed, steps, run, save_freq, npg_kwargs)
     return {"policy": policy, "seed": seed, **getup(model, env_id)}
 
 
@@ -83,13 +93,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--min-speed", type=float, default=1.2, help="goal: speed from standing (m/s)")
     parser.add_argument("--min-ratio", type=float, default=0.8, help="goal: speed once up / speed from standing")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument(
+        "--npg-kwargs", nargs="+", action=StoreDict, default={}, help="candidate defaults as k:v (rl-zoo syntax)"
+    )
     args = parser.parse_args(argv)
     if args.steps < 1 or args.save_freq < 1 or args.workers < 1:
         parser.error("--steps, --save-freq and --workers must be positive")
     jobs = [(policy, seed) for policy in args.policy for seed in args.seeds]
     with ProcessPoolExecutor(args.workers) as pool:
         futures = [
-            pool.submit(one_seed, policy, args.env, seed, args.steps, args.out, args.save_freq) for policy, seed in jobs
+            pool.submit(one_seed, policy, args.env, seed, args.steps, args.out, args.save_freq, args.npg_kwargs)
+            for policy, seed in jobs
         ]
         table = pd.DataFrame([future.result() for future in futures])
     table["meets"] = (
