@@ -4,9 +4,14 @@ Training throughput of NPG against the simulator's own speed and against sb3-con
 For each task and VecEnv set-up, with the same number of env steps, measures in one run:
 (a) a bare loop of ``vec_env.step`` with random actions, (b) ``NPG("LinearPolicy").learn``,
 (c) ``NPG("RFFPolicy").learn``, (d) sb3-contrib ``TRPO("MlpPolicy").learn``; prints env steps per second
-and each ratio to (a). Then measures the share of an iteration that the NPG update itself takes
-(Fisher products, CG, value fit) on Humanoid-v5 with a linear policy and 20k samples per iteration, and the
-time and peak-memory growth of one update on 50k Humanoid samples for the linear and the 500-feature RFF policy.
+and each ratio to (a) and to a plain gymnasium ``env.step`` loop with random actions (no VecEnv, no Monitor),
+measured just before each candidate. For ``dummy:1`` (one env in this process, the path ``NPG(policy, "Hopper-v5")``
+builds) the goals of single-process ``learn()`` are printed beside the ratios to ``env.step`` (``SINGLE_GOALS``).
+With ``--repeats K`` every measurement is repeated and the median ratios printed with their range.
+
+Then measures the share of an iteration that the NPG update itself takes (Fisher products, CG, value fit) on
+Humanoid-v5 with a linear policy and 20k samples per iteration, and the time and peak-memory growth of one update on
+50k Humanoid samples for the linear and the 500-feature RFF policy.
 
 Parallel sampling (``NPG(n_workers=N)``, ``--worker-setups``): beside a single-process bare loop (a) of the same
 run, NPG linear and RFF with ``workers:N`` local worker processes (or ``ray:N`` actors with ``--ray-address``), each
@@ -16,6 +21,8 @@ ratio to (a). The workers' start-up (once per ``learn()``) is measured apart and
 
     python benchmarks/throughput.py                       # full run, about 15 minutes on 2 cores
     python benchmarks/throughput.py --steps 4000 --envs Hopper-v5 --setups dummy:1   # quick look
+    python benchmarks/throughput.py --setups dummy:1 --candidates linear rff --worker-setups --update-iterations 0 \
+        --repeats 3                                        # single-process learn() against env.step, with the goals
     python benchmarks/throughput.py --setups --worker-setups workers:2 --update-iterations 0   # parallel sampling only
     python benchmarks/throughput.py --setups --worker-setups ray:1 ray:2 --ray-address local  # Ray scaling, local head
     python benchmarks/throughput.py --setups --update-iterations 0 --steps 65536 --repeats 3  # median of 3, each
@@ -43,11 +50,14 @@ from sb3_npg import NPG
 BATCH = 4096  # samples per iteration for every algorithm
 #: The goals of parallel sampling on 2 cores: rollout and whole learn() against the single-process bare loop.
 GOALS = {"rollout": 1.7, "learn": 1.6}
-CANDIDATES = [
-    ("(b) NPG linear", NPG, "LinearPolicy"),
-    ("(c) NPG RFF", NPG, "RFFPolicy"),
-    ("(d) TRPO MLP", TRPO, "MlpPolicy"),
-]
+#: Candidates by their ``--candidates`` key: (label, algorithm, policy).
+CANDIDATES = {
+    "linear": ("(b) NPG linear", NPG, "LinearPolicy"),
+    "rff": ("(c) NPG RFF", NPG, "RFFPolicy"),
+    "trpo": ("(d) TRPO MLP", TRPO, "MlpPolicy"),
+}
+#: The goals of single-process learn() (set-up dummy:1) against the gymnasium env.step loop, per candidate key.
+SINGLE_GOALS = {"linear": 0.95, "rff": 0.85}
 
 
 def make_env(env_id: str, setup: str) -> VecEnv:
@@ -89,6 +99,52 @@ def learn_rate(algo: type[OnPolicyAlgorithm], policy: str, env: VecEnv, n_steps:
     rate = model.num_timesteps / (time.perf_counter() - start)
     env.close()
     return rate
+
+
+def single_process(envs: list[str], setups: list[str], candidates: list[str], steps: int, repeats: int) -> None:
+    """
+    Print each candidate's ``learn()`` rate and its ratios to (a) the bare ``vec_env.step`` loop and to (g) the
+    gymnasium ``env.step`` loop, each measured just before it (the machine's speed drifts from minute to minute);
+    with ``repeats > 1`` the medians over the repeats, with their range. For ``dummy:1`` the goal of the ratio to
+    (g) is printed beside it (``SINGLE_GOALS``).
+    """
+    print(f"{'env':12s} {'setup':10s} {'what':16s} {'steps/s':>9s} {'to (a)':>7s} {'to env.step':>12s}")
+    for env_id in envs:
+        for setup in setups:
+            n_envs = int(setup.split(":")[1])
+            n_steps = max(BATCH // n_envs, 1)
+            ratios: dict[str, list[tuple[float, float]]] = {}
+            for _ in range(repeats):
+                for key in candidates:
+                    name, algo, policy = CANDIDATES[key]
+                    env = make_env(env_id, setup)
+                    bare = bare_loop(env, steps)
+                    env.close()
+                    raw = gymnasium_loop(env_id, steps)
+                    rate = learn_rate(algo, policy, make_env(env_id, setup), n_steps, steps)
+                    ratios.setdefault(key, []).append((rate / bare, rate / raw))
+                    rows = [(setup, "(a) bare step", bare), ("gymnasium", "(g) env.step", raw), (setup, name, rate)]
+                    for where, what, value in rows:
+                        print(
+                            f"{env_id:12s} {where:10s} {what:16s} {value:9.0f} {value / bare:7.2f} {value / raw:12.2f}",
+                            flush=True,
+                        )
+            print(f"{env_id} {setup}: median ratios over {repeats} repeat(s) (min-max)")
+            for key, pairs in ratios.items():
+                to_bare = float(np.median([pair[0] for pair in pairs]))
+                to_raw_values = [pair[1] for pair in pairs]
+                to_raw = float(np.median(to_raw_values))
+                spread = f"({min(to_raw_values):.2f}-{max(to_raw_values):.2f})"
+                goal = SINGLE_GOALS.get(key) if setup == "dummy:1" else None
+                verdict = "" if goal is None else f"goal >= {goal}: {'yes' if to_raw >= goal else 'NO'}"
+                print(
+                    f"{env_id:12s} {setup:10s} {CANDIDATES[key][0]:16s} to (a) {to_bare:5.2f}  "
+                    f"to env.step {to_raw:5.2f} {spread:11s}  {verdict}",
+                    flush=True,
+                )
+            if "linear" in ratios and "trpo" in ratios:
+                speed_up = np.median([a[0] for a in ratios["linear"]]) / np.median([t[0] for t in ratios["trpo"]])
+                print(f"{env_id:12s} {setup:10s} {'NPG/TRPO':16s} {speed_up:5.2f}  (linear NPG speed-up over TRPO)")
 
 
 def parallel_rate(
@@ -216,6 +272,9 @@ def main() -> None:
     parser.add_argument(
         "--setups", nargs="*", default=["dummy:1", "dummy:8", "subproc:2", "subproc:8"], help="VecEnvs (none: skip)"
     )
+    parser.add_argument(
+        "--candidates", nargs="+", choices=list(CANDIDATES), default=list(CANDIDATES), help="what learns per set-up"
+    )
     parser.add_argument("--steps", type=int, default=16384, help="env steps per measurement")
     parser.add_argument("--update-samples", type=int, default=20_000, help="samples per iteration, update share")
     parser.add_argument("--update-iterations", type=int, default=3, help="0: skip the update measurements")
@@ -224,7 +283,7 @@ def main() -> None:
     )
     parser.add_argument("--ray-address", default=None, help="Ray cluster for ray:N setups, or 'local' (a local head)")
     parser.add_argument(
-        "--repeats", type=int, default=1, help="parallel sampling: repeat the measurements, print median ratios"
+        "--repeats", type=int, default=1, help="repeat every measurement, print median ratios (min-max)"
     )
     args = parser.parse_args()
     if args.repeats < 1:
@@ -232,24 +291,7 @@ def main() -> None:
     th.set_num_threads(1)
 
     if args.setups:
-        print(f"{'env':12s} {'setup':10s} {'what':14s} {'steps/s':>9s} {'ratio to (a)':>12s}")
-    for env_id in args.envs if args.setups else []:
-        for setup in args.setups:
-            n_envs = int(setup.split(":")[1])
-            n_steps = max(BATCH // n_envs, 1)
-            env = make_env(env_id, setup)
-            bare = bare_loop(env, args.steps)
-            env.close()
-            rates = {"(a) bare step": bare}
-            for name, algo, policy in CANDIDATES:
-                rates[name] = learn_rate(algo, policy, make_env(env_id, setup), n_steps, args.steps)
-            for name, rate in rates.items():
-                print(f"{env_id:12s} {setup:10s} {name:14s} {rate:9.0f} {rate / bare:12.2f}", flush=True)
-            print(
-                f"{env_id:12s} {setup:10s} {'NPG/TRPO':14s} {'':9s} "
-                f"{rates['(b) NPG linear'] / rates['(d) TRPO MLP']:12.2f}  (linear NPG speed-up over TRPO)",
-                flush=True,
-            )
+        single_process(args.envs, args.setups, args.candidates, args.steps, args.repeats)
 
     if args.worker_setups:
         parallel_sampling(args.envs, args.worker_setups, args.steps, args.ray_address, args.repeats)
