@@ -133,6 +133,21 @@ def test_grid_errors() -> None:
         robustness_env("Hopper-v5")
 
 
+def test_steps_give_every_run_the_same_budget_whatever_its_config_says() -> None:
+    specs = build_grid("table1", seeds=1, steps=1_000_000, only=["rff__Ant-v5__*", "linear__Hopper-v5__*"])
+    assert [spec.n_timesteps for spec in specs] == [1_000_000, 1_000_000]
+    assert {spec.n_timesteps for spec in build_grid("table1", seeds=1, only=["rff__Ant-v5__*"])} == {30_000_000}
+    with pytest.raises(ValueError, match="steps must be an integer >= 1"):
+        build_grid("table1", steps=0)
+
+
+def test_steps_and_budget_together_are_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["list", "table1", "--steps", "1000", "--budget", "0.5"])
+    assert exit_info.value.code == 2
+    assert "--budget: not allowed with argument --steps" in capsys.readouterr().err
+
+
 def test_algorithms_resolve_as_the_zoo_resolves_them() -> None:
     from rl_zoo3.utils import ALGOS
     from sb3_contrib import TRPO

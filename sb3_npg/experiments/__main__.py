@@ -81,8 +81,12 @@ def _grid_arguments(parser: argparse.ArgumentParser, optional_name: bool = False
     else:
         parser.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
     parser.add_argument("--seeds", type=positive_int, default=3, help="seeds 0 .. N-1 (default: 3, as the paper)")
-    parser.add_argument(
+    budget = parser.add_mutually_exclusive_group()
+    budget.add_argument(
         "--budget", type=positive_float, default=1.0, help="fraction of each config's n_timesteps to train (default: 1)"
+    )
+    budget.add_argument(
+        "--steps", type=positive_int, help="env steps per run, the same for every task (e.g. 1000000 for a 1M table)"
     )
     parser.add_argument("--out", default="results", help="results folder (default: results/)")
     parser.add_argument("--only", nargs="+", default=[], metavar="PATTERN", help="run ids to keep (shell patterns)")
@@ -178,6 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.name,
             seeds=args.seeds,
             budget=args.budget,
+            steps=args.steps,
             only=args.only,
             extra_params=parse_params(args.params),
             eval_episodes=args.eval_episodes,

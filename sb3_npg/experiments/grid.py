@@ -444,6 +444,7 @@ def make_spec(
     extra_params: dict[str, str] | None = None,
     eval_episodes: int = 10,
     robustness_episodes: int = 5,
+    steps: int | None = None,
 ) -> RunSpec:
     """
     The run of one grid cell.
@@ -456,11 +457,15 @@ def make_spec(
     :param extra_params: ``-params`` overrides for every run (they win over the variant's)
     :param eval_episodes: final evaluation episodes per action mode
     :param robustness_episodes: robustness episodes per magnitude
+    :param steps: env steps to train, the same for every task (a fixed-budget table such as 1M steps), instead of
+        ``budget`` times the config's ``n_timesteps``
     :return: the spec
-    :raise ValueError: for a budget that is not a positive number, or an unknown evaluation
+    :raise ValueError: for a budget or steps that is not a positive number, or an unknown evaluation
     """
     if not (isinstance(budget, int | float) and math.isfinite(budget) and budget > 0):
         raise ValueError(f"budget must be a finite number > 0, got {budget!r}")
+    if steps is not None and not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 1):
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     evaluations = tuple(name for name in experiment.evaluations if get_evaluation(name).applies(env_id))
     entry = hyperparameters(variant.config, env_id)
     params: dict[str, str] = {key: repr(value) for key, value in variant.params.items()}
@@ -475,7 +480,7 @@ def make_spec(
         seed=seed,
         algo=variant.algo,
         config=variant.config,
-        n_timesteps=max(1, round(budget * float(entry["n_timesteps"]))),
+        n_timesteps=steps if steps is not None else max(1, round(budget * float(entry["n_timesteps"]))),
         params=tuple(params.items()),
         eval_episodes=eval_episodes,
         # The robustness evaluation's env, a field of the specs written before they named their evaluations.
@@ -493,6 +498,7 @@ def build_grid(
     extra_params: dict[str, str] | None = None,
     eval_episodes: int = 10,
     robustness_episodes: int = 5,
+    steps: int | None = None,
 ) -> list[RunSpec]:
     """
     All runs of an experiment.
@@ -504,6 +510,7 @@ def build_grid(
     :param extra_params: ``-params`` overrides for every run
     :param eval_episodes: final evaluation episodes per action mode
     :param robustness_episodes: robustness episodes per magnitude
+    :param steps: env steps per run for every task, instead of ``budget`` times each config's ``n_timesteps``
     :return: the runs, env by env, variant by variant, seed by seed
     :raise ValueError: for an unknown experiment, a bad number, a pattern matching no run, an unknown evaluation,
         an algorithm the zoo does not know (see :func:`algorithm_class`), or ``n_workers`` that do not divide a
@@ -518,7 +525,7 @@ def build_grid(
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
             raise ValueError(f"{argument} must be an integer >= 1, got {value!r}")
     specs = [
-        make_spec(experiment, variant, env_id, seed, budget, extra_params, eval_episodes, robustness_episodes)
+        make_spec(experiment, variant, env_id, seed, budget, extra_params, eval_episodes, robustness_episodes, steps)
         for env_id in experiment.envs
         for variant in experiment.variants
         for seed in range(seeds)
