@@ -1,0 +1,260 @@
+"""
+The catalog of the shipped policies: ``catalog.json`` in the folder of :mod:`sb3_npg.pretrained`, one entry per env
+and policy kind, the zips in its ``models/`` folder. An entry says how the policy was trained (seed, commit, command,
+steps) and what it measured (its mean-action return, the get-up figures of ``python -m simplepol_envs.getup`` on
+the tasks with lying starts, and a short :class:`Check` that a fresh install can repeat).
+
+The JSON mirrors the dataclasses (``dataclasses.asdict``); a figure that is not a number (a NaN time to get up when
+the policy never got up) is written as ``null``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import types
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from importlib.resources.abc import Traversable
+
+#: The catalog's file, in the folder of :mod:`sb3_npg.pretrained` (or the folder given to ``add`` and ``gallery``).
+CATALOG_FILE = "catalog.json"
+#: The folder of the model zips, beside the catalog.
+MODELS_FOLDER = "models"
+#: The catalog's format; a catalog of another format is refused.
+FORMAT = 1
+#: Policy kind -> the policy class of its models.
+KINDS: dict[str, str] = {"linear": "LinearPolicy", "rff": "RFFPolicy"}
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """
+    The return with mean actions over ``episodes`` episodes of the registered env, reset with seeds ``seed``,
+    ``seed + 1``, ...
+
+    :param episodes: number of episodes
+    :param seed: seed of the first reset
+    :param return_mean: mean of the returns
+    :param return_std: their standard deviation
+    """
+
+    episodes: int
+    seed: int
+    return_mean: float
+    return_std: float
+
+
+@dataclass(frozen=True)
+class Check:
+    """
+    A short deterministic evaluation that tells that a shipped policy loads and acts as it did when measured: the
+    mean return with mean actions over ``episodes`` episodes of the registered env, reset with seeds ``seed``,
+    ``seed + 1``, ...
+
+    :param episodes: number of episodes
+    :param seed: seed of the first reset
+    :param return_mean: the mean return measured when the policy was added
+    :param rel_tol: the relative tolerance of a new measurement: twice the largest relative change of the mean return
+        that noise at float32 resolution on the observations caused when it was measured, at least 1%
+    """
+
+    episodes: int
+    seed: int
+    return_mean: float
+    rel_tol: float
+
+    @property
+    def seeds(self) -> list[int]:
+        """:return: the reset seeds of the episodes"""
+        return list(range(self.seed, self.seed + self.episodes))
+
+    def accepts(self, measured: float) -> bool:
+        """
+        :param measured: a new measurement of the mean return
+        :return: whether it is within ``rel_tol`` of the recorded one
+        """
+        return math.isclose(measured, self.return_mean, rel_tol=self.rel_tol)
+
+
+@dataclass(frozen=True)
+class GetUp:
+    """
+    The get-up figures of ``python -m simplepol_envs.getup`` (:func:`simplepol_envs.getup.summarize`): ``episodes``
+    lying and as many standing starts, reset with seeds ``seed``, ``seed + 1``, ..., mean actions.
+
+    :param episodes: starts of each kind
+    :param seed: seed of the first reset
+    :param within: seconds a lying start has to get up
+    :param up_share: share of the lying starts up within ``within`` seconds
+    :param time_to_up: mean time until up (s), over those (NaN when none)
+    :param speed_after_up: their mean forward speed once up (m/s)
+    :param speed_standing: the mean forward speed from standing starts (m/s)
+    :param ratio: ``speed_after_up / speed_standing``
+    """
+
+    episodes: int
+    seed: int
+    within: float
+    up_share: float
+    time_to_up: float
+    speed_after_up: float
+    speed_standing: float
+    ratio: float
+
+
+@dataclass(frozen=True)
+class PretrainedPolicy:
+    """
+    One shipped policy.
+
+    :param env_id: the gymnasium id it was trained on
+    :param policy: its kind, a key of :data:`KINDS`
+    :param file: its zip's name in the ``models/`` folder
+    :param sha256: the zip's SHA-256 (the figures were measured on exactly this file)
+    :param seed: the training seed
+    :param commit: the git commit of sb3-npg that trained it
+    :param command: the command that trained it
+    :param steps: the training budget the command named (env steps)
+    :param num_timesteps: the env steps the model counts (whole iterations: at least ``steps``)
+    :param evaluation: its mean-action return
+    :param check: the short evaluation a fresh install repeats
+    :param getup: the get-up figures (``None`` for a task without lying starts)
+    """
+
+    env_id: str
+    policy: str
+    file: str
+    sha256: str
+    seed: int
+    commit: str
+    command: str
+    steps: int
+    num_timesteps: int
+    evaluation: Evaluation
+    check: Check
+    getup: GetUp | None = None
+
+    @property
+    def policy_class(self) -> str:
+        """:return: the name of the policy class of its model (``RFFPolicy``, ``LinearPolicy``)"""
+        return KINDS[self.policy]
+
+    def to_dict(self) -> dict[str, Any]:
+        """:return: the entry as the catalog's JSON holds it (NaN as ``None``)"""
+        return _to_json(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str = "entry") -> PretrainedPolicy:
+        """
+        :param data: an entry of the catalog's JSON
+        :param where: what to call it in an error
+        :return: the entry
+        :raise ValueError: naming a missing, unknown or mistyped field, or an unknown policy kind
+        """
+        entry = _from_dict(cls, data, where)
+        if entry.policy not in KINDS:
+            raise ValueError(f"{where}: policy {entry.policy!r} is not a kind of policy: expected one of {list(KINDS)}")
+        if Path(entry.file).name != entry.file or not entry.file.endswith(".zip"):
+            raise ValueError(f"{where}: file {entry.file!r} must be the name of a .zip in {MODELS_FOLDER}/")
+        return entry
+
+
+def entry_file_name(env_id: str, policy: str) -> str:
+    """
+    :param env_id: the env id
+    :param policy: the policy kind
+    :return: the name of the zip of that env's policy of that kind (``SimpleHopperDiverse-v0_rff.zip``)
+    """
+    return f"{env_id}_{policy}.zip"
+
+
+def _to_json(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {key: _to_json(item) for key, item in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _from_dict(cls: type, data: Any, where: str) -> Any:
+    """Build the dataclass ``cls`` from its JSON dict, checking the fields' names and types."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{where} must be a JSON object, got {data!r}")
+    fields = {field.name: field for field in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    missing = sorted(name for name, field in fields.items() if name not in data and field.default is not None)
+    if unknown or missing:
+        problems = ([f"unknown field(s) {unknown}"] if unknown else []) + ([f"missing {missing}"] if missing else [])
+        raise ValueError(f"{where}: {'; '.join(problems)}")
+    hints = typing.get_type_hints(cls)
+    values = {}
+    for name, value in data.items():
+        kind, optional = hints[name], False
+        if typing.get_origin(kind) in (typing.Union, types.UnionType):
+            kind, optional = next(arg for arg in typing.get_args(kind) if arg is not type(None)), True
+        if value is None and optional:
+            values[name] = None
+        elif dataclasses.is_dataclass(kind):
+            values[name] = _from_dict(kind, value, f"{where}.{name}")
+        elif kind is float and value is None:
+            values[name] = math.nan
+        elif kind is float and isinstance(value, int | float) and not isinstance(value, bool):
+            values[name] = float(value)
+        elif kind in (int, str) and isinstance(value, kind) and not isinstance(value, bool):
+            values[name] = value
+        else:
+            raise ValueError(f"{where}: {name} must be {getattr(kind, '__name__', kind)}, got {value!r}")
+    return cls(**values)
+
+
+def read_catalog(folder: Path | Traversable) -> list[PretrainedPolicy]:
+    """
+    :param folder: the folder of the catalog (the package's, or one given to ``add``)
+    :return: its entries, in the file's order (none when the folder has no catalog yet)
+    :raise ValueError: naming what is wrong with the file: not JSON, another format, a bad entry, two entries for the
+        same env and kind
+    """
+    source = folder / CATALOG_FILE
+    if not source.is_file():
+        return []
+    try:
+        content = json.loads(source.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{source} is not JSON: {error}") from None
+    if (
+        not isinstance(content, dict)
+        or content.get("format") != FORMAT
+        or not isinstance(content.get("policies"), list)
+    ):
+        raise ValueError(f"{source} must be a JSON object with format {FORMAT} and a list of policies")
+    entries = [
+        PretrainedPolicy.from_dict(item, f"{source}: policies[{index}]")
+        for index, item in enumerate(content["policies"])
+    ]
+    seen: set[tuple[str, str]] = set()
+    for entry in entries:
+        if (entry.env_id, entry.policy) in seen:
+            raise ValueError(f"{source}: two entries for the {entry.policy} policy of {entry.env_id}")
+        seen.add((entry.env_id, entry.policy))
+    return entries
+
+
+def write_catalog(folder: Path, entries: list[PretrainedPolicy]) -> Path:
+    """
+    Write the catalog, its entries sorted by env id and kind.
+
+    :param folder: the folder of the catalog
+    :param entries: the entries
+    :return: the file
+    """
+    ordered = sorted(entries, key=lambda entry: (entry.env_id, entry.policy))
+    content = {"format": FORMAT, "policies": [entry.to_dict() for entry in ordered]}
+    target = Path(folder) / CATALOG_FILE
+    target.write_text(json.dumps(content, indent=2, allow_nan=False) + "\n")
+    return target

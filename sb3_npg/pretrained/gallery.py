@@ -1,0 +1,120 @@
+"""
+The gallery of the shipped policies: a get-up filmstrip per policy of a task with lying starts
+(:mod:`simplepol_envs.filmstrip`'s functions) and the README's table of their figures, written between the marker
+comments :data:`BEGIN` and :data:`END`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from sb3_npg.pretrained.catalog import PretrainedPolicy
+
+#: The README's table is the text between these two lines.
+BEGIN = "<!-- pretrained:begin -->"
+END = "<!-- pretrained:end -->"
+#: The filmstrip: frames, steps between two of them and their size in pixels (``simplepol-filmstrip``'s defaults).
+FRAMES, EVERY, WIDTH, HEIGHT = 8, 25, 240, 240
+
+
+def image_name(entry: PretrainedPolicy) -> str:
+    """:return: the file name of an entry's filmstrip (``SimpleHopperDiverse-v0_rff.png``)"""
+    return Path(entry.file).with_suffix(".png").name
+
+
+def write_filmstrip(model: Any, entry: PretrainedPolicy, path: Path) -> None:
+    """
+    Film one episode of a policy from a lying start (reset seed 0, mean actions) and write its filmstrip.
+
+    :param model: the model (``predict`` on raw observations)
+    :param entry: its catalog entry
+    :param path: the PNG
+    """
+    from simplepol_envs.filmstrip import STARTS, record_episode, save_filmstrip
+    from simplepol_envs.loading import policy_fn
+    from simplepol_envs.rendering import make_render_env
+
+    env = make_render_env(entry.env_id, WIDTH, HEIGHT, None, **STARTS["lying"])
+    try:
+        strip = record_episode(env, policy_fn(model, None, deterministic=True), FRAMES, EVERY, seed=0)
+    finally:
+        env.close()
+    title = f"{entry.env_id}, {entry.policy} policy (seed {entry.seed}): from a lying start"
+    save_filmstrip(strip, str(path), title=title)
+
+
+def _number(value: float, text: str) -> str:
+    return "n/a" if math.isnan(value) else text
+
+
+def markdown(entries: Sequence[PretrainedPolicy], images: Mapping[tuple[str, str], str]) -> str:
+    """
+    :param entries: the shipped policies
+    :param images: ``(env_id, policy)`` -> the path of its filmstrip relative to the README, for those that have one
+    :return: the README's gallery: the table of figures, how each was trained, the filmstrips
+    """
+    lines = [
+        "| env | policy | load | return (mean actions) | up within 2 s of a lying start | time to get up "
+        "| speed once up | speed from standing |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for entry in entries:
+        evaluation, getup = entry.evaluation, entry.getup
+        call = f'`load("{entry.env_id}", policy="{entry.policy}")`'
+        row = [entry.env_id, entry.policy, call, f"{evaluation.return_mean:.0f} +- {evaluation.return_std:.0f}"]
+        if getup is None:
+            row += ["", "", "", ""]
+        else:
+            row += [
+                _number(getup.up_share, f"{getup.up_share:.0%}"),
+                _number(getup.time_to_up, f"{getup.time_to_up:.2f} s"),
+                _number(getup.speed_after_up, f"{getup.speed_after_up:.2f} m/s"),
+                _number(getup.speed_standing, f"{getup.speed_standing:.2f} m/s"),
+            ]
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    episodes = sorted({entry.evaluation.episodes for entry in entries})
+    starts = sorted({entry.getup.episodes for entry in entries if entry.getup is not None})
+    note = f"Return: {'/'.join(map(str, episodes))} episodes of the registered env (reset seeds 0, 1, ...)"
+    if starts:
+        counts = "/".join(map(str, starts))
+        note += f"; get-up: `python -m simplepol_envs.getup`, {counts} lying and as many standing starts"
+    lines += [note + ". Trained by:", ""]
+    for entry in entries:
+        lines.append(
+            f"- {entry.env_id} {entry.policy}: seed {entry.seed}, {entry.steps:,} steps, commit {entry.commit}: "
+            f"`{entry.command}`"
+        )
+    for entry in entries:
+        image = images.get((entry.env_id, entry.policy))
+        if image is not None:
+            lines += ["", f"![{entry.env_id}, {entry.policy} policy, from a lying start]({image})"]
+    return "\n".join(lines)
+
+
+def replace_between_markers(text: str, block: str, where: str = "README") -> str:
+    """
+    :param text: the README
+    :param block: what goes between the markers
+    :param where: the file, for the error
+    :return: the README with the text between :data:`BEGIN` and :data:`END` replaced by ``block``
+    :raise ValueError: when the README has not one of each marker, in that order, each on its own line
+    """
+    lines = text.split("\n")
+    begins = [index for index, line in enumerate(lines) if line.strip() == BEGIN]
+    ends = [index for index, line in enumerate(lines) if line.strip() == END]
+    if len(begins) != 1 or len(ends) != 1 or begins[0] > ends[0]:
+        raise ValueError(
+            f"{where} must hold one line {BEGIN} and, after it, one line {END} (the gallery goes between them); "
+            f"found {len(begins)} and {len(ends)}"
+        )
+    return "\n".join([*lines[: begins[0] + 1], block, *lines[ends[0] :]])
+
+
+def relative_image(png: Path, readme: Path) -> str:
+    """:return: the path of ``png`` as the README links it (relative to its folder, with ``/``)"""
+    return Path(os.path.relpath(png.resolve(), readme.resolve().parent)).as_posix()

@@ -1,0 +1,175 @@
+"""
+What a shipped policy is measured by: its mean-action return on the registered env (:func:`episode_returns`), the
+short :class:`~sb3_npg.pretrained.catalog.Check` a fresh install repeats (:func:`check_tolerance` states how close
+a new measurement must come) and, on the Diverse tasks with lying starts, the get-up figures of
+``python -m simplepol_envs.getup`` (:func:`getup_figures`, which needs the ``plots`` extra).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+import simplepol_envs
+from sb3_npg.pretrained.catalog import Check, Evaluation, GetUp
+
+#: Episodes of the evaluation (seeds 0, 1, ...), of the check (the evaluation's first ones) and lying (and as many
+#: standing) starts of the get-up figures, as ``python -m simplepol_envs.getup`` runs by default.
+EVALUATION_EPISODES = 20
+CHECK_EPISODES = 3
+GETUP_EPISODES = 20
+#: Seconds a lying start has to get up (``simplepol_envs.getup``'s default).
+GETUP_WITHIN = 2.0
+#: The configuration whose policies get the get-up figures (and a filmstrip in the gallery).
+GETUP_CONFIGURATION = "Diverse"
+#: The check's tolerance comes from the mean return of :data:`CHECK_REPEATS` runs of the check with Gaussian noise of
+#: this standard deviation on the raw observations (the float32 resolution of an observation of about 10): how much
+#: a platform's last bits may move it.
+CHECK_NOISE = 1e-6
+CHECK_REPEATS = 4
+#: The smallest relative tolerance of a check.
+MIN_REL_TOL = 0.01
+
+
+def episode_returns(
+    model: Any, env_id: str, seeds: Iterable[int], noise: float = 0.0, noise_seed: int = 0
+) -> list[float]:
+    """
+    Run one episode of the registered env per seed, with mean actions on raw observations.
+
+    :param model: any object with SB3's ``predict(obs, deterministic=...)``
+    :param env_id: the gymnasium id
+    :param seeds: the reset seed of each episode
+    :param noise: standard deviation of Gaussian noise added to each observation the model sees (0: none)
+    :param noise_seed: seed of that noise
+    :return: the return of each episode
+    """
+    env = simplepol_envs.make(env_id)
+    rng = np.random.default_rng(noise_seed)
+    returns = []
+    try:
+        for seed in seeds:
+            obs, _ = env.reset(seed=seed)
+            total, done = 0.0, False
+            while not done:
+                seen = obs + noise * rng.standard_normal(np.shape(obs)) if noise else obs
+                action, _ = model.predict(seen, deterministic=True)
+                obs, reward, terminated, truncated, _ = env.step(action)
+                total += float(reward)
+                done = terminated or truncated
+            returns.append(total)
+    finally:
+        env.close()
+    return returns
+
+
+def run_check(model: Any, env_id: str, check: Check) -> float:
+    """
+    :param model: the model
+    :param env_id: the env id of its entry
+    :param check: the entry's check
+    :return: the mean return of the check's episodes now
+    """
+    return float(np.mean(episode_returns(model, env_id, check.seeds)))
+
+
+def _round_up(value: float, digits: int = 2) -> float:
+    """:return: ``value`` rounded up to ``digits`` significant digits"""
+    scale = 10.0 ** (math.floor(math.log10(value)) - digits + 1)
+    return round(math.ceil(round(value / scale, 9)) * scale, 12)
+
+
+def check_tolerance(model: Any, env_id: str, episodes: int, seed: int, return_mean: float) -> float:
+    """
+    The relative tolerance of a check: twice the largest relative change of its mean return under
+    :data:`CHECK_NOISE` on the observations in :data:`CHECK_REPEATS` runs, at least :data:`MIN_REL_TOL`, rounded up
+    to two significant digits.
+
+    :param model: the model
+    :param env_id: the env id
+    :param episodes: the check's episodes
+    :param seed: its first reset seed
+    :param return_mean: its mean return without noise
+    :return: the tolerance
+    """
+    seeds = range(seed, seed + episodes)
+    scale = max(abs(return_mean), 1e-12)
+    changes = [
+        abs(float(np.mean(episode_returns(model, env_id, seeds, CHECK_NOISE, repeat))) - return_mean) / scale
+        for repeat in range(CHECK_REPEATS)
+    ]
+    return _round_up(max(MIN_REL_TOL, 2.0 * max(changes)))
+
+
+def has_getup(env_id: str) -> bool:
+    """
+    :param env_id: a gymnasium id
+    :return: whether its policies get the get-up figures: the :data:`GETUP_CONFIGURATION` of a task with lying starts
+    """
+    try:
+        _, configuration = simplepol_envs.split_env_id(env_id)
+    except ValueError:
+        return False
+    if configuration != GETUP_CONFIGURATION:
+        return False
+    from simplepol_envs.getup import make_env
+
+    try:
+        make_env(env_id, "lying").close()
+    except ValueError:
+        return False
+    return True
+
+
+def getup_figures(model: Any, env_id: str, episodes: int = GETUP_EPISODES, seed: int = 0) -> GetUp | None:
+    """
+    :param model: the model
+    :param env_id: the env id
+    :param episodes: lying starts, and as many standing ones
+    :param seed: seed of the first of each
+    :return: the get-up figures (:func:`simplepol_envs.getup.evaluate_getup`, mean actions), or ``None`` when
+        :func:`has_getup` says the env has none
+    """
+    if not has_getup(env_id):
+        return None
+    from simplepol_envs.getup import evaluate_getup, summarize
+
+    summary = summarize(evaluate_getup(model, env_id, n_episodes=episodes, within=GETUP_WITHIN, seed=seed))
+    figures = {name: float(summary[name]) for name in ("up_share", "time_to_up", "speed_after_up", "speed_standing")}
+    return GetUp(episodes=episodes, seed=seed, within=GETUP_WITHIN, ratio=float(summary["ratio"]), **figures)
+
+
+def measure(
+    model: Any,
+    env_id: str,
+    episodes: int = EVALUATION_EPISODES,
+    check_episodes: int = CHECK_EPISODES,
+    getup_episodes: int = GETUP_EPISODES,
+    seed: int = 0,
+) -> tuple[Evaluation, Check, GetUp | None]:
+    """
+    Every figure of a catalog entry.
+
+    :param model: the model, loaded from the zip that is shipped
+    :param env_id: the env id
+    :param episodes: episodes of the evaluation
+    :param check_episodes: episodes of the check (the evaluation's first ones when there are as many)
+    :param getup_episodes: lying and standing starts of the get-up figures
+    :param seed: seed of the first reset of each
+    :return: the evaluation, the check and the get-up figures (``None`` where :func:`has_getup` says so)
+    """
+    for name, value in (("episodes", episodes), ("check_episodes", check_episodes), ("getup_episodes", getup_episodes)):
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    returns = episode_returns(model, env_id, range(seed, seed + episodes))
+    evaluation = Evaluation(episodes, seed, float(np.mean(returns)), float(np.std(returns)))
+    if check_episodes <= episodes:
+        check_mean = float(np.mean(returns[:check_episodes]))
+    else:
+        check_mean = float(np.mean(episode_returns(model, env_id, range(seed, seed + check_episodes))))
+    tolerance = check_tolerance(model, env_id, check_episodes, seed, check_mean)
+    check = Check(episodes=check_episodes, seed=seed, return_mean=check_mean, rel_tol=tolerance)
+    return evaluation, check, getup_figures(model, env_id, getup_episodes, seed)

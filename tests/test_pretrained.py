@@ -1,0 +1,378 @@
+"""
+The shipped policies (``sb3_npg/pretrained``): the catalog, one-call loading, the errors, folding VecNormalize
+statistics into a policy, and the ``add``, ``check`` and ``gallery`` commands of ``python -m sb3_npg.pretrained``.
+"""
+
+import dataclasses
+import hashlib
+import json
+import subprocess
+import sys
+import zipfile
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
+
+import sb3_npg.pretrained as pretrained
+import simplepol_envs
+from sb3_npg import NPG
+from sb3_npg.pretrained import catalog
+from sb3_npg.pretrained.__main__ import PACKAGE_FOLDER, SIZE_LIMIT, main, package_data_size
+from sb3_npg.pretrained.folding import fold_vecnormalize
+from sb3_npg.pretrained.gallery import BEGIN, END
+from simplepol_envs.loading import PRETRAINED_KINDS, normalizes_inside
+
+SHIPPED = [(entry.env_id, entry.policy) for entry in pretrained.available()]
+# What was shipped first: the README's literal call on the Diverse Hopper, seed 0, both policies.
+FIRST = [("SimpleHopperDiverse-v0", "linear"), ("SimpleHopperDiverse-v0", "rff")]
+STOCK_ENV = "Hopper-v5"  # a stock env whose random episodes end early: cheap to measure
+
+
+def test_the_first_policies_are_shipped_with_their_training_and_figures():
+    assert set(FIRST) <= set(SHIPPED)
+    for entry in pretrained.available("SimpleHopperDiverse-v0"):
+        assert (entry.seed, entry.commit, entry.steps) == (0, "0737f42", 2_000_000)
+        assert entry.command.startswith("python benchmarks/literal_call.py --policy RFFPolicy LinearPolicy")
+        assert entry.num_timesteps >= entry.steps and entry.evaluation.episodes == 20
+        assert entry.getup is not None and entry.getup.episodes == 20 and entry.getup.within == 2.0
+        assert entry.check.episodes == 3 and entry.check.seeds == [0, 1, 2] and entry.check.rel_tol >= 0.01
+    rff = pretrained.find("SimpleHopperDiverse-v0", "rff")
+    assert rff.getup.up_share == 1.0 and round(rff.getup.speed_standing, 2) == 1.65
+    linear = pretrained.find("SimpleHopperDiverse-v0", "linear")
+    assert linear.getup.up_share == 0.95 and round(linear.getup.speed_standing, 2) == 0.85
+
+
+@pytest.mark.parametrize(("env_id", "kind"), SHIPPED)
+def test_every_shipped_zip_is_the_one_measured_and_acts_on_raw_observations(env_id, kind):
+    entry = pretrained.find(env_id, kind)
+    path = pretrained.path(env_id, kind)
+    assert path.parent.name == catalog.MODELS_FOLDER and path.name == entry.file
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == entry.sha256
+    assert normalizes_inside(str(path))  # its observation statistics are inside: nothing beside it
+    data = json.loads(zipfile.ZipFile(path).read("data"))
+    assert data["policy_class"]["__module__"] == "sb3_npg.policies"
+    model = pretrained.load(env_id, kind)
+    assert isinstance(model, NPG) and type(model.policy).__name__ == entry.policy_class
+    assert model.num_timesteps == entry.num_timesteps
+    assert (entry.getup is not None) == (simplepol_envs.split_env_id(env_id)[1] == "Diverse")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("env_id", "kind"), SHIPPED)
+def test_every_shipped_policy_loads_in_a_fresh_process_and_scores_its_check(env_id, kind, tmp_path):
+    script = (
+        "import json, torch\n"
+        "torch.set_num_threads(1)\n"
+        "import sb3_npg.pretrained as pretrained\n"
+        f"print(json.dumps(pretrained.measure_check({env_id!r}, {kind!r})))\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", script], cwd=tmp_path, check=True, capture_output=True, text=True, timeout=600
+    )
+    measured = json.loads(result.stdout.splitlines()[-1])
+    check = pretrained.find(env_id, kind).check
+    assert check.accepts(measured), (measured, check)
+
+
+def test_load_defaults_to_the_best_kind_and_predicts_as_the_zip_does():
+    env_id = "SimpleHopperDiverse-v0"
+    best = max(pretrained.available(env_id), key=lambda entry: entry.evaluation.return_mean)
+    assert pretrained.find(env_id) == best and best.policy == "rff"
+    assert pretrained.path(env_id) == pretrained.path(env_id, "rff") == pretrained.path(env_id, "RFFPolicy")
+    model = pretrained.load(env_id)
+    observation, _ = gym.make(env_id).reset(seed=0)
+    action, _ = model.predict(observation, deterministic=True)
+    expected, _ = NPG.load(pretrained.path(env_id, "rff")).predict(observation, deterministic=True)
+    np.testing.assert_array_equal(action, expected)
+    assert pretrained.shipped_model(env_id, "linear") == (str(pretrained.path(env_id, "linear")), "sb3_npg:NPG")
+
+
+def test_unknown_env_ids_and_kinds_are_errors_naming_what_is_shipped(monkeypatch):
+    with pytest.raises(ValueError, match=r"ships no policy for 'SimpleAntPeaked-v0'; it ships policies for: .*"):
+        pretrained.load("SimpleAntPeaked-v0")
+    with pytest.raises(ValueError, match=r"SimpleHopperDiverse-v0 \(linear, rff\)"):
+        pretrained.path("Nope-v0", "rff")
+    with pytest.raises(ValueError, match=r"Unknown policy kind 'mlp': expected one of 'linear', 'rff'"):
+        pretrained.find("SimpleHopperDiverse-v0", "mlp")
+    only_linear = tuple(entry for entry in pretrained.available() if entry.policy == "linear")
+    monkeypatch.setattr(pretrained, "_catalog", lambda: only_linear)
+    with pytest.raises(ValueError, match=r"ships no rff policy for SimpleHopperDiverse-v0, only: linear"):
+        pretrained.load("SimpleHopperDiverse-v0", policy="rff")
+    assert pretrained.find("SimpleHopperDiverse-v0").policy == "linear"
+
+
+def test_a_shipped_zip_missing_from_the_install_is_an_error_naming_it(monkeypatch):
+    entry = dataclasses.replace(pretrained.find("SimpleHopperDiverse-v0", "rff"), file="gone.zip")
+    monkeypatch.setattr(pretrained, "_catalog", lambda: (entry,))
+    with pytest.raises(ValueError, match=r"names models/gone.zip .* no such file"):
+        pretrained.path("SimpleHopperDiverse-v0")
+
+
+def test_the_package_data_stays_small_and_holds_only_cataloged_zips():
+    assert package_data_size(PACKAGE_FOLDER) < SIZE_LIMIT == 5_000_000
+    zips = {path.name for path in (PACKAGE_FOLDER / catalog.MODELS_FOLDER).glob("*")}
+    assert zips == {entry.file for entry in pretrained.available()}
+
+
+def test_the_kinds_are_the_ones_the_simplepol_commands_offer():
+    assert tuple(catalog.KINDS) == PRETRAINED_KINDS
+
+
+# -- the catalog file ----------------------------------------------------------------------------------------------
+
+
+def test_the_catalog_round_trips_and_writes_nan_as_null(tmp_path):
+    entry = pretrained.find("SimpleHopperDiverse-v0", "rff")
+    never = dataclasses.replace(entry, getup=dataclasses.replace(entry.getup, time_to_up=float("nan")))
+    catalog.write_catalog(tmp_path, [never, pretrained.find("SimpleHopperDiverse-v0", "linear")])
+    content = json.loads((tmp_path / catalog.CATALOG_FILE).read_text())
+    assert [item["policy"] for item in content["policies"]] == ["linear", "rff"]
+    assert content["policies"][1]["getup"]["time_to_up"] is None
+    back = catalog.read_catalog(tmp_path)
+    assert back[0] == pretrained.find("SimpleHopperDiverse-v0", "linear") and np.isnan(back[1].getup.time_to_up)
+    assert catalog.read_catalog(tmp_path / "empty") == []
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda item: item.pop("seed"), r"policies\[0\]: missing \['seed'\]"),
+        (lambda item: item.update(colour="red"), r"policies\[0\]: unknown field\(s\) \['colour'\]"),
+        (lambda item: item.update(steps="many"), r"policies\[0\]: steps must be int, got 'many'"),
+        (lambda item: item.update(seed=True), r"policies\[0\]: seed must be int, got True"),
+        (lambda item: item["check"].pop("rel_tol"), r"policies\[0\]\.check: missing \['rel_tol'\]"),
+        (lambda item: item.update(policy="mlp"), r"policy 'mlp' is not a kind of policy"),
+        (lambda item: item.update(file="../model.zip"), r"file '\.\./model\.zip' must be the name of a \.zip"),
+    ],
+)
+def test_a_bad_catalog_entry_is_an_error_naming_it(tmp_path, change, message):
+    catalog.write_catalog(tmp_path, [pretrained.find("SimpleHopperDiverse-v0", "rff")])
+    content = json.loads((tmp_path / catalog.CATALOG_FILE).read_text())
+    change(content["policies"][0])
+    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps(content))
+    with pytest.raises(ValueError, match=message):
+        catalog.read_catalog(tmp_path)
+
+
+def test_a_catalog_of_another_format_or_with_two_entries_for_one_kind_is_refused(tmp_path):
+    entry = pretrained.find("SimpleHopperDiverse-v0", "rff").to_dict()
+    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 1, "policies": [entry, entry]}))
+    with pytest.raises(ValueError, match="two entries for the rff policy of SimpleHopperDiverse-v0"):
+        catalog.read_catalog(tmp_path)
+    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 2, "policies": []}))
+    with pytest.raises(ValueError, match="must be a JSON object with format 1"):
+        catalog.read_catalog(tmp_path)
+    (tmp_path / catalog.CATALOG_FILE).write_text("{")
+    with pytest.raises(ValueError, match="is not JSON"):
+        catalog.read_catalog(tmp_path)
+
+
+# -- folding VecNormalize statistics into the policy ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def zoo_models(tmp_path_factory):
+    """A briefly trained NPG model of each kind in a VecNormalize (as the shipped zoo configs train), and its env."""
+    trained = {}
+    for policy in ("RFFPolicy", "LinearPolicy"):
+        env = VecNormalize(make_vec_env(STOCK_ENV, n_envs=1, seed=0), norm_reward=False)
+        model = NPG(policy, env, n_steps=512, seed=0, policy_kwargs={"log_std_init": -0.5})
+        model.learn(1024)
+        env.training = False
+        trained[policy] = (model, env)
+    return trained
+
+
+def observations(env: VecNormalize, n: int = 100) -> np.ndarray:
+    """:return: raw observations of the env's own episodes, and others at several scales of its statistics"""
+    raw = gym.make(STOCK_ENV)
+    seen = [raw.reset(seed=seed)[0] for seed in range(10)]
+    rng = np.random.default_rng(0)
+    std = np.sqrt(env.obs_rms.var)
+    seen += [env.obs_rms.mean + std * rng.normal(size=std.shape) * scale for scale in np.linspace(0.1, 20, n)]
+    return np.stack(seen).astype(np.float64)
+
+
+@pytest.mark.parametrize("policy", ["RFFPolicy", "LinearPolicy"])
+def test_a_folded_model_predicts_on_raw_observations_what_the_original_does_on_normalized_ones(
+    zoo_models, policy, tmp_path
+):
+    model, env = zoo_models[policy]
+    folded = fold_vecnormalize(model, env)
+    assert folded.policy.normalize_observations and folded.policy_kwargs["normalize_observations"] is True
+    assert not model.policy.normalize_observations  # the original is left as it was
+    raw = observations(env)
+    expected, _ = model.predict(env.normalize_obs(raw), deterministic=True)
+    actions, _ = folded.predict(raw, deterministic=True)
+    np.testing.assert_allclose(actions, expected, rtol=0, atol=1e-6)
+    # One zip, nothing beside it: loaded again, it acts the same.
+    folded.save(tmp_path / "folded.zip")
+    assert normalizes_inside(str(tmp_path / "folded.zip"))
+    again, _ = NPG.load(tmp_path / "folded.zip").predict(raw, deterministic=True)
+    np.testing.assert_array_equal(again, actions)
+    # The value function sees the same normalized observations too.
+    as_tensor = folded.policy.obs_to_tensor(raw)[0]
+    normalized = model.policy.obs_to_tensor(env.normalize_obs(raw))[0]
+    np.testing.assert_allclose(
+        folded.policy.predict_values(as_tensor).detach().numpy(),
+        model.policy.predict_values(normalized).detach().numpy(),
+        atol=1e-5,
+    )
+
+
+def test_folding_refuses_statistics_the_policy_normalizer_would_apply_otherwise(zoo_models):
+    model, env = zoo_models["LinearPolicy"]
+    for name, value in (("clip_obs", 5.0), ("epsilon", 1e-4)):
+        changed = VecNormalize(make_vec_env(STOCK_ENV, n_envs=1), norm_reward=False, **{name: value})
+        with pytest.raises(ValueError, match=rf"have {name}={value!r}, the policy's normalizer"):
+            fold_vecnormalize(model, changed)
+    unnormalized = VecNormalize(make_vec_env(STOCK_ENV, n_envs=1), norm_obs=False)
+    with pytest.raises(ValueError, match=r"normalize no observations \(norm_obs=False\)"):
+        fold_vecnormalize(model, unnormalized)
+    other = VecNormalize(make_vec_env("Pendulum-v1", n_envs=1), norm_reward=False)
+    with pytest.raises(ValueError, match=r"observations of shape \(3,\), the policy takes 11"):
+        fold_vecnormalize(model, other)
+    with pytest.raises(ValueError, match="already normalizes its observations"):
+        fold_vecnormalize(fold_vecnormalize(model, env), env)
+
+
+# -- the commands ---------------------------------------------------------------------------------------------------
+
+ZOO_CONFIG = """!!python/object/apply:collections.OrderedDict
+- - - normalize
+    - '{''norm_obs'': True, ''norm_reward'': False}'
+  - - policy
+    - RFFPolicy
+"""
+TRAINING = ["--seed", "3", "--commit", "abcdef1", "--command", "sb3-npg-zoo train --algo npg --env Hopper-v5"]
+QUICK = ["--episodes", "2", "--check-episodes", "1", "--getup-episodes", "1"]
+
+
+def zoo_run(tmp_path, zoo_models, statistics=True):
+    """:return: an rl-zoo run folder of the RFF model: ``<env>.zip``, ``<env>/config.yml`` and its statistics"""
+    model, env = zoo_models["RFFPolicy"]
+    run = tmp_path / "logs" / "npg" / f"{STOCK_ENV}_1"
+    (run / STOCK_ENV).mkdir(parents=True)
+    model.save(run / f"{STOCK_ENV}.zip")
+    (run / STOCK_ENV / "config.yml").write_text(ZOO_CONFIG)
+    if statistics:
+        env.save(str(run / STOCK_ENV / "vecnormalize.pkl"))
+    return run
+
+
+def usage_error(argv, capsys) -> str:
+    """:return: the message of a command line that must stop with a usage error (exit status 2)"""
+    with pytest.raises(SystemExit) as stopped:
+        main(argv)
+    assert stopped.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_add_folds_a_zoo_runs_statistics_into_one_measured_zip(tmp_path, zoo_models, capsys):
+    run = zoo_run(tmp_path, zoo_models)
+    folder = tmp_path / "catalog"
+    argv = ["add", "--dir", str(folder), "--model", str(run), "--env", STOCK_ENV, *TRAINING, *QUICK]
+    assert main(argv) == 0
+    assert "with " in capsys.readouterr().out  # says what it folded
+    (entry,) = catalog.read_catalog(folder)
+    model, env = zoo_models["RFFPolicy"]
+    assert (entry.env_id, entry.policy, entry.file, entry.seed, entry.commit) == (
+        STOCK_ENV,
+        "rff",
+        f"{STOCK_ENV}_rff.zip",
+        3,
+        "abcdef1",
+    )
+    assert entry.steps == entry.num_timesteps == model.num_timesteps and entry.getup is None  # no lying starts
+    assert (entry.evaluation.episodes, entry.check.episodes, entry.check.seeds) == (2, 1, [0])
+    shipped = folder / catalog.MODELS_FOLDER / entry.file
+    assert hashlib.sha256(shipped.read_bytes()).hexdigest() == entry.sha256 and normalizes_inside(str(shipped))
+    raw = observations(env, 10)
+    expected, _ = model.predict(env.normalize_obs(raw), deterministic=True)
+    np.testing.assert_allclose(NPG.load(shipped).predict(raw, deterministic=True)[0], expected, atol=1e-6)
+    # The check, as a fresh install repeats it.
+    assert main(["check", "--dir", str(folder)]) == 0
+    assert f"{STOCK_ENV} rff: " in capsys.readouterr().out
+    # A second model of that env and kind replaces the first only when asked to.
+    message = usage_error(argv, capsys)
+    assert f"already ships a rff policy for {STOCK_ENV} (seed 3, commit abcdef1): pass --replace" in message
+    assert main([*argv, "--replace", "--steps", "4096"]) == 0
+    assert [item.steps for item in catalog.read_catalog(folder)] == [4096]
+
+
+def test_add_refuses_what_would_not_act_on_raw_observations_or_does_not_fit(tmp_path, zoo_models, capsys):
+    folder = str(tmp_path / "catalog")
+    run = zoo_run(tmp_path, zoo_models, statistics=False)
+    base = ["add", "--dir", folder, "--env", STOCK_ENV, *TRAINING, *QUICK]
+    message = usage_error([*base, "--model", str(run)], capsys)
+    assert "was trained on normalized observations" in message and "statistics are missing" in message
+    bare = tmp_path / "bare.zip"
+    zoo_models["LinearPolicy"][0].save(bare)
+    message = usage_error([*base, "--model", str(bare)], capsys)
+    assert "does not normalize its observations and has no VecNormalize statistics" in message
+    assert "--no-vecnormalize if it was trained on raw observations" in message
+    message = usage_error([*base, "--model", str(bare), "--policy", "rff", "--no-vecnormalize"], capsys)
+    assert "argument --policy: the model's policy is a LinearPolicy, a linear policy, not rff" in message
+    message = usage_error([*base, "--model", str(bare), "--vecnormalize", str(tmp_path / "none.pkl")], capsys)
+    assert "none.pkl' does not exist" in message
+    mismatched = ["add", "--dir", folder, "--env", "Pendulum-v1", *TRAINING, "--model", str(bare), "--no-vecnormalize"]
+    assert "Observation space mismatch" in usage_error(mismatched, capsys)
+    assert not (tmp_path / "catalog" / catalog.CATALOG_FILE).exists()
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (["--commit", "HEAD"], "argument --commit: expected a git commit"),
+        (["--seed", "-1"], "argument --seed: must be an integer >= 0"),
+        (["--steps", "0"], "argument --steps: must be an integer >= 1"),
+        (["--command", " "], "argument --command: must not be empty"),
+        (["--env", "Nope-v0"], "argument --env: 'Nope-v0' is not a registered gymnasium id"),
+        (["--policy", "mlp"], "argument --policy: Unknown policy kind 'mlp'"),
+        (["--episodes", "0"], "argument --episodes: must be an integer >= 1"),
+        (["--vecnormalize", "a.pkl", "--no-vecnormalize"], "not allowed with argument --vecnormalize"),
+    ],
+)
+def test_add_bad_values_are_usage_errors(change, message, capsys, tmp_path):
+    argv = ["add", "--dir", str(tmp_path), "--model", "m.zip", "--env", STOCK_ENV, *TRAINING, *change]
+    assert message in usage_error(argv, capsys)
+
+
+def test_add_keeps_the_package_data_under_its_limit(tmp_path, zoo_models, capsys, monkeypatch):
+    import sb3_npg.pretrained.__main__ as command
+
+    bare = tmp_path / "bare.zip"
+    zoo_models["LinearPolicy"][0].save(bare)
+    monkeypatch.setattr(command, "SIZE_LIMIT", 1000)
+    argv = ["add", "--dir", str(tmp_path / "c"), "--model", str(bare), "--no-vecnormalize", "--env", STOCK_ENV]
+    assert "over the limit of 1,000 that keeps the wheel small" in usage_error([*argv, *TRAINING], capsys)
+
+
+@pytest.mark.slow
+def test_gallery_measures_again_films_and_rewrites_the_readme_table(tmp_path, capsys):
+    env_id = "SimpleHopperDiverse-v0"
+    model = NPG("LinearPolicy", env_id, n_steps=64, seed=0)  # untrained: it lies where it fell
+    model.save(tmp_path / "model.zip")
+    folder = tmp_path / "catalog"
+    argv = ["add", "--dir", str(folder), "--model", str(tmp_path / "model.zip"), "--env", env_id, *TRAINING, *QUICK]
+    assert main(argv) == 0
+    (added,) = catalog.read_catalog(folder)
+    assert added.getup is not None and added.getup.episodes == 1
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# Title\n\n{BEGIN}\nold table\n{END}\n\nthe rest\n")
+    out = tmp_path / "docs" / "pretrained"
+    gallery = ["gallery", "--dir", str(folder), "--readme", str(readme), "--out", str(out)]
+    assert main([*gallery, "--episodes", "1", "--check-episodes", "1", "--getup-episodes", "2"]) == 0
+    (entry,) = catalog.read_catalog(folder)
+    assert entry.evaluation.episodes == 1 and entry.getup.episodes == 2 and entry.sha256 == added.sha256
+    assert (out / f"{env_id}_linear.png").is_file()
+    text = readme.read_text()
+    assert text.startswith(f"# Title\n\n{BEGIN}\n| env | policy |") and text.endswith(f"{END}\n\nthe rest\n")
+    assert "old table" not in text and f'`load("{env_id}", policy="linear")`' in text
+    assert f"](docs/pretrained/{env_id}_linear.png)" in text and "commit abcdef1" in text
+    # A README without its markers stops before anything is measured.
+    readme.write_text("no markers\n")
+    assert f"must hold one line {BEGIN}" in usage_error(gallery, capsys)
