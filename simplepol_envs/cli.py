@@ -1,6 +1,7 @@
 """
 The command-line convention shared by ``play``, ``getup``, ``filmstrip`` and ``robustness``: one parent parser
-(:func:`common_parser`) with ``--model``, ``--algo``, ``--vecnormalize``/``--no-vecnormalize``, ``--env``,
+(:func:`common_parser`) with the env id (first, or ``--env``), ``--model`` (or ``--pretrained KIND``: a policy an
+installed package ships, see :func:`parse_command_line`), ``--algo``, ``--vecnormalize``/``--no-vecnormalize``,
 ``--env-kwargs key:value ...`` (read like rl-zoo's ``StoreDict``), ``--seed``, ``--episodes`` and ``--out DIR``
 (the folder a tool writes its files into, ``<out>/<name>.<suffix>``), and the argparse ``type`` functions that turn
 a bad number into a usage error (exit status 2) instead of a traceback.
@@ -21,7 +22,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from simplepol_envs.loading import add_model_arguments
+from simplepol_envs.loading import PRETRAINED_KINDS, add_model_arguments, pretrained_model
 
 
 def deprecated(old: str, new: str) -> None:
@@ -193,9 +194,11 @@ def common_parser(
 ) -> argparse.ArgumentParser:
     """
     The parent parser of the tools (``argparse.ArgumentParser(parents=[common_parser()])``); a new one each call,
-    so that a tool's ``set_defaults`` changes only its own.
+    so that a tool's ``set_defaults`` changes only its own. Parse with :func:`parse_command_line`, which settles
+    the env id (given first or as ``--env``) and the model (``--model``, else a shipped one: ``--pretrained``).
 
-    :param many_models: ``--model`` takes several models, ``--algo`` and ``--vecnormalize`` one or one per model
+    :param many_models: ``--model`` and ``--pretrained`` take several models, ``--algo`` and ``--vecnormalize`` one
+        or one per model
     :param vecnormalize: add ``--vecnormalize``
     :param episodes: the default of ``--episodes`` (``None``: no ``--episodes``, for a tool of one episode)
     :param out: the default of ``--out`` (``None``: no files unless asked for)
@@ -203,15 +206,25 @@ def common_parser(
     :return: the parser, without ``-h``
     """
     parser = argparse.ArgumentParser(add_help=False)
+    parser.set_defaults(many_models=many_models)
     group = parser.add_argument_group("options shared by the simplepol commands")
+    group.add_argument("env_id", nargs="?", metavar="ENV", help="gymnasium id (or --env)")
     group.add_argument(
         "--model",
         nargs="+" if many_models else None,
-        required=True,
-        help="saved SB3 model" + ("s" if many_models else "") + " (.zip) or rl-zoo run folder(s) holding <env>.zip",
+        help="saved SB3 model" + ("s" if many_models else "") + " (.zip) or rl-zoo run folder(s) holding <env>.zip "
+        "(default: the policy shipped for the env, see --pretrained)",
+    )
+    group.add_argument(
+        "--pretrained",
+        nargs="+" if many_models else None,
+        choices=PRETRAINED_KINDS,
+        help="instead of --model, the policy of this kind shipped for the env"
+        + (" (several: one each)" if many_models else "")
+        + " (default: the best kind shipped)",
     )
     add_model_arguments(group, vecnormalize=vecnormalize, many=many_models)
-    group.add_argument("--env", required=True, help="gymnasium id")
+    group.add_argument("--env", help="gymnasium id (or given first)")
     group.add_argument(
         "--env-kwargs",
         nargs="+",
@@ -230,6 +243,52 @@ def common_parser(
     group.add_argument("--out", metavar="DIR", default=out, help=f"folder to write the files into (default: {written})")
     group.add_argument("--name", default=name, help="stem of the files written in --out (default: %(default)s)")
     return parser
+
+
+def parse_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    Parse a tool's command line (a parser built on :func:`common_parser`) and settle what the shared options leave
+    open, with a usage error for what does not fit: the env id, given first or as ``--env``; and the model,
+    ``--model`` or else the policy an installed package ships for the env (``--pretrained KIND``, or its best kind;
+    see :func:`~simplepol_envs.loading.pretrained_model`), whose file becomes ``args.model`` and whose algorithm
+    ``args.algo`` (unless given). A shipped policy normalizes its observations itself: ``--vecnormalize`` with it is
+    a usage error, and no statistics are looked for.
+
+    :param parser: the tool's parser
+    :param argv: arguments (``None``: ``sys.argv``)
+    :return: the parsed arguments; ``args.env`` is the env id
+    """
+    args = parser.parse_args(argv)
+    models = [args.model] if isinstance(args.model, str) else list(args.model or [])
+    if args.env_id is not None and args.env is not None and args.env_id != args.env:
+        parser.error(f"the env id is given twice, {args.env_id!r} and --env {args.env!r}: give it once")
+    args.env = args.env or args.env_id
+    if args.env is None:
+        import gymnasium as gym
+
+        misread = [model for model in models if model in gym.registry]
+        hint = f" ({misread[0]!r} after --model is read as a model: give the env id first)" if misread else ""
+        parser.error(f"the env id is required: give it first (e.g. SimpleHopperDiverse-v0) or as --env{hint}")
+    if models and args.pretrained:
+        parser.error(
+            "argument --pretrained: not allowed with argument --model (it loads the policy shipped for the env)"
+        )
+    if not models:
+        if getattr(args, "vecnormalize", None):
+            parser.error(
+                "argument --vecnormalize: not allowed without --model (a shipped policy normalizes its observations)"
+            )
+        kinds = args.pretrained if isinstance(args.pretrained, list) else [args.pretrained]
+        try:
+            found = [pretrained_model(args.env, kind) for kind in kinds]
+        except ValueError as error:
+            parser.error(f"argument --pretrained: {error}" if args.pretrained else f"no --model given, and {error}")
+        paths, algos = [path for path, _ in found], [algo for _, algo in found]
+        args.model = paths if args.many_models else paths[0]
+        if args.algo is None:
+            args.algo = algos if args.many_models else algos[0]
+        args.no_vecnormalize = True
+    return args
 
 
 def output_file(out: str | None, name: str, suffix: str, option: str = "--out") -> str | None:

@@ -24,7 +24,14 @@ import numpy as np
 
 import simplepol_envs
 from simplepol_envs._utils import video_writer
-from simplepol_envs.cli import common_parser, deprecated, output_file, positive_float, positive_int
+from simplepol_envs.cli import (
+    common_parser,
+    deprecated,
+    output_file,
+    parse_command_line,
+    positive_float,
+    positive_int,
+)
 from simplepol_envs.extras import missing_extra
 from simplepol_envs.loading import (
     check_spaces,
@@ -208,7 +215,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help=f"MuJoCo camera to film with (default: the model's {TRACKING_CAMERA!r} camera, which follows the body, "
         "where it has one, else the env's default view)",
     )
-    args = parser.parse_args(argv)
+    args = parse_command_line(parser, argv)
     args.png = output_file(args.out, args.name, ".png")
     args.mp4 = None
     if args.video:

@@ -29,7 +29,7 @@ import gymnasium as gym
 from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
-from simplepol_envs.cli import common_parser, output_file, per_model, positive_float, positive_int
+from simplepol_envs.cli import common_parser, output_file, parse_command_line, per_model, positive_float, positive_int
 from simplepol_envs.extras import missing_extra
 from simplepol_envs.loading import (
     check_spaces,
@@ -242,7 +242,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--within", type=positive_float, default=2.0, help="seconds to get up (default: 2)")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     parser.add_argument("--max-episode-steps", type=positive_int, help="time limit (default: the registered one)")
-    args = parser.parse_args(argv)
+    args = parse_command_line(parser, argv)
     args.csv = output_file(args.out, args.name, ".csv")
     return args
 

@@ -50,6 +50,14 @@ ALGOS: dict[str, str] = {
 #: folders ``logs/NAME/...`` (``NAME = package:Class``).
 ENTRY_POINT_GROUP = "simplepol_envs.algorithms"
 
+#: The entry point group in which a package names the function that finds the policies it ships (pretrained, as
+#: package data): called as ``function(env_id, kind)`` (``kind`` one of :data:`PRETRAINED_KINDS`, or ``None`` for the
+#: package's best one for that env), it returns the model file and its algorithm (``module:Class``), or raises a
+#: ``ValueError`` that names what it ships. sb3-npg registers ``sb3_npg.pretrained:shipped_model``.
+PRETRAINED_ENTRY_POINT_GROUP = "simplepol_envs.pretrained"
+#: The kinds of shipped policy that ``--pretrained`` chooses between (sb3-npg's ``LinearPolicy`` and ``RFFPolicy``).
+PRETRAINED_KINDS = ("linear", "rff")
+
 # The packages whose algorithms are in ALGOS.
 _KNOWN_PACKAGES = ("stable_baselines3", "sb3_contrib")
 # An rl-zoo run folder: <env>_<n>, or <env>_<n>_<uuid> (train --uuid).
@@ -64,6 +72,39 @@ def _entry_point(name: str) -> str | None:
     for entry_point in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP, name=name.lower()):
         return entry_point.value
     return None
+
+
+def pretrained_model(env_id: str, kind: str | None = None) -> tuple[str, str]:
+    """
+    The policy an installed package ships for an env (see :data:`PRETRAINED_ENTRY_POINT_GROUP`).
+
+    :param env_id: the env id
+    :param kind: one of :data:`PRETRAINED_KINDS`; ``None``: the best one shipped for that env
+    :return: the model file and its algorithm (``module:Class``, for ``--algo``)
+    :raise ValueError: when no installed package ships one, naming what they ship
+    """
+    if kind is not None and kind not in PRETRAINED_KINDS:
+        raise ValueError(f"Unknown kind of policy {kind!r}: expected one of {', '.join(PRETRAINED_KINDS)}")
+    providers = importlib.metadata.entry_points(group=PRETRAINED_ENTRY_POINT_GROUP)
+    if not providers:
+        raise ValueError(
+            f"No installed package ships pretrained policies (none registers the entry point group "
+            f"{PRETRAINED_ENTRY_POINT_GROUP!r}; sb3-npg does, once installed: pip install sb3-npg): pass --model"
+        )
+    errors = []
+    for provider in providers:
+        try:
+            find = provider.load()
+        except (ImportError, AttributeError) as error:
+            errors.append(f"{provider.value} cannot be loaded ({error})")
+            continue
+        try:
+            path, algo = find(env_id, kind)
+        except ValueError as error:
+            errors.append(str(error))
+            continue
+        return str(path), str(algo)
+    raise ValueError("; ".join(errors))
 
 
 def resolve_algo(name: str) -> type[BaseAlgorithm]:

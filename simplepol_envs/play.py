@@ -36,6 +36,7 @@ from simplepol_envs.cli import (
     deprecated,
     non_negative_float,
     output_file,
+    parse_command_line,
     positive_float,
     positive_int,
 )
@@ -227,7 +228,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help=f"MuJoCo camera of the recording (default: the model's {TRACKING_CAMERA!r} camera, which follows the "
         "body, where it has one, else the env's default view)",
     )
-    args = parser.parse_args(attach_negative_events(sys.argv[1:] if argv is None else argv))
+    args = parse_command_line(parser, attach_negative_events(sys.argv[1:] if argv is None else argv))
     try:
         args.turn = [(checked_turn_angle(angle), when) for angle, when in args.turn]
     except ValueError as error:

@@ -28,7 +28,14 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
 from simplepol_envs._utils import forward_direction, is_number, torso_id
-from simplepol_envs.cli import DeprecatedAlias, common_parser, finite_float, per_model, positive_int
+from simplepol_envs.cli import (
+    DeprecatedAlias,
+    common_parser,
+    finite_float,
+    parse_command_line,
+    per_model,
+    positive_int,
+)
 from simplepol_envs.extras import missing_extra
 from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn, resolve_vecnormalize, zoo_run
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
@@ -271,7 +278,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--out-dir", dest="out", action=DeprecatedAlias, new="--out", metavar="DIR", help="deprecated: --out"
     )
-    return parser.parse_args(argv)
+    return parse_command_line(parser, argv)
 
 
 def run(argv: Sequence[str] | None = None) -> pd.DataFrame:

@@ -3,6 +3,7 @@
 import argparse
 import configparser
 import importlib
+import importlib.metadata
 import re
 import shlex
 from pathlib import Path
@@ -199,3 +200,125 @@ def test_cli_readme_and_docstring_examples_parse_as_written_without_old_spelling
     for tool, argv in commands:
         importlib.import_module(f"simplepol_envs.{tool}").parse_args(argv)
         assert capsys.readouterr().err == "", (tool, argv)
+
+
+# -- the env id given first, and the policies a package ships (--pretrained) -------------------------------------
+
+
+def shipped(env_id: str, kind: str | None = None) -> str:
+    import sb3_npg.pretrained
+
+    return str(sb3_npg.pretrained.path(env_id, kind))
+
+
+def test_cli_the_env_id_may_be_given_first_instead_of_env(capsys):
+    args = cli.parse_command_line(parser(), ["SimpleHopperDiverse-v0", "--model", "m.zip"])
+    assert (args.env, args.model) == ("SimpleHopperDiverse-v0", "m.zip")
+    same = cli.parse_command_line(parser(), ["SimpleHopperDiverse-v0", *BASE])
+    assert same.env == "SimpleHopperDiverse-v0"
+    with pytest.raises(SystemExit):
+        cli.parse_command_line(parser(), ["SimpleWalkerDiverse-v0", *BASE])
+    assert "the env id is given twice, 'SimpleWalkerDiverse-v0' and --env 'SimpleHopperDiverse-v0'" in (
+        capsys.readouterr().err
+    )
+    with pytest.raises(SystemExit) as stopped:
+        cli.parse_command_line(parser(many_models=True), ["--model", "a.zip", "SimpleHopperDiverse-v0"])
+    message = capsys.readouterr().err
+    assert stopped.value.code == 2 and "the env id is required: give it first" in message
+    assert "'SimpleHopperDiverse-v0' after --model is read as a model: give the env id first" in message
+
+
+@pytest.mark.parametrize("tool", TOOLS)
+def test_cli_without_model_every_tool_loads_the_shipped_policy(tool, capsys):
+    module = importlib.import_module(f"simplepol_envs.{tool}")
+    args = module.parse_args(["SimpleHopperDiverse-v0"])
+    models = [args.model] if isinstance(args.model, str) else args.model
+    algos = [args.algo] if isinstance(args.algo, str) else args.algo
+    assert models == [shipped("SimpleHopperDiverse-v0")] == [shipped("SimpleHopperDiverse-v0", "rff")]
+    assert algos == ["sb3_npg:NPG"] and args.no_vecnormalize  # its statistics are inside: nothing to look for
+    args = module.parse_args(["--env", "SimpleHopperDiverse-v0", "--pretrained", "linear"])
+    assert (args.model if isinstance(args.model, str) else args.model[0]) == shipped("SimpleHopperDiverse-v0", "linear")
+    assert capsys.readouterr().err == ""
+
+
+def test_cli_pretrained_takes_one_kind_per_model_where_a_tool_takes_several():
+    getup = importlib.import_module("simplepol_envs.getup")
+    args = getup.parse_args(["SimpleHopperDiverse-v0", "--pretrained", "linear", "rff"])
+    assert args.model == [shipped("SimpleHopperDiverse-v0", "linear"), shipped("SimpleHopperDiverse-v0", "rff")]
+    assert args.algo == ["sb3_npg:NPG"] * 2
+    args = getup.parse_args(["SimpleHopperDiverse-v0", "--pretrained", "rff", "--algo", "sb3_npg:NPG"])
+    assert args.algo == ["sb3_npg:NPG"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--model", "m.zip", "--pretrained", "rff"], "argument --pretrained: not allowed with argument --model"),
+        (["--vecnormalize", "v.pkl"], "argument --vecnormalize: not allowed without --model"),
+        (["--pretrained", "mlp"], "argument --pretrained: invalid choice: 'mlp'"),
+    ],
+)
+def test_cli_pretrained_with_model_or_vecnormalize_or_an_unknown_kind_is_a_usage_error(argv, message, capsys):
+    assert message in usage_error_of(["SimpleHopperDiverse-v0", *argv], capsys)
+
+
+def test_cli_an_env_without_a_shipped_policy_is_a_usage_error_naming_the_shipped_ones(capsys):
+    message = usage_error_of(["SimpleAntPeaked-v0"], capsys)
+    assert "no --model given, and sb3-npg ships no policy for 'SimpleAntPeaked-v0'" in message
+    assert "SimpleHopperDiverse-v0 (linear, rff)" in message
+    assert "argument --pretrained: sb3-npg ships no policy" in usage_error_of(
+        ["SimpleAntPeaked-v0", "--pretrained", "rff"], capsys
+    )
+
+
+def test_cli_without_a_package_that_ships_policies_says_to_pass_model(capsys, monkeypatch):
+    from simplepol_envs import loading
+
+    entry_points = importlib.metadata.entry_points
+    monkeypatch.setattr(
+        importlib.metadata,
+        "entry_points",
+        lambda **selection: (
+            [] if selection.get("group") == loading.PRETRAINED_ENTRY_POINT_GROUP else entry_points(**selection)
+        ),
+    )
+    message = usage_error_of(["SimpleHopperDiverse-v0"], capsys)
+    assert "No installed package ships pretrained policies" in message and "pass --model" in message
+
+
+def test_cli_sb3_npg_registers_its_shipped_policies_and_their_console_script():
+    config = configparser.ConfigParser()
+    config.read(ROOT / "setup.cfg")
+    entry_points = config["options.entry_points"]
+    assert entry_points["simplepol_envs.pretrained"].split() == ["sb3_npg", "=", "sb3_npg.pretrained:shipped_model"]
+    assert "sb3-npg-pretrained = sb3_npg.pretrained.__main__:main" in entry_points["console_scripts"]
+
+
+def usage_error_of(argv, capsys) -> str:
+    """:return: the usage error of :func:`cli.parse_command_line` with the shared parser"""
+    with pytest.raises(SystemExit) as stopped:
+        cli.parse_command_line(parser(), argv)
+    assert stopped.value.code == 2
+    return capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_cli_play_records_the_shipped_policy_from_the_env_id_alone(tmp_path, capsys):
+    from simplepol_envs import play
+
+    play.main(
+        [
+            "SimpleHopperDiverse-v0",
+            "--out",
+            str(tmp_path),
+            "--steps",
+            "40",
+            "--no-perturbation",
+            "--width",
+            "64",
+            "--height",
+            "64",
+        ]
+    )
+    assert (tmp_path / "play.mp4").stat().st_size > 0
+    assert f"wrote {tmp_path / 'play.mp4'}" in capsys.readouterr().out
