@@ -1,6 +1,6 @@
 """
-The shipped rl-zoo configs as package data (``sb3_npg/configs.py``), from the source tree and from a built wheel; the
-checks of ``-conf`` files and of NPG's sampling-worker layout.
+The shipped rl-zoo configs and policies as package data (``sb3_npg/configs.py``, ``sb3_npg/pretrained``), from the
+source tree and from a built wheel; the checks of ``-conf`` files and of NPG's sampling-worker layout.
 """
 
 import os
@@ -14,6 +14,7 @@ import pytest
 import yaml
 from runner_helpers import ROOT
 
+from sb3_npg import pretrained
 from sb3_npg.configs import (
     CONFIGS,
     DEFAULT_CONFIG,
@@ -70,6 +71,10 @@ def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> No
     (wheel,) = tmp_path.glob("sb3_npg-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert {f"sb3_npg/zoo_configs/{name}" for name in SHIPPED} <= set(names)
+    # The shipped policies are package data too, and keep the wheel small.
+    policies = {f"sb3_npg/pretrained/models/{entry.file}" for entry in pretrained.available()}
+    assert policies and {"sb3_npg/pretrained/catalog.json", *policies} <= set(names)
+    assert wheel.stat().st_size < 5_000_000
 
     # sb3-npg from the wheel, in a folder of its own first on the path; torch, SB3, ... from this interpreter,
     # however it was installed (a virtual environment or not), and no checkout on the path (the working directory
@@ -86,6 +91,20 @@ def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> No
         env,
     )
     assert all(Path(path).is_relative_to(target) for path in imported.split()), imported
+
+    # The shipped policies load from the installed package, also through the simplepol commands' entry point.
+    loaded = _run(
+        [
+            sys.executable,
+            "-c",
+            "import sb3_npg.pretrained as p; p.load('SimpleHopperDiverse-v0'); print(p.path('SimpleHopperDiverse-v0'))",
+        ],
+        work,
+        env,
+    )
+    assert Path(loaded.strip()).is_relative_to(target), loaded
+    getup = _run([sys.executable, "-m", "simplepol_envs.getup", "SimpleHopperDiverse-v0", "--episodes", "1"], work, env)
+    assert str(target / "sb3_npg" / "pretrained" / "models") in getup
 
     # train --algo npg without -conf reads the shipped npg_linear.yml.
     _run([zoo, "train", "--algo", "npg", "--env", "Hopper-v5", "-n", "8192"], work, env)
