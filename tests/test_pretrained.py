@@ -6,6 +6,7 @@ statistics into a policy, and the ``add``, ``check`` and ``gallery`` commands of
 import dataclasses
 import hashlib
 import json
+import re
 import subprocess
 import sys
 import zipfile
@@ -13,6 +14,7 @@ import zipfile
 import gymnasium as gym
 import numpy as np
 import pytest
+from runner_helpers import ROOT
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -376,3 +378,29 @@ def test_gallery_measures_again_films_and_rewrites_the_readme_table(tmp_path, ca
     # A README without its markers stops before anything is measured.
     readme.write_text("no markers\n")
     assert f"must hold one line {BEGIN}" in usage_error(gallery, capsys)
+
+
+# -- the README -------------------------------------------------------------------------------------------------------
+
+
+def test_the_readme_gallery_is_the_catalogs_and_its_filmstrips_exist():
+    from sb3_npg.pretrained.gallery import image_name, markdown, replace_between_markers
+    from sb3_npg.pretrained.measure import has_getup
+
+    readme = (ROOT / "README.md").read_text()
+    entries = pretrained.available()
+    images = {
+        (entry.env_id, entry.policy): f"docs/pretrained/{image_name(entry)}"
+        for entry in entries
+        if has_getup(entry.env_id)
+    }
+    assert all((ROOT / image).is_file() for image in images.values())
+    assert replace_between_markers(readme, markdown(entries, images)) == readme  # what `gallery` writes, as written
+
+
+def test_the_readme_load_example_runs_as_written(capsys):
+    text = (ROOT / "README.md").read_text()
+    block = re.compile(r"```python\n(.*?)```", re.DOTALL).search(text, text.index("\n## Pretrained policies\n"))
+    exec(compile(block.group(1), "README.md", "exec"), {})
+    printed = capsys.readouterr().out
+    assert "SimpleHopperDiverse-v0 rff " in printed and str(pretrained.path("SimpleHopperDiverse-v0")) in printed
