@@ -22,7 +22,7 @@ ratio to (a). The workers' start-up (once per ``learn()``) is measured apart and
     python benchmarks/throughput.py                       # full run, about 15 minutes on 2 cores
     python benchmarks/throughput.py --steps 4000 --envs Hopper-v5 --setups dummy:1   # quick look
     python benchmarks/throughput.py --setups dummy:1 --candidates linear rff --worker-setups --update-iterations 0 \
-        --repeats 3                                        # single-process learn() against env.step, with the goals
+        --repeats 3 --clock cpu             # single-process learn() against env.step, with the goals, in CPU time
     python benchmarks/throughput.py --setups --worker-setups workers:2 --update-iterations 0   # parallel sampling only
     python benchmarks/throughput.py --setups --worker-setups ray:1 ray:2 --ray-address local  # Ray scaling, local head
     python benchmarks/throughput.py --setups --update-iterations 0 --steps 65536 --repeats 3  # median of 3, each
@@ -35,6 +35,7 @@ import argparse
 import os
 import resource
 import time
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -48,6 +49,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from sb3_npg import NPG
 
 BATCH = 4096  # samples per iteration for every algorithm
+Clock = Callable[[], float]
 #: The goals of parallel sampling on 2 cores: rollout and whole learn() against the single-process bare loop.
 GOALS = {"rollout": 1.7, "learn": 1.6}
 #: Candidates by their ``--candidates`` key: (label, algorithm, policy).
@@ -67,46 +69,53 @@ def make_env(env_id: str, setup: str) -> VecEnv:
     return make_vec_env(env_id, n_envs=int(n_envs), seed=0, vec_env_cls=vec_env_cls)
 
 
-def bare_loop(env: VecEnv, steps: int) -> float:
+def bare_loop(env: VecEnv, steps: int, clock: Clock = time.perf_counter) -> float:
     """:return: env steps per second of ``vec_env.step`` with random actions."""
     env.reset()
     n_iterations = max(steps // env.num_envs, 1)
-    start = time.perf_counter()
+    start = clock()
     for _ in range(n_iterations):
         env.step(np.stack([env.action_space.sample() for _ in range(env.num_envs)]))
-    return n_iterations * env.num_envs / (time.perf_counter() - start)
+    return n_iterations * env.num_envs / (clock() - start)
 
 
-def gymnasium_loop(env_id: str, steps: int) -> float:
+def gymnasium_loop(env_id: str, steps: int, clock: Clock = time.perf_counter) -> float:
     """:return: env steps per second of a gymnasium ``env.step`` loop (no VecEnv, no Monitor), random actions."""
     env = gym.make(env_id)
     env.reset(seed=0)
-    start = time.perf_counter()
+    start = clock()
     for _ in range(steps):
         _, _, terminated, truncated, _ = env.step(env.action_space.sample())
         if terminated or truncated:
             env.reset()
-    rate = steps / (time.perf_counter() - start)
+    rate = steps / (clock() - start)
     env.close()
     return rate
 
 
-def learn_rate(algo: type[OnPolicyAlgorithm], policy: str, env: VecEnv, n_steps: int, steps: int) -> float:
+def learn_rate(
+    algo: type[OnPolicyAlgorithm], policy: str, env: VecEnv, n_steps: int, steps: int, clock: Clock = time.perf_counter
+) -> float:
     """:return: env steps per second of the whole ``learn()``."""
     model = algo(policy, env, n_steps=n_steps, seed=0)
-    start = time.perf_counter()
+    start = clock()
     model.learn(steps)
-    rate = model.num_timesteps / (time.perf_counter() - start)
+    rate = model.num_timesteps / (clock() - start)
     env.close()
     return rate
 
 
-def single_process(envs: list[str], setups: list[str], candidates: list[str], steps: int, repeats: int) -> None:
+def single_process(
+    envs: list[str], setups: list[str], candidates: list[str], steps: int, repeats: int, clock: Clock
+) -> None:
     """
     Print each candidate's ``learn()`` rate and its ratios to (a) the bare ``vec_env.step`` loop and to (g) the
     gymnasium ``env.step`` loop, each measured just before it (the machine's speed drifts from minute to minute);
     with ``repeats > 1`` the medians over the repeats, with their range. For ``dummy:1`` the goal of the ratio to
     (g) is printed beside it (``SINGLE_GOALS``).
+
+    :param clock: wall time (``time.perf_counter``) or this process's CPU time (``time.process_time``: steadier on a
+        machine that other jobs load, and the same thing for these one-thread, one-process measurements)
     """
     print(f"{'env':12s} {'setup':10s} {'what':16s} {'steps/s':>9s} {'to (a)':>7s} {'to env.step':>12s}")
     for env_id in envs:
@@ -118,10 +127,10 @@ def single_process(envs: list[str], setups: list[str], candidates: list[str], st
                 for key in candidates:
                     name, algo, policy = CANDIDATES[key]
                     env = make_env(env_id, setup)
-                    bare = bare_loop(env, steps)
+                    bare = bare_loop(env, steps, clock)
                     env.close()
-                    raw = gymnasium_loop(env_id, steps)
-                    rate = learn_rate(algo, policy, make_env(env_id, setup), n_steps, steps)
+                    raw = gymnasium_loop(env_id, steps, clock)
+                    rate = learn_rate(algo, policy, make_env(env_id, setup), n_steps, steps, clock)
                     ratios.setdefault(key, []).append((rate / bare, rate / raw))
                     rows = [(setup, "(a) bare step", bare), ("gymnasium", "(g) env.step", raw), (setup, name, rate)]
                     for where, what, value in rows:
@@ -276,6 +285,13 @@ def main() -> None:
         "--candidates", nargs="+", choices=list(CANDIDATES), default=list(CANDIDATES), help="what learns per set-up"
     )
     parser.add_argument("--steps", type=int, default=16384, help="env steps per measurement")
+    parser.add_argument(
+        "--clock",
+        choices=["wall", "cpu"],
+        default="wall",
+        help="single-process table: wall time, or this process's CPU time (steadier on a loaded machine; the "
+        "parallel-sampling table always uses wall time, its workers being other processes)",
+    )
     parser.add_argument("--update-samples", type=int, default=20_000, help="samples per iteration, update share")
     parser.add_argument("--update-iterations", type=int, default=3, help="0: skip the update measurements")
     parser.add_argument(
@@ -288,10 +304,13 @@ def main() -> None:
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
+    if args.clock == "cpu" and any(setup.startswith("subproc:") for setup in args.setups):
+        parser.error("--clock cpu counts this process only: not for subproc:N set-ups, whose envs step elsewhere")
     th.set_num_threads(1)
 
     if args.setups:
-        single_process(args.envs, args.setups, args.candidates, args.steps, args.repeats)
+        clock = time.process_time if args.clock == "cpu" else time.perf_counter
+        single_process(args.envs, args.setups, args.candidates, args.steps, args.repeats, clock)
 
     if args.worker_setups:
         parallel_sampling(args.envs, args.worker_setups, args.steps, args.ray_address, args.repeats)
