@@ -18,7 +18,7 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import explained_variance
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch.func import functional_call
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
@@ -39,6 +39,7 @@ from sb3_npg.sampling import (
     Sampler,
     SampleRequest,
     Segment,
+    SegmentVecEnv,
     check_sampler_kwargs,
     concatenate,
     env_recipes,
@@ -310,7 +311,7 @@ class NPG(OnPolicyAlgorithm):
         self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer, n_rollout_steps: int
     ) -> bool:
         """:meth:`collect_rollouts` with workers (see the class docstring)."""
-        env, self._last_obs = self.non_finite.wrap(env, self._last_obs)  # checks the VecNormalize statistics
+        self._last_obs = self.non_finite.start_rollout(env, self._last_obs)  # checks the VecNormalize statistics
         sampler = self.start_sampler()
         self.policy.set_training_mode(False)
         rollout_buffer.reset()
@@ -408,8 +409,8 @@ class NPG(OnPolicyAlgorithm):
         """
         if self.parallel_sampling:
             return self._collect_sampled_rollouts(env, callback, rollout_buffer, n_rollout_steps)
-        env, self._last_obs = self.non_finite.wrap(env, self._last_obs)  # see sb3_npg.sanitize
         assert self._last_obs is not None, "No previous observation was provided"
+        self._last_obs = self.non_finite.start_rollout(env, self._last_obs)  # see sb3_npg.sanitize
         mean_action = self.policy.numpy_mean_action()
         self.policy.set_training_mode(False)
         rollout_buffer.reset()
@@ -419,8 +420,13 @@ class NPG(OnPolicyAlgorithm):
         # One draw of the whole rollout's noise from the seeded PyTorch generator: reproducible and cheap.
         noise = th.randn(n_rollout_steps, env.num_envs, std.shape[0]).numpy() * std
 
+        # A DummyVecEnv itself (make_vec_env's, the default) is stepped without its per-step copies, which the loop
+        # does not need (see SegmentVecEnv); any other VecEnv (VecNormalize, a subclass, SubprocVecEnv) as it steps.
+        stepped = SegmentVecEnv.sharing(env) if type(env) is DummyVecEnv else env
         on_step = functools.partial(self._after_step, env, callback, rollout_buffer)
-        batch = rollout_segment(env, self._last_obs, mean_action, noise, on_step=on_step)
+        batch = rollout_segment(
+            stepped, self._last_obs, mean_action, noise, on_step=on_step, repair=self.non_finite.repair
+        )
         if batch is None:
             return False
         return self._store_batch(callback, rollout_buffer, batch, batch.observations, batch.rewards)
@@ -460,7 +466,7 @@ class NPG(OnPolicyAlgorithm):
         )
         if not callback.on_step():
             return False
-        if dones.any():
+        if np.count_nonzero(dones):  # np.ndarray.any goes through a Python function, once per step
             self._update_info_buffer(infos, dones)
         return True
 

@@ -181,14 +181,32 @@ def concatenate(segments: Sequence[Segment]) -> Segment:
 
 class SegmentVecEnv(DummyVecEnv):
     """
-    SB3's ``DummyVecEnv`` without its per-step copies, for a worker's env copies (Box observations).
+    SB3's ``DummyVecEnv`` without its per-step copies, for :func:`rollout_segment` (Box observations): a worker's env
+    copies, and the training process's own ``DummyVecEnv`` through :meth:`sharing`.
 
     ``DummyVecEnv.step_wait`` returns a deep copy of its observation buffer and of every step's infos, so that a caller
-    that keeps them is safe from the next step. A worker copies each step's observations into its segment at once and
-    keeps only the infos of steps that end an episode, which the envs make afresh every step; the copies cost more
-    than a tenth of a Hopper-v5 step (measured with cProfile) and buy nothing here. Stepping, auto-reset,
+    that keeps them is safe from the next step. The rollout loop copies each step's observations into its segment at
+    once and keeps only the infos of steps that end an episode, which the envs make afresh every step; the copies cost
+    more than a tenth of a Hopper-v5 step (measured with cProfile) and buy nothing here. Stepping, auto-reset,
     ``terminal_observation`` and ``TimeLimit.truncated`` are ``DummyVecEnv``'s own.
     """
+
+    @classmethod
+    def sharing(cls, venv: DummyVecEnv) -> SegmentVecEnv:
+        """
+        A view of ``venv`` that steps it without the copies: the same envs, buffers, seeds and reset infos (the same
+        objects), so stepping the view steps ``venv``, whose later ``step``, ``reset`` or ``seed`` go on from there.
+
+        :param venv: a ``DummyVecEnv``, exactly (a subclass may step otherwise)
+        :return: the view
+        """
+        if type(venv) is not DummyVecEnv:
+            raise TypeError(f"SegmentVecEnv.sharing needs a DummyVecEnv itself, got {type(venv).__name__}")
+        view = cls.__new__(cls)
+        # The same attribute dict, not a copy of it: what either assigns (step_async's actions, the seeds and options
+        # of the next reset) is the other's too, without knowing DummyVecEnv's attributes.
+        view.__dict__ = venv.__dict__
+        return view
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         for env_idx in range(self.num_envs):
@@ -218,23 +236,31 @@ def rollout_segment(
     normalizer: ObservationNormalizer | None = None,
     running_returns: tuple[np.ndarray, float] | None = None,
     on_step: StepHook | None = None,
+    repair: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Segment | None:
     """
     The rollout loop, the one NPG has: in the training process (with ``on_step`` for the callbacks) and in every
     sampling worker. Acts with ``mean_action + noise``, clipped to the action space, for ``len(noise)`` steps.
 
-    :param env: the env copies to step (they auto-reset, as every ``VecEnv`` does)
+    :param env: the env copies to step (they auto-reset, as every ``VecEnv`` does); it may return its own buffers
+        (:class:`SegmentVecEnv`): each step's observations are copied into the segment at once
     :param first_observations: the observations the segment starts from, shape (k, *obs_shape)
     :param mean_action: the policy's NumPy mean action (:meth:`NPGPolicy.numpy_mean_action`)
     :param noise: the exploration noise, already scaled by the policy's std, shape (n, k, action_dim)
     :param normalizer: frozen ``VecNormalize`` statistics to apply before acting (a worker's raw copies), or None
     :param running_returns: ``(returns, gamma)``: VecNormalize's running discounted return per copy, updated in
         place, and its discount; the segment then carries the returns after each step
-    :param on_step: called after every step; returning False stops the rollout
+    :param on_step: called after every step with the segment's copy of the new observations; returning False stops
+        the rollout
+    :param repair: what replaces the non-finite entries of the env's observations (and of their
+        ``terminal_observation``) before they are stored, acted on or given to ``on_step``
+        (:meth:`~sb3_npg.sanitize.NonFiniteGuard.repair`, which counts them); None: they are stored as the env
+        returned them (a worker's: the main process repairs them) and acted on as zeros. Only without a normalizer
     :return: the segment, or None if ``on_step`` stopped it
     """
     n_steps, n_envs, action_dim = noise.shape
     assert isinstance(env.action_space, gym.spaces.Box)
+    assert repair is None or normalizer is None, "repair the env's observations before they are normalized"
     low, high = env.action_space.low, env.action_space.high
     observations = np.empty((n_steps + 1, *first_observations.shape), dtype=first_observations.dtype)
     observations[0] = first_observations
@@ -243,26 +269,42 @@ def rollout_segment(
     dones = np.empty((n_steps, n_envs), dtype=bool)
     returns = None if running_returns is None else np.empty((n_steps, n_envs))
     done_infos: list[tuple[int, int, dict[str, Any]]] = []
-    for step in range(n_steps):
+
+    def acting_form(raw: np.ndarray) -> np.ndarray:
         # float32, as the rollout buffer stores them and the update sees them: acting on float64 would differ from
         # the update in the last bits, and make NumPy convert the weights on every step (for RFF on Humanoid, most
         # of the step's cost).
-        raw = observations[step]
-        acting = raw.astype(np.float32) if normalizer is None else normalizer(raw)
-        actions[step] = mean_action(zero_non_finite(acting)) + noise[step]  # as sanitize repairs
-        clipped = np.minimum(np.maximum(actions[step], low), high)  # np.clip costs more per call
-        new_obs, rewards[step], dones[step], infos = env.step(clipped)
-        observations[step + 1] = new_obs
+        return raw.astype(np.float32) if normalizer is None else normalizer(raw)
+
+    acting = zero_non_finite(acting_form(observations[0]))  # as sanitize repairs
+    for step in range(n_steps):
+        action, raw, done = actions[step], observations[step + 1], dones[step]
+        np.add(mean_action(acting), noise[step], out=action)
+        clipped = np.minimum(np.maximum(action, low), high)  # np.clip costs more per call
+        raw[...], rewards[step], done[...], infos = env.step(clipped)
+        acting = acting_form(raw)
+        # One finiteness test per step, on what the policy acts on: without a normalizer it is non-finite exactly
+        # where the observation is (or overflows float32, which is acted on as zeros but not repaired, as before).
+        if not np.isfinite(acting).all():
+            if repair is not None:
+                raw[...] = repair(raw)
+                acting = acting_form(raw)
+            acting = zero_non_finite(acting)
         if running_returns is not None and returns is not None:
             # VecNormalize._update_reward's running return, then its reset at episode ends.
             running, gamma = running_returns
             running *= gamma
             running += rewards[step]
             returns[step] = running
-            running[dones[step]] = 0.0
-        if dones[step].any():
-            done_infos += [(step, int(index), infos[index]) for index in np.flatnonzero(dones[step])]
-        if on_step is not None and not on_step(step, actions[step], new_obs, rewards[step], dones[step], infos):
+            running[done] = 0.0
+        if np.count_nonzero(done):  # np.ndarray.any goes through a Python function, once per step
+            for index in np.flatnonzero(done):
+                info = infos[index]
+                if repair is not None and info.get("terminal_observation") is not None:
+                    terminal = np.asarray(info["terminal_observation"])  # an env may return a list
+                    info["terminal_observation"] = repair(terminal[None])[0]
+                done_infos.append((step, int(index), info))
+        if on_step is not None and not on_step(step, action, raw, rewards[step], done, infos):
             return None
     return Segment(observations, actions, rewards, dones, done_infos, None, returns)
 

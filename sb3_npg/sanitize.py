@@ -2,7 +2,9 @@
 What NPG does with non-finite (NaN, +-inf) data, decided in one place.
 
 - Observation (also a reset or terminal observation): its non-finite entries are replaced by 0 where the env hands
-  it over, so that the policy acts, and the buffer stores, finite numbers only; the batch it falls in is dropped.
+  it over (:meth:`NonFiniteGuard.repair`, called by the rollout loop, :func:`sb3_npg.sampling.rollout_segment`, once
+  per step), so that the policy acts, the callbacks see and the buffer stores finite numbers only; the batch it falls
+  in is dropped.
 - Reward, return, advantage, value target (and anything else in the rollout buffer): the batch is dropped.
 - VecNormalize statistics made non-finite by the env below them: ``ValueError`` at the next rollout.
 
@@ -19,8 +21,7 @@ import warnings
 import numpy as np
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.logger import Logger
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, unwrap_vec_normalize
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 #: The rollout buffer's arrays that must be finite for a batch to be used.
 BUFFER_ARRAYS = ("observations", "actions", "rewards", "returns", "advantages", "values", "log_probs")
@@ -56,13 +57,15 @@ class NonFiniteGuard:
             self._repaired_in_rollout += int(bad_rows.sum())
         return repaired
 
-    def wrap(self, env: VecEnv, last_obs: np.ndarray) -> tuple[VecEnv, np.ndarray]:
+    def start_rollout(self, env: VecEnv, last_obs: np.ndarray) -> np.ndarray:
         """
-        Start a rollout: repair the observations that ``env`` will return, and ``last_obs``.
+        Start a rollout: check the VecNormalize statistics, reset the rollout's count and repair ``last_obs``; the
+        rollout loop repairs what ``env`` returns with :meth:`repair`.
 
         :param env: the training env
         :param last_obs: the observation the rollout starts from
-        :return: the wrapped env and the repaired ``last_obs``
+        :return: ``last_obs``, repaired
+        :raises ValueError: if the env's VecNormalize statistics are non-finite
         """
         vec_normalize = unwrap_vec_normalize(env)
         if vec_normalize is not None:
@@ -73,7 +76,7 @@ class NonFiniteGuard:
                     "them inside the env (below VecNormalize, where NPG cannot repair it); fix the env"
                 )
         self._repaired_in_rollout = 0
-        return _RepairObservations(env, self), self.repair(last_obs)
+        return self.repair(last_obs)
 
     def drop_batch(self, rollout_buffer: RolloutBuffer, logger: Logger) -> bool:
         """
@@ -101,23 +104,3 @@ class NonFiniteGuard:
         logger.record("train/dropped_batches", self.dropped_batches)
         logger.record("train/repaired_observations", self.repaired_observations)
         return bool(bad)
-
-
-class _RepairObservations(VecEnvWrapper):
-    """Replace the non-finite entries of every observation (terminal ones included) by 0, counting them."""
-
-    def __init__(self, venv: VecEnv, guard: NonFiniteGuard) -> None:
-        super().__init__(venv)
-        self.guard = guard
-
-    def reset(self) -> VecEnvObs:
-        return self.guard.repair(self.venv.reset())
-
-    def step_wait(self) -> VecEnvStepReturn:
-        observations, rewards, dones, infos = self.venv.step_wait()
-        if dones.any():
-            for info in infos:
-                if info.get("terminal_observation") is not None:
-                    terminal = np.asarray(info["terminal_observation"])  # an env may return a list
-                    info["terminal_observation"] = self.guard.repair(terminal[None])[0]
-        return self.guard.repair(observations), rewards, dones, infos
