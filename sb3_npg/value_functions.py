@@ -1,5 +1,8 @@
 """Fitting the value function baseline: regression for an MLP, closed-form least squares for linear features."""
 
+import contextlib
+from collections.abc import Iterator
+
 import torch as th
 from torch import nn
 
@@ -79,13 +82,49 @@ def fit_regression(
         targets = (targets - net.shift) / net.scale
         unit = float(net.scale) ** 2
         net = net.net
-    losses: list[float] = []
-    for _ in range(n_epochs):
-        losses = []
-        for index in th.randperm(n_samples).split(batch_size):
-            loss = nn.functional.mse_loss(net(inputs[index]).flatten(), targets[index])
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            losses.append(loss.item())
-    return unit * sum(losses) / len(losses) if losses else 0.0
+    losses: list[th.Tensor] = []
+    with multi_tensor_steps(optimizer):
+        for _ in range(n_epochs):
+            losses = []
+            permutation = th.randperm(n_samples)
+            # The epoch's rows gathered once and cut into minibatches: the same rows as one gather per minibatch.
+            for batch_inputs, batch_targets in zip(
+                inputs[permutation].split(batch_size), targets[permutation].split(batch_size), strict=True
+            ):
+                loss = nn.functional.mse_loss(net(batch_inputs).flatten(), batch_targets)
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+                losses.append(loss.detach())
+    # Only the last epoch's losses are reported: read once, summed as Python floats in order (as item() by item()).
+    return unit * sum(th.stack(losses).tolist()) / len(losses) if losses else 0.0
+
+
+@contextlib.contextmanager
+def multi_tensor_steps(optimizer: th.optim.Optimizer) -> Iterator[None]:
+    """
+    Let a CPU ``Adam`` left at ``foreach=None`` take multi-tensor steps while the context lasts; other optimizers and
+    settings are left alone.
+
+    Why: on the CPU ``foreach=None`` means Adam's loop over the parameters in Python, a quarter of a step of the
+    default value MLP (measured); its multi-tensor form runs the same per-tensor kernels, in the same order, with that
+    loop in C++, so the numbers are the same (tested). The setting is restored after, so what is saved is unchanged.
+
+    :param optimizer: the value function's optimizer
+    """
+    groups = []
+    if type(optimizer) is th.optim.Adam:
+        groups = [
+            group
+            for group in optimizer.param_groups
+            if group["foreach"] is None
+            and not (group["fused"] or group["capturable"] or group["differentiable"])
+            and all(param.device.type == "cpu" for param in group["params"])
+        ]
+    for group in groups:
+        group["foreach"] = True
+    try:
+        yield
+    finally:
+        for group in groups:
+            group["foreach"] = None

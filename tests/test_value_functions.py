@@ -4,7 +4,7 @@ import pytest
 import torch as th
 from torch import nn
 
-from sb3_npg.value_functions import StandardizedRegressor, fit_least_squares, fit_regression
+from sb3_npg.value_functions import StandardizedRegressor, fit_least_squares, fit_regression, multi_tensor_steps
 
 
 def test_least_squares_recovers_a_linear_target():
@@ -46,3 +46,53 @@ def test_standardized_regressor_fits_large_targets_quickly():
     assert mse < 0.05 * float(targets.var())  # reported in the targets' units
     predictions = net(inputs).flatten().detach()
     assert float(((predictions - targets) ** 2).mean()) == pytest.approx(mse, rel=0.5)
+
+
+def plain_fit(net: StandardizedRegressor, optimizer, inputs, targets, n_epochs: int, batch_size: int) -> float:
+    """The fit written plainly: a gather per minibatch, the optimizer as configured, a loss read per minibatch."""
+    net.shift.fill_(float(targets.mean()))
+    net.scale.fill_(float(targets.std()) + 1e-6)
+    targets = (targets - net.shift) / net.scale
+    losses = []
+    for _ in range(n_epochs):
+        losses = []
+        for index in th.randperm(inputs.shape[0]).split(batch_size):
+            loss = nn.functional.mse_loss(net.net(inputs[index]).flatten(), targets[index])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.item())
+    return float(net.scale) ** 2 * sum(losses) / len(losses)
+
+
+@pytest.mark.parametrize("optimizer_kwargs", [{}, {"foreach": False}, {"betas": (0.8, 0.9), "eps": 1e-6}])
+def test_regression_gives_the_plain_loops_numbers_bit_for_bit(optimizer_kwargs):
+    results = []
+    for fit in (fit_regression, plain_fit):
+        th.manual_seed(0)
+        inputs, targets = th.randn(1000, 5), 100.0 + 30.0 * th.randn(1000)
+        net = StandardizedRegressor(
+            nn.Sequential(nn.Linear(5, 16), nn.Tanh(), nn.Linear(16, 16), nn.Tanh(), nn.Linear(16, 1))
+        )
+        optimizer = th.optim.Adam(net.parameters(), lr=1e-3, **optimizer_kwargs)
+        losses = [fit(net, optimizer, inputs, targets, 3, 64) for _ in range(2)]  # the second with Adam's moments
+        results.append((losses, [p.detach().clone() for p in net.parameters()], optimizer.state_dict()))
+    (losses, weights, state), (plain_losses, plain_weights, plain_state) = results
+    assert losses == plain_losses
+    assert all(th.equal(a, b) for a, b in zip(weights, plain_weights, strict=True))
+    assert state["param_groups"] == plain_state["param_groups"]  # foreach as configured: what is saved is unchanged
+    for moments, plain_moments in zip(state["state"].values(), plain_state["state"].values(), strict=True):
+        assert all(th.equal(moments[key], plain_moments[key]) for key in ("step", "exp_avg", "exp_avg_sq"))
+
+
+def test_multi_tensor_steps_only_for_a_cpu_adam_left_at_its_default():
+    net = nn.Linear(2, 1)
+    for optimizer, during in [
+        (th.optim.Adam(net.parameters()), True),
+        (th.optim.Adam(net.parameters(), foreach=False), False),
+        (th.optim.SGD(net.parameters(), lr=0.1), None),
+    ]:
+        before = optimizer.param_groups[0]["foreach"]
+        with multi_tensor_steps(optimizer):
+            assert optimizer.param_groups[0]["foreach"] is (before if during is None else during)
+        assert optimizer.param_groups[0]["foreach"] is before
