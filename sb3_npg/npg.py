@@ -506,7 +506,7 @@ class NPG(OnPolicyAlgorithm):
         self._evaluate_rollout(rollout_buffer, terminal_steps)
         with th.no_grad():
             last_values = self.policy.predict_values(self.policy.obs_to_tensor(self._last_obs)[0])
-        rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=batch.dones[-1])
+        compute_returns_and_advantage(rollout_buffer, last_values, batch.dones[-1])
         self.logger.record("time/episodes", self.n_episodes)
         callback.update_locals({"rollout_buffer": rollout_buffer, "dones": batch.dones[-1]})
         callback.on_rollout_end()
@@ -834,6 +834,41 @@ class NPG(OnPolicyAlgorithm):
         if problems:
             super().set_parameters(previous, exact_match=True, device=device)
             raise ValueError(f"NPG.set_parameters: {'; '.join(problems)}; parameters left unchanged")
+
+
+def compute_returns_and_advantage(rollout_buffer: RolloutBuffer, last_values: th.Tensor, dones: np.ndarray) -> None:
+    """
+    ``RolloutBuffer.compute_returns_and_advantage`` (GAE, then ``returns = advantages + values``), with the same
+    float32 numbers, bit for bit (tested), about ten times faster.
+
+    Why by hand: SB3's loop runs about eight NumPy operations per step on arrays of ``n_envs`` values, a few percent
+    of a Hopper-v5 rollout. Here everything but the recursion is computed for the whole batch at once (elementwise:
+    the same roundings as step by step), and the recursion ``A_t = delta_t + gamma lambda (1 - done_t) A_{t+1}`` runs
+    on float32 scalars, the arithmetic of SB3's float32 arrays. A ``gamma`` or ``gae_lambda`` that is not a Python
+    number (a NumPy float64 makes SB3 compute in float64) is left to SB3's loop.
+
+    :param rollout_buffer: the full buffer (``rewards``, ``values``, ``episode_starts``; its ``gamma``, ``gae_lambda``)
+    :param last_values: the values of the observations after the last step, one per env copy
+    :param dones: whether the last step ended an episode, one per env copy
+    """
+    gamma, gae_lambda = rollout_buffer.gamma, rollout_buffer.gae_lambda
+    if not (type(gamma) in (int, float) and type(gae_lambda) in (int, float)):
+        rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones)
+        return
+    values, rewards = rollout_buffer.values, rollout_buffer.rewards
+    # SB3's expressions, in its order (NumPy casts the Python floats to float32 first, as there).
+    next_values = np.concatenate([values[1:], last_values.clone().cpu().numpy().reshape(1, -1)])
+    next_non_terminal = 1.0 - np.concatenate([rollout_buffer.episode_starts[1:], dones.astype(np.float32)[None]])
+    deltas = rewards + gamma * next_values * next_non_terminal - values
+    coefficients = gamma * gae_lambda * next_non_terminal
+    advantages = rollout_buffer.advantages
+    for env in range(rewards.shape[1]):
+        advantage, column = np.float32(0.0), []
+        for delta, coefficient in zip(deltas[::-1, env], coefficients[::-1, env], strict=True):
+            advantage = delta + coefficient * advantage
+            column.append(advantage)
+        advantages[::-1, env] = column
+    rollout_buffer.returns = advantages + values
 
 
 def _is_int(value: Any) -> bool:

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback, StopTrainingOnMaxEpisodes
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
@@ -16,6 +17,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from torch.nn.utils import parameters_to_vector
 
 from sb3_npg import NPG, LinearPolicy, RFFPolicy
+from sb3_npg.npg import compute_returns_and_advantage
 
 PENDULUM = "Pendulum-v1"  # 200-step episodes ended by truncation only: exercises the timeout bootstrap
 
@@ -119,6 +121,32 @@ def test_timeouts_are_bootstrapped_with_the_value_of_the_terminal_observation():
     expected = np.zeros_like(difference)
     expected[[199, 399], 0] = 0.995 * 7.0  # Pendulum truncates after 200 steps
     np.testing.assert_allclose(difference, expected, atol=1e-5)
+
+
+def filled_buffer(n_envs: int, gamma: float, gae_lambda: float) -> tuple[RolloutBuffer, th.Tensor, np.ndarray]:
+    """A buffer of random rewards, values and episode starts (with signed zeros), its last values and dones."""
+    rng = np.random.default_rng(n_envs)
+    space = gym.spaces.Box(-1, 1, (2,))
+    buffer = RolloutBuffer(500, space, space, n_envs=n_envs, gamma=gamma, gae_lambda=gae_lambda)
+    buffer.rewards[:] = rng.normal(size=buffer.rewards.shape) * rng.choice([1e-3, 1.0, 300.0], buffer.rewards.shape)
+    buffer.values[:] = rng.normal(size=buffer.values.shape) * 50
+    buffer.episode_starts[:] = rng.random(buffer.episode_starts.shape) < 0.05
+    buffer.rewards[:20:2], buffer.values[:20:3] = -0.0, 0.0
+    last_values = th.as_tensor(rng.normal(size=(n_envs, 1)), dtype=th.float32)
+    return buffer, last_values, np.arange(n_envs) % 2 == 0
+
+
+@pytest.mark.parametrize("n_envs", [1, 3])
+@pytest.mark.parametrize(("gamma", "gae_lambda"), [(0.99, 0.95), (0.995, 0.97), (1, 1), (np.float64(0.99), 0.95)])
+def test_advantages_and_returns_are_sb3s_bit_for_bit(n_envs, gamma, gae_lambda):
+    ours, last_values, dones = filled_buffer(n_envs, gamma, gae_lambda)
+    theirs, _, _ = filled_buffer(n_envs, gamma, gae_lambda)
+    compute_returns_and_advantage(ours, last_values, dones)
+    theirs.compute_returns_and_advantage(last_values, dones)
+    for name in ("advantages", "returns"):
+        mine, sb3 = getattr(ours, name), getattr(theirs, name)
+        assert mine.dtype == sb3.dtype
+        np.testing.assert_array_equal(mine.view(np.uint8), sb3.view(np.uint8))  # the bits, signed zeros included
 
 
 def test_same_seed_gives_identical_runs():
