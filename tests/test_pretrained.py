@@ -249,7 +249,7 @@ ZOO_CONFIG = """!!python/object/apply:collections.OrderedDict
   - - policy
     - RFFPolicy
 """
-TRAINING = ["--seed", "3", "--commit", "abcdef1", "--command", "sb3-npg-zoo train --algo npg --env Hopper-v5"]
+TRAINING = ["--seed", "0", "--commit", "abcdef1", "--command", "sb3-npg-zoo train --algo npg --env Hopper-v5"]
 QUICK = ["--episodes", "2", "--check-episodes", "1", "--getup-episodes", "1"]
 
 
@@ -285,7 +285,7 @@ def test_add_folds_a_zoo_runs_statistics_into_one_measured_zip(tmp_path, zoo_mod
         STOCK_ENV,
         "rff",
         f"{STOCK_ENV}_rff.zip",
-        3,
+        0,
         "abcdef1",
     )
     assert entry.steps == entry.num_timesteps == model.num_timesteps and entry.getup is None  # no lying starts
@@ -300,9 +300,9 @@ def test_add_folds_a_zoo_runs_statistics_into_one_measured_zip(tmp_path, zoo_mod
     assert f"{STOCK_ENV} rff: " in capsys.readouterr().out
     # A second model of that env and kind replaces the first only when asked to.
     message = usage_error(argv, capsys)
-    assert f"already ships a rff policy for {STOCK_ENV} (seed 3, commit abcdef1): pass --replace" in message
-    assert main([*argv, "--replace", "--steps", "4096"]) == 0
-    assert [item.steps for item in catalog.read_catalog(folder)] == [4096]
+    assert f"already ships a rff policy for {STOCK_ENV} (seed 0, commit abcdef1): pass --replace" in message
+    assert main([*argv, "--replace", "--steps", "1000"]) == 0
+    assert [item.steps for item in catalog.read_catalog(folder)] == [1000]
 
 
 def test_add_refuses_what_would_not_act_on_raw_observations_or_does_not_fit(tmp_path, zoo_models, capsys):
@@ -320,6 +320,10 @@ def test_add_refuses_what_would_not_act_on_raw_observations_or_does_not_fit(tmp_
     assert "argument --policy: the model's policy is a LinearPolicy, a linear policy, not rff" in message
     message = usage_error([*base, "--model", str(bare), "--vecnormalize", str(tmp_path / "none.pkl")], capsys)
     assert "none.pkl' does not exist" in message
+    message = usage_error([*base, "--model", str(bare), "--no-vecnormalize", "--seed", "5"], capsys)
+    assert "argument --seed: the model was trained with seed 0, not 5" in message
+    message = usage_error([*base, "--model", str(bare), "--no-vecnormalize", "--steps", "2000000"], capsys)
+    assert "argument --steps: the model counts 1,024 steps, fewer than 2,000,000" in message
     mismatched = ["add", "--dir", folder, "--env", "Pendulum-v1", *TRAINING, "--model", str(bare), "--no-vecnormalize"]
     assert "Observation space mismatch" in usage_error(mismatched, capsys)
     assert not (tmp_path / "catalog" / catalog.CATALOG_FILE).exists()
@@ -356,7 +360,11 @@ def test_add_keeps_the_package_data_under_its_limit(tmp_path, zoo_models, capsys
 @pytest.mark.slow
 def test_gallery_measures_again_films_and_rewrites_the_readme_table(tmp_path, capsys):
     env_id = "SimpleHopperDiverse-v0"
-    model = NPG("LinearPolicy", env_id, n_steps=64, seed=0)  # untrained: it lies where it fell
+    model = NPG("LinearPolicy", env_id, n_steps=64, seed=0)
+    model.save(tmp_path / "untrained.zip")
+    untrained = ["add", "--dir", str(tmp_path), "--model", str(tmp_path / "untrained.zip"), "--env", env_id, *TRAINING]
+    assert "the model has not been trained (it counts 0 steps)" in usage_error(untrained, capsys)
+    model.learn(64)  # one iteration: it barely moves
     model.save(tmp_path / "model.zip")
     folder = tmp_path / "catalog"
     argv = ["add", "--dir", str(folder), "--model", str(tmp_path / "model.zip"), "--env", env_id, *TRAINING, *QUICK]
@@ -384,15 +392,14 @@ def test_gallery_measures_again_films_and_rewrites_the_readme_table(tmp_path, ca
 
 
 def test_the_readme_gallery_is_the_catalogs_and_its_filmstrips_exist():
-    from sb3_npg.pretrained.gallery import image_name, markdown, replace_between_markers
-    from sb3_npg.pretrained.measure import has_getup
+    from sb3_npg.pretrained.gallery import filmstrip_start, image_name, markdown, replace_between_markers
 
     readme = (ROOT / "README.md").read_text()
     entries = pretrained.available()
     images = {
         (entry.env_id, entry.policy): f"docs/pretrained/{image_name(entry)}"
         for entry in entries
-        if has_getup(entry.env_id)
+        if filmstrip_start(entry) is not None
     }
     assert all((ROOT / image).is_file() for image in images.values())
     assert replace_between_markers(readme, markdown(entries, images)) == readme  # what `gallery` writes, as written

@@ -4,13 +4,13 @@
 - ``list``: the shipped policies and their figures.
 - ``check [--env ENV] [--policy KIND]``: repeat their checks on the shipped zips (exit status 1 when one is out of
   its tolerance).
-- ``add --model RUN.zip|ZOO_RUN_FOLDER --env ENV --seed S --commit C --command "..." [--steps N] [--policy KIND]
+- ``add --model RUN.zip|ZOO_RUN_FOLDER --env ENV --commit C --command "..." [--seed S] [--steps N] [--policy KIND]
   [--vecnormalize FILE | --no-vecnormalize] [--replace]``: copy a trained NPG model into ``models/`` (its VecNormalize
   statistics, named or found beside it as the simplepol commands find them, folded into the policy: see
   :func:`sb3_npg.pretrained.folding.fold_vecnormalize`), measure it and write its catalog entry.
 - ``gallery [--readme README.md] [--out docs/pretrained]``: measure every shipped policy again, rewrite the
-  catalog's figures, write a get-up filmstrip per policy of a task with lying starts into ``--out`` and rewrite
-  the README's table between ``<!-- pretrained:begin -->`` and ``<!-- pretrained:end -->``.
+  catalog's figures, write a filmstrip per policy of a Diverse task (from a lying start where it has them) into
+  ``--out`` and rewrite the README's table between ``<!-- pretrained:begin -->`` and ``<!-- pretrained:end -->``.
 
 ``--dir`` names another catalog folder than the package's own (``sb3_npg/pretrained``, where a source checkout
 writes); ``--episodes``, ``--check-episodes`` and ``--getup-episodes`` change the measurements (default 20, 3, 20).
@@ -221,6 +221,20 @@ def add(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     kind = kinds[class_name]
     if args.policy is not None and args.policy != kind:
         parser.error(f"argument --policy: the model's policy is a {class_name}, a {kind} policy, not {args.policy}")
+    seed, saved_seed = args.seed, shippable.model.seed
+    if seed is None:
+        if saved_seed is None:
+            parser.error("argument --seed: the model does not record the seed it was trained with: give it")
+        seed = int(saved_seed)
+    elif saved_seed is not None and seed != saved_seed:
+        parser.error(f"argument --seed: the model was trained with seed {saved_seed}, not {seed}")
+    if shippable.model.num_timesteps == 0:
+        parser.error("argument --model: the model has not been trained (it counts 0 steps)")
+    if args.steps is not None and args.steps > shippable.model.num_timesteps:
+        parser.error(
+            f"argument --steps: the model counts {shippable.model.num_timesteps:,} steps, fewer than {args.steps:,}: "
+            "is it the finished model?"
+        )
     old = [entry for entry in entries if (entry.env_id, entry.policy) == (args.env, kind)]
     if old and not args.replace:
         parser.error(
@@ -245,7 +259,7 @@ def add(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             env_id=args.env,
             policy=kind,
             file=name,
-            seed=args.seed,
+            seed=seed,
             commit=args.commit,
             command=args.command,
             steps=args.steps if args.steps is not None else measured["num_timesteps"],
@@ -271,13 +285,13 @@ def gallery(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     :return: the exit status
     """
     from sb3_npg.pretrained.gallery import (
+        filmstrip_start,
         image_name,
         markdown,
         relative_image,
         replace_between_markers,
         write_filmstrip,
     )
-    from sb3_npg.pretrained.measure import has_getup
 
     folder, readme, out = Path(args.dir), Path(args.readme), Path(args.out)
     try:
@@ -300,7 +314,7 @@ def gallery(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             parser.error(f"argument --dir: the catalog names {zip_path}, which does not exist")
         entry = dataclasses.replace(entry, **figures(entry.env_id, zip_path, args))
         print(describe(entry))
-        if has_getup(entry.env_id):
+        if filmstrip_start(entry) is not None:
             png = out / image_name(entry)
             write_filmstrip(_load_npg(zip_path), entry, png)
             images[(entry.env_id, entry.policy)] = relative_image(png, readme)
@@ -431,7 +445,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     adding.add_argument("--env", required=True, type=_env_id, help="the gymnasium id it was trained on")
     adding.add_argument("--policy", type=_kind, help=f"its kind ({', '.join(KINDS)}; default: its policy class's)")
-    adding.add_argument("--seed", required=True, type=non_negative_int, help="its training seed")
+    adding.add_argument(
+        "--seed", type=non_negative_int, help="its training seed (default: the one the model records; must match it)"
+    )
     adding.add_argument("--commit", required=True, type=_commit, help="the git commit that trained it")
     adding.add_argument("--command", required=True, type=_text, help="the command that trained it")
     adding.add_argument("--steps", type=positive_int, help="its training budget (default: the model's step count)")

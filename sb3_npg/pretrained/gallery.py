@@ -1,7 +1,7 @@
 """
-The gallery of the shipped policies: a get-up filmstrip per policy of a task with lying starts
-(:mod:`simplepol_envs.filmstrip`'s functions) and the README's table of their figures, written between the marker
-comments :data:`BEGIN` and :data:`END`.
+The gallery of the shipped policies: a filmstrip per policy of a Diverse task (:mod:`simplepol_envs.filmstrip`'s
+functions; from a lying start where the task has them, else from one of the env's own starts) and the README's table
+of their figures, written between the marker comments :data:`BEGIN` and :data:`END`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import simplepol_envs
 from sb3_npg.pretrained.catalog import PretrainedPolicy
+from sb3_npg.pretrained.measure import GETUP_CONFIGURATION
 
 #: The README's table is the text between these two lines.
 BEGIN = "<!-- pretrained:begin -->"
@@ -26,25 +28,49 @@ def image_name(entry: PretrainedPolicy) -> str:
     return Path(entry.file).with_suffix(".png").name
 
 
+def filmstrip_start(entry: PretrainedPolicy) -> str | None:
+    """
+    :param entry: a catalog entry
+    :return: the start its filmstrip is filmed from (a ``--start`` of ``simplepol-filmstrip``): ``"lying"`` for a
+        policy with get-up figures, ``"any"`` (the env's own starts) for another policy of a Diverse task; ``None``
+        (no filmstrip) for the others
+    """
+    try:
+        _, configuration = simplepol_envs.split_env_id(entry.env_id)
+    except ValueError:
+        return None
+    if configuration != GETUP_CONFIGURATION:
+        return None
+    return "lying" if entry.getup is not None else "any"
+
+
+def _caption(entry: PretrainedPolicy) -> str:
+    start = "a lying start" if filmstrip_start(entry) == "lying" else "a start of the env"
+    return f"{entry.env_id}, {entry.policy} policy (seed {entry.seed}): from {start}"
+
+
 def write_filmstrip(model: Any, entry: PretrainedPolicy, path: Path) -> None:
     """
-    Film one episode of a policy from a lying start (reset seed 0, mean actions) and write its filmstrip.
+    Film one episode of a policy (reset seed 0, mean actions) from its :func:`filmstrip_start` and write its
+    filmstrip.
 
     :param model: the model (``predict`` on raw observations)
-    :param entry: its catalog entry
+    :param entry: its catalog entry (one with a filmstrip start)
     :param path: the PNG
     """
     from simplepol_envs.filmstrip import STARTS, record_episode, save_filmstrip
     from simplepol_envs.loading import policy_fn
     from simplepol_envs.rendering import make_render_env
 
-    env = make_render_env(entry.env_id, WIDTH, HEIGHT, None, **STARTS["lying"])
+    start = filmstrip_start(entry)
+    if start is None:
+        raise ValueError(f"{entry.env_id} is not a {GETUP_CONFIGURATION} task: its policies get no filmstrip")
+    env = make_render_env(entry.env_id, WIDTH, HEIGHT, None, **STARTS[start])
     try:
         strip = record_episode(env, policy_fn(model, None, deterministic=True), FRAMES, EVERY, seed=0)
     finally:
         env.close()
-    title = f"{entry.env_id}, {entry.policy} policy (seed {entry.seed}): from a lying start"
-    save_filmstrip(strip, str(path), title=title)
+    save_filmstrip(strip, str(path), title=_caption(entry))
 
 
 def _number(value: float, text: str) -> str:
@@ -92,7 +118,7 @@ def markdown(entries: Sequence[PretrainedPolicy], images: Mapping[tuple[str, str
     for entry in entries:
         image = images.get((entry.env_id, entry.policy))
         if image is not None:
-            lines += ["", f"![{entry.env_id}, {entry.policy} policy, from a lying start]({image})"]
+            lines += ["", f"![{_caption(entry)}]({image})"]
     return "\n".join(lines)
 
 
