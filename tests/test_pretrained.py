@@ -295,9 +295,16 @@ def test_add_folds_a_zoo_runs_statistics_into_one_measured_zip(tmp_path, zoo_mod
     raw = observations(env, 10)
     expected, _ = model.predict(env.normalize_obs(raw), deterministic=True)
     np.testing.assert_allclose(NPG.load(shipped).predict(raw, deterministic=True)[0], expected, atol=1e-6)
-    # The check, as a fresh install repeats it.
+    # The check, as a fresh install repeats it; a figure it does not meet fails it.
     assert main(["check", "--dir", str(folder)]) == 0
     assert f"{STOCK_ENV} rff: " in capsys.readouterr().out
+    off = dataclasses.replace(entry.check, return_mean=2 * entry.check.return_mean + 100, rel_tol=0.01)
+    catalog.write_catalog(folder, [dataclasses.replace(entry, check=off)])
+    assert main(["check", "--dir", str(folder), "--env", STOCK_ENV, "--policy", "rff"]) == 1
+    assert "FAILED" in capsys.readouterr().out
+    catalog.write_catalog(folder, [entry])
+    assert main(["list", "--dir", str(folder)]) == 0
+    assert capsys.readouterr().out.startswith(f"{STOCK_ENV} rff: return ")
     # A second model of that env and kind replaces the first only when asked to.
     message = usage_error(argv, capsys)
     assert f"already ships a rff policy for {STOCK_ENV} (seed 0, commit abcdef1): pass --replace" in message

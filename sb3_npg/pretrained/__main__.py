@@ -28,7 +28,7 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sb3_npg.pretrained import ALGO, policy_kind
 from sb3_npg.pretrained.catalog import (
@@ -54,6 +54,9 @@ from simplepol_envs.loading import (
     zoo_run,
 )
 
+if TYPE_CHECKING:
+    from sb3_npg.npg import NPG
+
 #: The package's own catalog folder (in a source checkout: the repository's ``sb3_npg/pretrained``).
 PACKAGE_FOLDER = Path(__file__).resolve().parent
 #: The most the catalog and the models may weigh together (bytes), so that the wheel stays small.
@@ -73,7 +76,7 @@ def package_data_size(folder: Path) -> int:
     return sum(path.stat().st_size for path in files if path.is_file())
 
 
-def _load_npg(path: Path | str) -> Any:
+def _load_npg(path: Path | str) -> NPG:
     from sb3_npg.npg import NPG
 
     return NPG.load(path, device="cpu")
@@ -90,7 +93,7 @@ class Shippable:
     :param description: how it was made ready, for the command's output
     """
 
-    model: Any
+    model: NPG
     path: str
     folded: str | None
     description: str
