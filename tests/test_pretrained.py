@@ -14,6 +14,7 @@ import zipfile
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from runner_helpers import ROOT
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
@@ -21,7 +22,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 import sb3_npg.pretrained as pretrained
 import simplepol_envs
 from sb3_npg import NPG
-from sb3_npg.pretrained import catalog
+from sb3_npg.pretrained import catalog, measure
 from sb3_npg.pretrained.__main__ import PACKAGE_FOLDER, SIZE_LIMIT, main, package_data_size
 from sb3_npg.pretrained.folding import fold_vecnormalize
 from sb3_npg.pretrained.gallery import BEGIN, END
@@ -31,6 +32,8 @@ SHIPPED = [(entry.env_id, entry.policy) for entry in pretrained.available()]
 # What was shipped first: the README's literal call on the Diverse Hopper, seed 0, both policies.
 FIRST = [("SimpleHopperDiverse-v0", "linear"), ("SimpleHopperDiverse-v0", "rff")]
 STOCK_ENV = "Hopper-v5"  # a stock env whose random episodes end early: cheap to measure
+# The most a shipped check may tolerate: a check measures the policy, not the chaos of whole episodes.
+MAX_REL_TOL = 0.05
 
 
 def test_the_first_policies_are_shipped_with_their_training_and_figures():
@@ -40,7 +43,9 @@ def test_the_first_policies_are_shipped_with_their_training_and_figures():
         assert entry.command.startswith("python benchmarks/literal_call.py --policy RFFPolicy LinearPolicy")
         assert entry.num_timesteps >= entry.steps and entry.evaluation.episodes == 20
         assert entry.getup is not None and entry.getup.episodes == 20 and entry.getup.within == 2.0
-        assert entry.check.episodes == 3 and entry.check.seeds == [0, 1, 2] and entry.check.rel_tol >= 0.01
+        check = entry.check
+        assert (check.episodes, check.seeds, check.steps, len(check.returns)) == (3, [0, 1, 2], 200, 3)
+        assert check.steps == measure.CHECK_STEPS and check.rel_tol >= measure.MIN_REL_TOL == 0.01
     rff = pretrained.find("SimpleHopperDiverse-v0", "rff")
     assert rff.getup.up_share == 1.0 and round(rff.getup.speed_standing, 2) == 1.65
     linear = pretrained.find("SimpleHopperDiverse-v0", "linear")
@@ -77,6 +82,28 @@ def test_every_shipped_policy_loads_in_a_fresh_process_and_scores_its_check(env_
     measured = json.loads(result.stdout.splitlines()[-1])
     check = pretrained.find(env_id, kind).check
     assert check.accepts(measured), (measured, check)
+
+
+@pytest.mark.parametrize(("env_id", "kind"), SHIPPED)
+def test_every_shipped_check_is_tight_and_fails_a_slightly_changed_policy(env_id, kind):
+    check = pretrained.find(env_id, kind).check
+    assert measure.MIN_REL_TOL <= check.rel_tol <= MAX_REL_TOL
+    model = pretrained.load(env_id, kind)
+    assert check.accepts(measure.run_check(model, env_id, check))
+    with torch.no_grad():
+        model.policy.actor.action_net.weight.mul_(0.9)
+    changed = measure.run_check(model, env_id, check)
+    assert not check.accepts(changed) and check.deviation(changed) > 2 * check.rel_tol, (changed, check)
+
+
+def test_a_check_compares_each_episode_relative_to_the_returns_magnitude():
+    check = catalog.Check(episodes=3, seed=4, steps=10, returns=(100.0, -2.0, -201.0), rel_tol=0.01)
+    assert check.seeds == [4, 5, 6] and check.return_mean == pytest.approx(-103 / 3) and check.scale == 101.0
+    assert check.accepts([100.5, -1.0, -200.0]) and check.deviation([100.5, -1.0, -200.0]) == pytest.approx(1 / 101)
+    assert not check.accepts([100.0, -2.0, -199.0])  # one episode off by 2 fails it, whatever the others do
+    assert not check.accepts([98.0, -2.0, -199.0])  # changes that keep the mean too
+    with pytest.raises(ValueError, match="expected 3 returns, one per episode of the check, got 2"):
+        check.accepts([100.0, -2.0])
 
 
 def test_load_defaults_to_the_best_kind_and_predicts_as_the_zip_does():
@@ -146,6 +173,11 @@ def test_the_catalog_round_trips_and_writes_nan_as_null(tmp_path):
         (lambda item: item.update(steps="many"), r"policies\[0\]: steps must be int, got 'many'"),
         (lambda item: item.update(seed=True), r"policies\[0\]: seed must be int, got True"),
         (lambda item: item["check"].pop("rel_tol"), r"policies\[0\]\.check: missing \['rel_tol'\]"),
+        (lambda item: item["check"].pop("steps"), r"policies\[0\]\.check: missing \['steps'\]"),
+        (lambda item: item["check"].update(returns=[1.0]), r"check: needs .* got 3 episode\(s\), 200 .* 1 return"),
+        (lambda item: item["check"].update(steps=0), r"policies\[0\]\.check: needs at least 1 episode and 1 step"),
+        (lambda item: item["check"].update(returns=1.0), r"check: returns must be a list of numbers, got 1\.0"),
+        (lambda item: item["check"].update(returns=[1, "a", 2]), r"returns must be a list of numbers"),
         (lambda item: item.update(policy="mlp"), r"policy 'mlp' is not a kind of policy"),
         (lambda item: item.update(file="../model.zip"), r"file '\.\./model\.zip' must be the name of a \.zip"),
     ],
@@ -161,11 +193,19 @@ def test_a_bad_catalog_entry_is_an_error_naming_it(tmp_path, change, message):
 
 def test_a_catalog_of_another_format_or_with_two_entries_for_one_kind_is_refused(tmp_path):
     entry = pretrained.find("SimpleHopperDiverse-v0", "rff").to_dict()
-    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 1, "policies": [entry, entry]}))
+    assert catalog.FORMAT == 2
+    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 2, "policies": [entry, entry]}))
     with pytest.raises(ValueError, match="two entries for the rff policy of SimpleHopperDiverse-v0"):
         catalog.read_catalog(tmp_path)
-    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 2, "policies": []}))
-    with pytest.raises(ValueError, match="must be a JSON object with format 1"):
+    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 3, "policies": []}))
+    with pytest.raises(ValueError, match="must be a JSON object with format 2"):
+        catalog.read_catalog(tmp_path)
+    # The first format's checks were whole episodes' mean return: refused, saying so and how to measure them again.
+    old = {**entry, "check": {"episodes": 3, "seed": 0, "return_mean": 1181.9, "rel_tol": 0.01}}
+    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 1, "policies": [old]}))
+    with pytest.raises(ValueError, match=r"has format 1, an older sb3-npg's \(its checks are the mean return of whole"):
+        catalog.read_catalog(tmp_path)
+    with pytest.raises(ValueError, match=r"reads format 2: measure its policies again .*sb3_npg\.pretrained add"):
         catalog.read_catalog(tmp_path)
     (tmp_path / catalog.CATALOG_FILE).write_text("{")
     with pytest.raises(ValueError, match="is not JSON"):
@@ -289,7 +329,7 @@ def test_add_folds_a_zoo_runs_statistics_into_one_measured_zip(tmp_path, zoo_mod
         "abcdef1",
     )
     assert entry.steps == entry.num_timesteps == model.num_timesteps and entry.getup is None  # no lying starts
-    assert (entry.evaluation.episodes, entry.check.episodes, entry.check.seeds) == (2, 1, [0])
+    assert (entry.evaluation.episodes, entry.check.episodes, entry.check.seeds, entry.check.steps) == (2, 1, [0], 200)
     shipped = folder / catalog.MODELS_FOLDER / entry.file
     assert hashlib.sha256(shipped.read_bytes()).hexdigest() == entry.sha256 and normalizes_inside(str(shipped))
     raw = observations(env, 10)
@@ -298,7 +338,9 @@ def test_add_folds_a_zoo_runs_statistics_into_one_measured_zip(tmp_path, zoo_mod
     # The check, as a fresh install repeats it; a figure it does not meet fails it.
     assert main(["check", "--dir", str(folder)]) == 0
     assert f"{STOCK_ENV} rff: " in capsys.readouterr().out
-    off = dataclasses.replace(entry.check, return_mean=2 * entry.check.return_mean + 100, rel_tol=0.01)
+    off = dataclasses.replace(
+        entry.check, returns=tuple(2 * value + 100 for value in entry.check.returns), rel_tol=0.01
+    )
     catalog.write_catalog(folder, [dataclasses.replace(entry, check=off)])
     assert main(["check", "--dir", str(folder), "--env", STOCK_ENV, "--policy", "rff"]) == 1
     assert "FAILED" in capsys.readouterr().out
@@ -382,9 +424,11 @@ def test_gallery_measures_again_films_and_rewrites_the_readme_table(tmp_path, ca
     readme.write_text(f"# Title\n\n{BEGIN}\nold table\n{END}\n\nthe rest\n")
     out = tmp_path / "docs" / "pretrained"
     gallery = ["gallery", "--dir", str(folder), "--readme", str(readme), "--out", str(out)]
-    assert main([*gallery, "--episodes", "1", "--check-episodes", "1", "--getup-episodes", "2"]) == 0
+    measuring = ["--episodes", "1", "--check-episodes", "2", "--check-steps", "30", "--getup-episodes", "2"]
+    assert main([*gallery, *measuring]) == 0
     (entry,) = catalog.read_catalog(folder)
     assert entry.evaluation.episodes == 1 and entry.getup.episodes == 2 and entry.sha256 == added.sha256
+    assert (entry.check.episodes, entry.check.steps, len(entry.check.returns)) == (2, 30, 2)
     assert (out / f"{env_id}_linear.png").is_file()
     text = readme.read_text()
     assert text.startswith(f"# Title\n\n{BEGIN}\n| env | policy |") and text.endswith(f"{END}\n\nthe rest\n")

@@ -89,6 +89,7 @@ def table() -> pd.DataFrame:
                 "return_std": entry.evaluation.return_std,
                 **{name: getup.get(name) for name in ("up_share", "time_to_up", "speed_after_up", "speed_standing")},
                 "ratio": getup.get("ratio"),
+                "check_steps": entry.check.steps,
                 "check_return_mean": entry.check.return_mean,
                 "check_rel_tol": entry.check.rel_tol,
                 "commit": entry.commit,
@@ -174,14 +175,14 @@ def load(env_id: str, policy: str | None = None, device: str = "cpu") -> NPG:
     return NPG.load(path(env_id, policy), device=device)
 
 
-def measure_check(env_id: str, policy: str | None = None) -> float:
+def measure_check(env_id: str, policy: str | None = None) -> list[float]:
     """
-    Repeat an entry's check (mean actions, its reset seeds, the registered env) on the shipped zip; its
-    ``check.accepts`` tells whether the result is within the recorded tolerance.
+    Repeat an entry's check (the first ``check.steps`` steps of episodes of the registered env, its reset seeds, mean
+    actions) on the shipped zip; its ``check.accepts`` tells whether the result is within the recorded tolerance.
 
     :param env_id: the env id
     :param policy: the kind; ``None``: the best one shipped
-    :return: the mean return of the check's episodes now
+    :return: the return of each of the check's episodes now
     """
     from sb3_npg.pretrained.measure import run_check
 

@@ -13,7 +13,8 @@
   ``--out`` and rewrite the README's table between ``<!-- pretrained:begin -->`` and ``<!-- pretrained:end -->``.
 
 ``--dir`` names another catalog folder than the package's own (``sb3_npg/pretrained``, where a source checkout
-writes); ``--episodes``, ``--check-episodes`` and ``--getup-episodes`` change the measurements (default 20, 3, 20).
+writes); ``--episodes``, ``--check-episodes``, ``--check-steps`` and ``--getup-episodes`` change the measurements
+(default 20, 3, 200, 20).
 """
 
 from __future__ import annotations
@@ -40,7 +41,14 @@ from sb3_npg.pretrained.catalog import (
     read_catalog,
     write_catalog,
 )
-from sb3_npg.pretrained.measure import CHECK_EPISODES, EVALUATION_EPISODES, GETUP_EPISODES, measure, run_check
+from sb3_npg.pretrained.measure import (
+    CHECK_EPISODES,
+    CHECK_STEPS,
+    EVALUATION_EPISODES,
+    GETUP_EPISODES,
+    measure,
+    run_check,
+)
 from simplepol_envs.cli import non_negative_int, positive_int
 from simplepol_envs.loading import (
     check_spaces,
@@ -170,12 +178,14 @@ def figures(env_id: str, zip_path: Path, args: argparse.Namespace) -> dict[str, 
     """
     :param env_id: the env id of the entry
     :param zip_path: its zip, as shipped
-    :param args: the command line (``--episodes``, ``--check-episodes``, ``--getup-episodes``)
+    :param args: the command line (``--episodes``, ``--check-episodes``, ``--check-steps``, ``--getup-episodes``)
     :return: the fields of a catalog entry that the zip gives, measured now: ``sha256``, ``num_timesteps``,
         ``evaluation``, ``check``, ``getup``
     """
     model = _load_npg(zip_path)
-    evaluation, check, getup = measure(model, env_id, args.episodes, args.check_episodes, args.getup_episodes)
+    evaluation, check, getup = measure(
+        model, env_id, args.episodes, args.check_episodes, args.getup_episodes, check_steps=args.check_steps
+    )
     return {
         "sha256": sha256(zip_path),
         "num_timesteps": int(model.num_timesteps),
@@ -197,7 +207,12 @@ def describe(entry: PretrainedPolicy) -> str:
             f"; up {getup.up_share:.0%} within {getup.within:g} s, {getup.speed_after_up:.2f} m/s once up, "
             f"{getup.speed_standing:.2f} m/s from standing"
         )
-    return text + f"; check {entry.check.return_mean:.1f} (rel_tol {entry.check.rel_tol:g})"
+    recorded = entry.check
+    return text + f"; check {_returns(recorded.returns)} over {recorded.steps} steps (rel_tol {recorded.rel_tol:g})"
+
+
+def _returns(returns: Sequence[float]) -> str:
+    return "[" + ", ".join(f"{value:.3f}" for value in returns) + "]"
 
 
 def add(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -352,11 +367,12 @@ def check(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     failed = 0
     for entry in chosen:
         measured = run_check(_load_npg(folder / MODELS_FOLDER / entry.file), entry.env_id, entry.check)
-        passed = entry.check.accepts(measured)
+        deviation, passed = entry.check.deviation(measured), entry.check.accepts(measured)
         failed += not passed
         print(
-            f"{entry.env_id} {entry.policy}: {measured:.3f}, recorded {entry.check.return_mean:.3f} "
-            f"(rel_tol {entry.check.rel_tol:g}): {'ok' if passed else 'FAILED'}"
+            f"{entry.env_id} {entry.policy}: {_returns(measured)} over {entry.check.steps} steps, recorded "
+            f"{_returns(entry.check.returns)} (deviation {deviation:.2g}, rel_tol {entry.check.rel_tol:g}): "
+            f"{'ok' if passed else 'FAILED'}"
         )
     return 1 if failed else 0
 
@@ -425,6 +441,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     measuring.add_argument(
         "--check-episodes", type=positive_int, default=CHECK_EPISODES, help="episodes of the check (default: 3)"
+    )
+    measuring.add_argument(
+        "--check-steps",
+        type=positive_int,
+        default=CHECK_STEPS,
+        help=f"steps of each episode of the check (default: {CHECK_STEPS})",
     )
     measuring.add_argument(
         "--getup-episodes",

@@ -4,8 +4,8 @@ and policy kind, the zips in its ``models/`` folder. An entry says how the polic
 steps) and what it measured (its mean-action return, the get-up figures of ``python -m simplepol_envs.getup`` on
 the tasks with lying starts, and a short :class:`Check` that a fresh install can repeat).
 
-The JSON mirrors the dataclasses (``dataclasses.asdict``); a figure that is not a number (a NaN time to get up when
-the policy never got up) is written as ``null``.
+The JSON mirrors the dataclasses (``dataclasses.asdict``, a tuple as a list); a figure that is not a number (a NaN
+time to get up when the policy never got up) is written as ``null``.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import json
 import math
 import types
 import typing
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -27,7 +28,11 @@ CATALOG_FILE = "catalog.json"
 #: The folder of the model zips, beside the catalog.
 MODELS_FOLDER = "models"
 #: The catalog's format; a catalog of another format is refused.
-FORMAT = 1
+FORMAT = 2
+#: What the older formats meant, for the error that refuses them.
+OLDER_FORMATS: dict[int, str] = {
+    1: "its checks are the mean return of whole episodes, which a tiny change of the observations can flip"
+}
 #: Policy kind -> the policy class of its models.
 KINDS: dict[str, str] = {"linear": "LinearPolicy", "rff": "RFFPolicy"}
 
@@ -54,19 +59,23 @@ class Evaluation:
 class Check:
     """
     A short deterministic evaluation that tells that a shipped policy loads and acts as it did when measured: the
-    mean return with mean actions over ``episodes`` episodes of the registered env, reset with seeds ``seed``,
-    ``seed + 1``, ...
+    return of the first ``steps`` steps (fewer where the episode ends sooner) of each of ``episodes`` episodes of
+    the registered env, reset with seeds ``seed``, ``seed + 1``, ..., mean actions. Short, so that it measures how
+    the policy acts and not where a chaotic whole episode ends up.
 
     :param episodes: number of episodes
     :param seed: seed of the first reset
-    :param return_mean: the mean return measured when the policy was added
-    :param rel_tol: the relative tolerance of a new measurement: twice the largest relative change of the mean return
-        that noise at float32 resolution on the observations caused when it was measured, at least 1%
+    :param steps: steps of each episode that count
+    :param returns: the return of each episode's first ``steps`` steps, measured when the policy was added
+    :param rel_tol: the tolerance of a new measurement, relative to :attr:`scale`: each episode's return must come
+        within ``rel_tol * scale`` of its recorded one. Twice the largest :meth:`deviation` that noise at float32
+        resolution on the observations caused when it was measured, at least 1%
     """
 
     episodes: int
     seed: int
-    return_mean: float
+    steps: int
+    returns: tuple[float, ...]
     rel_tol: float
 
     @property
@@ -74,12 +83,36 @@ class Check:
         """:return: the reset seeds of the episodes"""
         return list(range(self.seed, self.seed + self.episodes))
 
-    def accepts(self, measured: float) -> bool:
+    @property
+    def return_mean(self) -> float:
+        """:return: the mean of the recorded returns"""
+        return math.fsum(self.returns) / len(self.returns)
+
+    @property
+    def scale(self) -> float:
         """
-        :param measured: a new measurement of the mean return
-        :return: whether it is within ``rel_tol`` of the recorded one
+        :return: the mean magnitude of the recorded returns: what the tolerance is relative to (so that one episode's
+            return near 0 does not make it tight)
         """
-        return math.isclose(measured, self.return_mean, rel_tol=self.rel_tol)
+        return math.fsum(abs(value) for value in self.returns) / len(self.returns)
+
+    def deviation(self, measured: Sequence[float]) -> float:
+        """
+        :param measured: a new measurement of the returns, one per episode
+        :return: the largest change of an episode's return from the recorded one, relative to :attr:`scale`
+        :raise ValueError: when ``measured`` has not one return per episode
+        """
+        if len(measured) != len(self.returns):
+            raise ValueError(f"expected {len(self.returns)} returns, one per episode of the check, got {len(measured)}")
+        changes = (abs(float(new) - old) for new, old in zip(measured, self.returns, strict=True))
+        return max(changes) / max(self.scale, 1e-12)
+
+    def accepts(self, measured: Sequence[float]) -> bool:
+        """
+        :param measured: a new measurement of the returns, one per episode
+        :return: whether each is within ``rel_tol * scale`` of the recorded one
+        """
+        return self.deviation(measured) <= self.rel_tol
 
 
 @dataclass(frozen=True)
@@ -158,6 +191,12 @@ class PretrainedPolicy:
         :raise ValueError: naming a missing, unknown or mistyped field, or an unknown policy kind
         """
         entry = _from_dict(cls, data, where)
+        check = entry.check
+        if check.episodes < 1 or check.steps < 1 or len(check.returns) != check.episodes:
+            raise ValueError(
+                f"{where}.check: needs at least 1 episode and 1 step and one return per episode, got "
+                f"{check.episodes} episode(s), {check.steps} step(s), {len(check.returns)} return(s)"
+            )
         if entry.policy not in KINDS:
             raise ValueError(f"{where}: policy {entry.policy!r} is not a kind of policy: expected one of {list(KINDS)}")
         if Path(entry.file).name != entry.file or not entry.file.endswith(".zip"):
@@ -177,9 +216,15 @@ def entry_file_name(env_id: str, policy: str) -> str:
 def _to_json(value: Any) -> Any:
     if isinstance(value, dict):
         return {key: _to_json(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_to_json(item) for item in value]
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _from_dict(cls: type, data: Any, where: str) -> Any:
@@ -204,10 +249,14 @@ def _from_dict(cls: type, data: Any, where: str) -> Any:
             values[name] = _from_dict(kind, value, f"{where}.{name}")
         elif kind is float and value is None:
             values[name] = math.nan
-        elif kind is float and isinstance(value, int | float) and not isinstance(value, bool):
+        elif kind is float and _is_number(value):
             values[name] = float(value)
         elif kind in (int, str) and isinstance(value, kind) and not isinstance(value, bool):
             values[name] = value
+        elif typing.get_origin(kind) is tuple:  # tuple[float, ...]: a list of numbers
+            if not (isinstance(value, list) and all(_is_number(item) for item in value)):
+                raise ValueError(f"{where}: {name} must be a list of numbers, got {value!r}")
+            values[name] = tuple(float(item) for item in value)
         else:
             raise ValueError(f"{where}: {name} must be {getattr(kind, '__name__', kind)}, got {value!r}")
     return cls(**values)
@@ -217,8 +266,8 @@ def read_catalog(folder: Path | Traversable) -> list[PretrainedPolicy]:
     """
     :param folder: the folder of the catalog (the package's, or one given to ``add``)
     :return: its entries, in the file's order (none when the folder has no catalog yet)
-    :raise ValueError: naming what is wrong with the file: not JSON, another format, a bad entry, two entries for the
-        same env and kind
+    :raise ValueError: naming what is wrong with the file: not JSON, another format (an older one: what it meant and
+        how to measure its policies again), a bad entry, two entries for the same env and kind
     """
     source = folder / CATALOG_FILE
     if not source.is_file():
@@ -227,6 +276,13 @@ def read_catalog(folder: Path | Traversable) -> list[PretrainedPolicy]:
         content = json.loads(source.read_text())
     except json.JSONDecodeError as error:
         raise ValueError(f"{source} is not JSON: {error}") from None
+    older = content.get("format") if isinstance(content, dict) else None
+    if type(older) is int and older in OLDER_FORMATS:
+        raise ValueError(
+            f"{source} has format {older}, an older sb3-npg's ({OLDER_FORMATS[older]}); this one reads format "
+            f"{FORMAT}: measure its policies again into a new folder (`python -m sb3_npg.pretrained add --dir NEW "
+            "--model ZIP ...`, each zip as it is shipped, with its seed, commit, command and steps)"
+        )
     if (
         not isinstance(content, dict)
         or content.get("format") != FORMAT

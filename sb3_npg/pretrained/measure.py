@@ -7,6 +7,7 @@ a new measurement must come) and, on the Diverse tasks with lying starts, the ge
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable
 from typing import Any
@@ -16,18 +17,23 @@ import numpy as np
 import simplepol_envs
 from sb3_npg.pretrained.catalog import Check, Evaluation, GetUp
 
-#: Episodes of the evaluation (seeds 0, 1, ...), of the check (the evaluation's first ones) and lying (and as many
+#: Episodes of the evaluation (seeds 0, 1, ...), of the check (the evaluation's first seeds) and lying (and as many
 #: standing) starts of the get-up figures, as ``python -m simplepol_envs.getup`` runs by default.
 EVALUATION_EPISODES = 20
 CHECK_EPISODES = 3
 GETUP_EPISODES = 20
+#: Steps of each episode of the check, the same for every policy: 1.6 s of the Hopper and Walker, long enough to get
+#: up from a lying start and hop, short enough that noise at float32 resolution on the observations moves the returns
+#: by far less than 1% (whole 1000-step episodes are chaotic: whether a policy gets up in time, and all that follows,
+#: flips under it).
+CHECK_STEPS = 200
 #: Seconds a lying start has to get up (``simplepol_envs.getup``'s default).
 GETUP_WITHIN = 2.0
 #: The configuration whose policies get the get-up figures (and a filmstrip in the gallery).
 GETUP_CONFIGURATION = "Diverse"
-#: The check's tolerance comes from the mean return of :data:`CHECK_REPEATS` runs of the check with Gaussian noise of
+#: The check's tolerance comes from the returns of :data:`CHECK_REPEATS` runs of the check with Gaussian noise of
 #: this standard deviation on the raw observations (the float32 resolution of an observation of about 10): how much
-#: a platform's last bits may move it.
+#: a platform's last bits may move them.
 CHECK_NOISE = 1e-6
 CHECK_REPEATS = 4
 #: The smallest relative tolerance of a check.
@@ -35,7 +41,12 @@ MIN_REL_TOL = 0.01
 
 
 def episode_returns(
-    model: Any, env_id: str, seeds: Iterable[int], noise: float = 0.0, noise_seed: int = 0
+    model: Any,
+    env_id: str,
+    seeds: Iterable[int],
+    noise: float = 0.0,
+    noise_seed: int = 0,
+    steps: int | None = None,
 ) -> list[float]:
     """
     Run one episode of the registered env per seed, with mean actions on raw observations.
@@ -45,35 +56,39 @@ def episode_returns(
     :param seeds: the reset seed of each episode
     :param noise: standard deviation of Gaussian noise added to each observation the model sees (0: none)
     :param noise_seed: seed of that noise
-    :return: the return of each episode
+    :param steps: stop each episode after this many steps (``None``: when it ends)
+    :return: the return of each episode (of its first ``steps`` steps)
     """
+    if steps is not None and not (isinstance(steps, int) and steps >= 1):
+        raise ValueError(f"steps must be an integer >= 1 or None, got {steps!r}")
     env = simplepol_envs.make(env_id)
     rng = np.random.default_rng(noise_seed)
     returns = []
     try:
         for seed in seeds:
             obs, _ = env.reset(seed=seed)
-            total, done = 0.0, False
-            while not done:
+            total, done, step = 0.0, False, 0
+            while not done and (steps is None or step < steps):
                 seen = obs + noise * rng.standard_normal(np.shape(obs)) if noise else obs
                 action, _ = model.predict(seen, deterministic=True)
                 obs, reward, terminated, truncated, _ = env.step(action)
                 total += float(reward)
-                done = terminated or truncated
+                done, step = terminated or truncated, step + 1
             returns.append(total)
     finally:
         env.close()
     return returns
 
 
-def run_check(model: Any, env_id: str, check: Check) -> float:
+def run_check(model: Any, env_id: str, check: Check) -> list[float]:
     """
     :param model: the model
     :param env_id: the env id of its entry
     :param check: the entry's check
-    :return: the mean return of the check's episodes now
+    :return: the return of each of the check's episodes (their first ``check.steps`` steps) now; ``check.accepts``
+        tells whether they are within its tolerance
     """
-    return float(np.mean(episode_returns(model, env_id, check.seeds)))
+    return episode_returns(model, env_id, check.seeds, steps=check.steps)
 
 
 def _round_up(value: float, digits: int = 2) -> float:
@@ -82,26 +97,22 @@ def _round_up(value: float, digits: int = 2) -> float:
     return round(math.ceil(round(value / scale, 9)) * scale, 12)
 
 
-def check_tolerance(model: Any, env_id: str, episodes: int, seed: int, return_mean: float) -> float:
+def check_tolerance(model: Any, env_id: str, check: Check) -> float:
     """
-    The relative tolerance of a check: twice the largest relative change of its mean return under
-    :data:`CHECK_NOISE` on the observations in :data:`CHECK_REPEATS` runs, at least :data:`MIN_REL_TOL`, rounded up
-    to two significant digits.
+    The relative tolerance of a check: twice the largest :meth:`~sb3_npg.pretrained.catalog.Check.deviation` of its
+    returns under :data:`CHECK_NOISE` on the observations in :data:`CHECK_REPEATS` runs, at least
+    :data:`MIN_REL_TOL`, rounded up to two significant digits.
 
     :param model: the model
     :param env_id: the env id
-    :param episodes: the check's episodes
-    :param seed: its first reset seed
-    :param return_mean: its mean return without noise
+    :param check: the check, its returns measured without noise (its ``rel_tol`` is not used)
     :return: the tolerance
     """
-    seeds = range(seed, seed + episodes)
-    scale = max(abs(return_mean), 1e-12)
-    changes = [
-        abs(float(np.mean(episode_returns(model, env_id, seeds, CHECK_NOISE, repeat))) - return_mean) / scale
+    deviations = [
+        check.deviation(episode_returns(model, env_id, check.seeds, CHECK_NOISE, repeat, steps=check.steps))
         for repeat in range(CHECK_REPEATS)
     ]
-    return _round_up(max(MIN_REL_TOL, 2.0 * max(changes)))
+    return _round_up(max(MIN_REL_TOL, 2.0 * max(deviations)))
 
 
 def has_getup(env_id: str) -> bool:
@@ -149,6 +160,7 @@ def measure(
     check_episodes: int = CHECK_EPISODES,
     getup_episodes: int = GETUP_EPISODES,
     seed: int = 0,
+    check_steps: int = CHECK_STEPS,
 ) -> tuple[Evaluation, Check, GetUp | None]:
     """
     Every figure of a catalog entry.
@@ -156,20 +168,24 @@ def measure(
     :param model: the model, loaded from the zip that is shipped
     :param env_id: the env id
     :param episodes: episodes of the evaluation
-    :param check_episodes: episodes of the check (the evaluation's first ones when there are as many)
+    :param check_episodes: episodes of the check (reset with the evaluation's first seeds)
     :param getup_episodes: lying and standing starts of the get-up figures
     :param seed: seed of the first reset of each
+    :param check_steps: steps of each episode of the check
     :return: the evaluation, the check and the get-up figures (``None`` where :func:`has_getup` says so)
     """
-    for name, value in (("episodes", episodes), ("check_episodes", check_episodes), ("getup_episodes", getup_episodes)):
+    for name, value in (
+        ("episodes", episodes),
+        ("check_episodes", check_episodes),
+        ("getup_episodes", getup_episodes),
+        ("check_steps", check_steps),
+    ):
         if not (isinstance(value, int) and value >= 1):
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     returns = episode_returns(model, env_id, range(seed, seed + episodes))
     evaluation = Evaluation(episodes, seed, float(np.mean(returns)), float(np.std(returns)))
-    if check_episodes <= episodes:
-        check_mean = float(np.mean(returns[:check_episodes]))
-    else:
-        check_mean = float(np.mean(episode_returns(model, env_id, range(seed, seed + check_episodes))))
-    tolerance = check_tolerance(model, env_id, check_episodes, seed, check_mean)
-    check = Check(episodes=check_episodes, seed=seed, return_mean=check_mean, rel_tol=tolerance)
+    seeds = range(seed, seed + check_episodes)
+    check_returns = tuple(episode_returns(model, env_id, seeds, steps=check_steps))
+    unchecked = Check(episodes=check_episodes, seed=seed, steps=check_steps, returns=check_returns, rel_tol=0.0)
+    check = dataclasses.replace(unchecked, rel_tol=check_tolerance(model, env_id, unchecked))
     return evaluation, check, getup_figures(model, env_id, getup_episodes, seed)
