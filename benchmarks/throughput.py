@@ -4,10 +4,10 @@ Training throughput of NPG against the simulator's own speed and against sb3-con
 For each task and VecEnv set-up, with the same number of env steps, measures in one run:
 (a) a bare loop of ``vec_env.step`` with random actions, (b) ``NPG("LinearPolicy").learn``,
 (c) ``NPG("RFFPolicy").learn``, (d) sb3-contrib ``TRPO("MlpPolicy").learn``; prints env steps per second
-and each ratio to (a) and to a plain gymnasium ``env.step`` loop with random actions (no VecEnv, no Monitor),
-measured just before each candidate. For ``dummy:1`` (one env in this process, the path ``NPG(policy, "Hopper-v5")``
-builds) the goals of single-process ``learn()`` are printed beside the ratios to ``env.step`` (``SINGLE_GOALS``).
-With ``--repeats K`` every measurement is repeated and the median ratios printed with their range.
+and each ratio to (a) and to (g) a plain gymnasium ``env.step`` loop with random actions (no VecEnv, no Monitor),
+measured in turns with each candidate, one iteration at a time. For ``dummy:1`` (one env in this process, the path
+``NPG(policy, "Hopper-v5")`` builds) the goals of single-process ``learn()`` are printed beside the ratios to (g)
+(``SINGLE_GOALS``). With ``--repeats K`` every measurement is repeated and the median ratios printed with their range.
 
 Then measures the share of an iteration that the NPG update itself takes (Fisher products, CG, value fit) on
 Humanoid-v5 with a linear policy and 20k samples per iteration, and the time and peak-memory growth of one update on
@@ -69,14 +69,29 @@ def make_env(env_id: str, setup: str) -> VecEnv:
     return make_vec_env(env_id, n_envs=int(n_envs), seed=0, vec_env_cls=vec_env_cls)
 
 
+def vec_env_steps(env: VecEnv, steps: int) -> int:
+    """Step ``env`` with random actions about ``steps`` times (whole steps of every copy); :return: the steps."""
+    n_iterations = max(steps // env.num_envs, 1)
+    for _ in range(n_iterations):
+        env.step(np.stack([env.action_space.sample() for _ in range(env.num_envs)]))
+    return n_iterations * env.num_envs
+
+
+def gymnasium_steps(env: gym.Env, steps: int) -> int:
+    """Step ``env`` with random actions ``steps`` times, resetting it at episode ends; :return: the steps."""
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    return steps
+
+
 def bare_loop(env: VecEnv, steps: int, clock: Clock = time.perf_counter) -> float:
     """:return: env steps per second of ``vec_env.step`` with random actions."""
     env.reset()
-    n_iterations = max(steps // env.num_envs, 1)
     start = clock()
-    for _ in range(n_iterations):
-        env.step(np.stack([env.action_space.sample() for _ in range(env.num_envs)]))
-    return n_iterations * env.num_envs / (clock() - start)
+    done = vec_env_steps(env, steps)
+    return done / (clock() - start)
 
 
 def gymnasium_loop(env_id: str, steps: int, clock: Clock = time.perf_counter) -> float:
@@ -84,25 +99,46 @@ def gymnasium_loop(env_id: str, steps: int, clock: Clock = time.perf_counter) ->
     env = gym.make(env_id)
     env.reset(seed=0)
     start = clock()
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            env.reset()
-    rate = steps / (clock() - start)
+    done = gymnasium_steps(env, steps)
+    rate = done / (clock() - start)
     env.close()
     return rate
 
 
-def learn_rate(
-    algo: type[OnPolicyAlgorithm], policy: str, env: VecEnv, n_steps: int, steps: int, clock: Clock = time.perf_counter
-) -> float:
-    """:return: env steps per second of the whole ``learn()``."""
-    model = algo(policy, env, n_steps=n_steps, seed=0)
-    start = clock()
-    model.learn(steps)
-    rate = model.num_timesteps / (clock() - start)
-    env.close()
-    return rate
+def interleaved_rates(
+    env_id: str, setup: str, algo: type[OnPolicyAlgorithm], policy: str, steps: int, clock: Clock
+) -> tuple[float, float, float]:
+    """
+    Measure (a), (g) and ``learn()`` in turns, one iteration of ``learn()`` (``BATCH`` env steps, the update
+    included) and as many steps of each loop at a time, so that a slow minute of a shared machine slows all three
+    alike; ``learn()`` goes on from one turn to the next (``reset_num_timesteps=False``), as one long call would.
+
+    :param steps: env steps of each, at least one iteration
+    :return: env steps per second of (a) the bare ``vec_env.step`` loop, (g) the gymnasium ``env.step`` loop and
+        ``learn()``
+    """
+    n_steps = max(BATCH // int(setup.split(":")[1]), 1)
+    bare_env, gymnasium_env = make_env(env_id, setup), gym.make(env_id)
+    bare_env.reset()
+    gymnasium_env.reset(seed=0)
+    model = algo(policy, make_env(env_id, setup), n_steps=n_steps, seed=0)
+    iteration = n_steps * bare_env.num_envs
+    seconds, done = np.zeros(3), np.zeros(3)
+    for turn in range(max(steps // iteration, 1)):
+        start = clock()
+        done[0] += vec_env_steps(bare_env, iteration)
+        middle = clock()
+        done[1] += gymnasium_steps(gymnasium_env, iteration)
+        end = clock()
+        before = model.num_timesteps
+        model.learn(iteration, reset_num_timesteps=turn == 0)
+        seconds += [middle - start, end - middle, clock() - end]
+        done[2] += model.num_timesteps - before if turn else model.num_timesteps
+    for env in (bare_env, gymnasium_env, model.get_env()):
+        if env is not None:
+            env.close()
+    bare, raw, rate = done / seconds
+    return float(bare), float(raw), float(rate)
 
 
 def single_process(
@@ -110,9 +146,9 @@ def single_process(
 ) -> None:
     """
     Print each candidate's ``learn()`` rate and its ratios to (a) the bare ``vec_env.step`` loop and to (g) the
-    gymnasium ``env.step`` loop, each measured just before it (the machine's speed drifts from minute to minute);
-    with ``repeats > 1`` the medians over the repeats, with their range. For ``dummy:1`` the goal of the ratio to
-    (g) is printed beside it (``SINGLE_GOALS``).
+    gymnasium ``env.step`` loop, measured in turns with it (:func:`interleaved_rates`); with ``repeats > 1`` the
+    medians over the repeats, with their range. For ``dummy:1`` the goal of the ratio to (g) is printed beside it
+    (``SINGLE_GOALS``).
 
     :param clock: wall time (``time.perf_counter``) or this process's CPU time (``time.process_time``: steadier on a
         machine that other jobs load, and the same thing for these one-thread, one-process measurements)
@@ -120,17 +156,11 @@ def single_process(
     print(f"{'env':12s} {'setup':10s} {'what':16s} {'steps/s':>9s} {'to (a)':>7s} {'to env.step':>12s}")
     for env_id in envs:
         for setup in setups:
-            n_envs = int(setup.split(":")[1])
-            n_steps = max(BATCH // n_envs, 1)
             ratios: dict[str, list[tuple[float, float]]] = {}
             for _ in range(repeats):
                 for key in candidates:
                     name, algo, policy = CANDIDATES[key]
-                    env = make_env(env_id, setup)
-                    bare = bare_loop(env, steps, clock)
-                    env.close()
-                    raw = gymnasium_loop(env_id, steps, clock)
-                    rate = learn_rate(algo, policy, make_env(env_id, setup), n_steps, steps, clock)
+                    bare, raw, rate = interleaved_rates(env_id, setup, algo, policy, steps, clock)
                     ratios.setdefault(key, []).append((rate / bare, rate / raw))
                     rows = [(setup, "(a) bare step", bare), ("gymnasium", "(g) env.step", raw), (setup, name, rate)]
                     for where, what, value in rows:

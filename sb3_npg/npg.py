@@ -399,7 +399,10 @@ class NPG(OnPolicyAlgorithm):
         noise is drawn for the whole rollout at once, in :func:`~sb3_npg.sampling.rollout_segment`, the loop that the
         sampling workers run too; values, log-likelihoods and the timeout bootstrap ``r += gamma V(s_terminal)`` are
         computed in one batch after the rollout (the policy does not change during a rollout), so no PyTorch call
-        happens per step for linear-head policies.
+        happens per step for linear-head policies. A ``DummyVecEnv`` itself (what ``make_vec_env`` and
+        ``NPG(policy, "env-id")`` build) is stepped without its per-step copies of observations and infos
+        (:meth:`~sb3_npg.sampling.SegmentVecEnv.sharing`): the same batch, and the same values in the callbacks'
+        ``locals``, whose ``new_obs`` is the rollout's own copy and whose ``infos`` are the envs' dicts.
 
         :param env: the training environment
         :param callback: called at every step, and at the rollout's start and end

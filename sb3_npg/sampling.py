@@ -186,8 +186,9 @@ class SegmentVecEnv(DummyVecEnv):
 
     ``DummyVecEnv.step_wait`` returns a deep copy of its observation buffer and of every step's infos, so that a caller
     that keeps them is safe from the next step. The rollout loop copies each step's observations into its segment at
-    once and keeps only the infos of steps that end an episode, which the envs make afresh every step; the copies cost
-    more than a tenth of a Hopper-v5 step (measured with cProfile) and buy nothing here. Stepping, auto-reset,
+    once and keeps only (a shallow copy of) the infos of steps that end an episode; the copies cost more than a tenth
+    of a Hopper-v5 step (measured with cProfile) and buy nothing here. The infos it returns, and that callbacks see,
+    are the envs' own dicts (gymnasium's envs make them afresh every step). Stepping, auto-reset,
     ``terminal_observation`` and ``TimeLimit.truncated`` are ``DummyVecEnv``'s own.
     """
 
@@ -303,7 +304,7 @@ def rollout_segment(
                 if repair is not None and info.get("terminal_observation") is not None:
                     terminal = np.asarray(info["terminal_observation"])  # an env may return a list
                     info["terminal_observation"] = repair(terminal[None])[0]
-                done_infos.append((step, int(index), info))
+                done_infos.append((step, int(index), dict(info)))  # a copy: an env may hand out one dict each step
         if on_step is not None and not on_step(step, action, raw, rewards[step], done, infos):
             return None
     return Segment(observations, actions, rewards, dones, done_infos, None, returns)

@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_npg.npg
 from sb3_npg import NPG
-from sb3_npg.sampling import SamplingError, SegmentVecEnv, env_recipes, worker_setups
+from sb3_npg.sampling import SamplingError, SegmentVecEnv, env_recipes, rollout_segment, worker_setups
 
 PENDULUM = "Pendulum-v1"
 
@@ -227,6 +227,34 @@ def test_a_dummy_vec_env_is_stepped_without_its_copies_and_gives_the_same_batch_
     assert [(e["r"], e["l"]) for e in fast.ep_info_buffer] == [(e["r"], e["l"]) for e in plain.ep_info_buffer]
     assert fast.n_episodes == plain.n_episodes > 0
     np.testing.assert_array_equal(fast._last_obs, fast.env.buf_obs[None])  # the view stepped the env itself
+
+
+class OneInfoClock(sampling_helpers.ClockEnv):
+    """The clock handing out the same info dict at every step."""
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        observation, reward, terminated, truncated, info = super().step(action)
+        self.info = getattr(self, "info", {})
+        self.info.update(info)
+        return observation, reward, terminated, truncated, self.info
+
+
+def test_the_segment_keeps_the_episode_ends_infos_of_an_env_that_hands_out_one_dict():
+    def one_info_clocks(vec_env_class: type[DummyVecEnv]) -> DummyVecEnv:
+        return vec_env_class([lambda: gym.wrappers.TimeLimit(OneInfoClock(), sampling_helpers.TIME_LIMIT)])
+
+    segments = []
+    for vec_env_class in (DummyVecEnv, SegmentVecEnv):  # DummyVecEnv deep-copies every step's infos
+        env = one_info_clocks(vec_env_class)
+        noise = np.zeros((40, 1, 2), dtype=np.float32)
+        segment = rollout_segment(env, env.reset(), lambda obs: np.zeros((len(obs), 2), np.float32), noise)
+        segments.append(segment)
+    expected, kept = segments
+    assert [(step, index) for step, index, _ in kept.done_infos] == [(s, i) for s, i, _ in expected.done_infos]
+    assert any(info["TimeLimit.truncated"] for _, _, info in expected.done_infos)
+    for (_, _, info), (_, _, expected_info) in zip(kept.done_infos, expected.done_infos, strict=True):
+        assert info["TimeLimit.truncated"] == expected_info["TimeLimit.truncated"]
+        np.testing.assert_array_equal(info["terminal_observation"], expected_info["terminal_observation"])
 
 
 class BrokenClock(sampling_helpers.ClockEnv):
