@@ -210,18 +210,19 @@ class SegmentVecEnv(DummyVecEnv):
         return view
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        for env_idx in range(self.num_envs):
-            obs, self.buf_rews[env_idx], terminated, truncated, self.buf_infos[env_idx] = self.envs[env_idx].step(
-                self.actions[env_idx]
-            )
-            self.buf_dones[env_idx] = terminated or truncated
-            self.buf_infos[env_idx]["TimeLimit.truncated"] = truncated and not terminated
-            if self.buf_dones[env_idx]:
-                self.buf_infos[env_idx]["terminal_observation"] = np.array(obs)  # a copy: it outlives the step
-                obs, self.reset_infos[env_idx] = self.envs[env_idx].reset()
-            self._save_obs(env_idx, obs)
+        observations = self.buf_obs[None]  # a Box space's one buffer (what _save_obs writes, without its loop)
+        for env_idx, env in enumerate(self.envs):
+            obs, self.buf_rews[env_idx], terminated, truncated, info = env.step(self.actions[env_idx])
+            done = terminated or truncated
+            self.buf_dones[env_idx] = done
+            info["TimeLimit.truncated"] = truncated and not terminated
+            if done:
+                info["terminal_observation"] = np.array(obs)  # a copy: it outlives the step
+                obs, self.reset_infos[env_idx] = env.reset()
+            observations[env_idx] = obs
+            self.buf_infos[env_idx] = info
         # The buffers themselves: the caller copies what it keeps before the next step.
-        return self.buf_obs[None], self.buf_rews, self.buf_dones, list(self.buf_infos)
+        return observations, self.buf_rews, self.buf_dones, list(self.buf_infos)
 
 
 #: Called after every step of :func:`rollout_segment` with ``(step, actions, new_obs, rewards, dones, infos)``;
