@@ -106,9 +106,10 @@ def multi_tensor_steps(optimizer: th.optim.Optimizer) -> Iterator[None]:
     Let a CPU ``Adam`` left at ``foreach=None`` take multi-tensor steps while the context lasts; other optimizers and
     settings are left alone.
 
-    Why: on the CPU ``foreach=None`` means Adam's loop over the parameters in Python, a quarter of a step of the
-    default value MLP (measured); its multi-tensor form runs the same per-tensor kernels, in the same order, with that
-    loop in C++, so the numbers are the same (tested). The setting is restored after, so what is saved is unchanged.
+    Why: on the CPU ``foreach=None`` means Adam's loop over the parameters in Python; its multi-tensor form runs the
+    same per-tensor kernels, in the same order, with that loop in C++, so the numbers are the same (tested) and an
+    Adam step of the default value MLP takes about a quarter less time (measured: a tenth of the fit). The setting is
+    restored after, so what is saved is unchanged.
 
     :param optimizer: the value function's optimizer
     """
