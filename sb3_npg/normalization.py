@@ -58,7 +58,8 @@ class ObservationNormalizer:
         # VecNormalize._normalize_obs and normalize_obs's float32 cast, with statistics that do not move: it needs a
         # VecNormalize instance (and wraps a VecEnv), which a worker does not have.
         normalized = (observations - self.mean) / self.std
-        return np.clip(normalized, -self.clip_obs, self.clip_obs).astype(np.float32)
+        # np.clip's per-call overhead is about three times that of the two ufuncs (it runs on every env step).
+        return np.minimum(np.maximum(normalized, -self.clip_obs), self.clip_obs).astype(np.float32)
 
 
 class RunningObservationNormalizer(nn.Module):
