@@ -8,8 +8,8 @@ a finished one (its ``model.zip`` exists) is only evaluated. Example::
 
     python benchmarks/literal_call.py --policy RFFPolicy --seeds 0 1 2 3 4 --steps 2000000 --out results/literal
 
-``--npg-kwargs delta:0.1`` (rl-zoo's ``k:v`` syntax) tries a candidate default: the call becomes
-``NPG(policy, env_id, seed=s, delta=0.1)``, everything else unchanged.
+``--npg-kwargs delta:0.05`` (rl-zoo's ``k:v`` syntax) tries another default: the call becomes
+``NPG(policy, env_id, seed=s, delta=0.05)``, everything else unchanged.
 """
 
 from __future__ import annotations

@@ -82,10 +82,11 @@ class NPG(OnPolicyAlgorithm):
     :param gamma: discount factor. The default 0.99 (TRPO's in rl-zoo; the authors' code: 0.995) is a shorter
         horizon with lower-variance advantages: on the Diverse Hopper it got every seed up
     :param gae_lambda: GAE lambda. The default 0.95 (TRPO's in rl-zoo; the paper: 0.97), with ``gamma``
-    :param delta: normalized step size, ``dtheta^T F dtheta = delta`` (the paper: 0.05 on every task); or a schedule,
-        as SB3's learning rates: a function of the remaining progress (1 at the start of ``learn``, 0 at its end) that
-        returns the iteration's delta (logged as ``train/delta``), such as SB3's ``LinearSchedule(0.05, 0.0, 1.0)``
-        (the zoo: ``delta: lin_0.05``)
+    :param delta: normalized step size, ``dtheta^T F dtheta = delta``. The default 0.1 is twice the paper's 0.05
+        (the shipped zoo configs keep 0.05): steps of twice the KL, for the default 16384-sample batches, whose
+        gradients are estimated well enough to support them; or a schedule, as SB3's learning rates: a function of
+        the remaining progress (1 at the start of ``learn``, 0 at its end) that returns the iteration's delta (logged
+        as ``train/delta``), such as SB3's ``LinearSchedule(0.05, 0.0, 1.0)`` (the zoo: ``delta: lin_0.05``)
     :param cg_max_steps: conjugate gradient iterations for ``F^-1 g``; 0 gives the normalized vanilla
         gradient (the paper's REINFORCE curve, Fig. 4b)
     :param cg_damping: damping added to the Fisher's diagonal (the authors' code: 1e-4)
@@ -151,7 +152,7 @@ class NPG(OnPolicyAlgorithm):
         n_steps: int = 16384,
         gamma: float = 0.99,
         gae_lambda: float = 0.95,
-        delta: float | Schedule = 0.05,
+        delta: float | Schedule = 0.1,
         cg_max_steps: int = 10,
         cg_damping: float = 1e-4,
         fisher: str = "empirical",

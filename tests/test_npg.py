@@ -52,7 +52,7 @@ def test_learn_updates_the_policy_and_logs_every_key(policy, tmp_path):
     assert expected <= tags
     assert [e.value for e in events.Scalars("time/episodes")] == [1, 2, 3, 5]
     kls = [e.value for e in events.Scalars("train/kl")]
-    assert all(0 < kl < 0.2 for kl in kls)  # a step of Fisher norm delta = 0.05 moves the policy by ~delta / 2
+    assert all(0 < kl < 0.2 for kl in kls)  # a step of Fisher norm delta = 0.1 moves the policy by ~delta / 2
 
 
 @pytest.mark.parametrize(
@@ -395,7 +395,7 @@ def test_policy_classes_are_registered():
 
 def test_a_new_model_gets_the_documented_defaults():
     model = NPG("RFFPolicy", PENDULUM)
-    assert (model.n_steps, model.gamma, model.gae_lambda, model.delta) == (16384, 0.99, 0.95, 0.05)
+    assert (model.n_steps, model.gamma, model.gae_lambda, model.delta) == (16384, 0.99, 0.95, 0.1)
     assert model.policy.normalize_observations and model.policy.observation_normalizer is not None
     wrapped = NPG("LinearPolicy", VecNormalize(make_vec_env(PENDULUM), norm_reward=False))
     assert not wrapped.policy.normalize_observations  # VecNormalize already normalizes: not twice
@@ -469,7 +469,15 @@ def test_training_gives_the_previous_releases_parameters_bitwise_on_float32_obse
         env = VecNormalize(env, norm_reward=False)
     policy_kwargs = {**policy_kwargs, "normalize_observations": False}
     model = NPG(
-        policy, env, n_steps=256, gamma=0.995, gae_lambda=0.97, seed=0, n_workers=n_workers, policy_kwargs=policy_kwargs
+        policy,
+        env,
+        n_steps=256,
+        gamma=0.995,
+        gae_lambda=0.97,
+        delta=0.05,
+        seed=0,
+        n_workers=n_workers,
+        policy_kwargs=policy_kwargs,
     )
     model.learn(1024)
     np.testing.assert_array_equal(parameters_to_vector(model.policy.parameters()).detach().numpy(), expected)
