@@ -108,12 +108,11 @@ class Shippable:
 
     def write(self, target: Path) -> None:
         """
-        :param target: the zip to ship: the folded model saved there, else a copy of the model file
+        :param target: the zip to ship: the model saved there, without the training machine's TensorBoard folder
+            (a path that means nothing where the package is installed)
         """
-        if self.folded is not None:
-            self.model.save(target)
-        else:
-            shutil.copyfile(self.path, target)
+        self.model.tensorboard_log = None
+        self.model.save(target)
 
 
 def shippable_model(
