@@ -45,6 +45,7 @@ def test_the_first_policies_are_shipped_with_their_training_and_figures():
         assert entry.getup is not None and entry.getup.episodes == 20 and entry.getup.within == 2.0
         check = entry.check
         assert (check.episodes, check.seeds, check.steps, len(check.returns)) == (3, [0, 1, 2], 200, 3)
+        assert len(check.action_energies) == 3 and all(energy > 0 for energy in check.action_energies)
         assert check.steps == measure.CHECK_STEPS and check.rel_tol >= measure.MIN_REL_TOL == 0.01
     rff = pretrained.find("SimpleHopperDiverse-v0", "rff")
     assert rff.getup.up_share == 1.0 and round(rff.getup.speed_standing, 2) == 1.65
@@ -80,7 +81,7 @@ def test_every_shipped_policy_loads_in_a_fresh_process_and_scores_its_check(env_
     result = subprocess.run(
         [sys.executable, "-c", script], cwd=tmp_path, check=True, capture_output=True, text=True, timeout=600
     )
-    measured = json.loads(result.stdout.splitlines()[-1])
+    measured = catalog.CheckFigures(*json.loads(result.stdout.splitlines()[-1]))
     check = pretrained.find(env_id, kind).check
     assert check.accepts(measured), (measured, check)
 
@@ -97,14 +98,40 @@ def test_every_shipped_check_is_tight_and_fails_a_slightly_changed_policy(env_id
     assert not check.accepts(changed) and check.deviation(changed) > check.rel_tol, (changed, check)
 
 
-def test_a_check_compares_each_episode_relative_to_the_returns_magnitude():
-    check = catalog.Check(episodes=3, seed=4, steps=10, returns=(100.0, -2.0, -201.0), rel_tol=0.01)
-    assert check.seeds == [4, 5, 6] and check.return_mean == pytest.approx(-103 / 3) and check.scale == 101.0
-    assert check.accepts([100.5, -1.0, -200.0]) and check.deviation([100.5, -1.0, -200.0]) == pytest.approx(1 / 101)
-    assert not check.accepts([100.0, -2.0, -199.0])  # one episode off by 2 fails it, whatever the others do
-    assert not check.accepts([98.0, -2.0, -199.0])  # changes that keep the mean too
+def test_a_check_compares_each_episodes_figures_relative_to_their_magnitude():
+    check = catalog.Check(3, 4, 10, returns=(100.0, -2.0, -201.0), action_energies=(0.5, 0.2, 0.3), rel_tol=0.01)
+    assert check.seeds == [4, 5, 6] and check.return_mean == pytest.approx(-103 / 3)
+    energies = check.action_energies
+    close = catalog.CheckFigures((100.5, -1.0, -200.0), energies)
+    assert check.accepts(close) and check.deviation(close) == pytest.approx(1 / 101)  # relative to the mean |return|
+    assert not check.accepts(catalog.CheckFigures((100.0, -2.0, -199.0), energies))  # one episode off by 2 fails it
+    assert not check.accepts(catalog.CheckFigures((98.0, -2.0, -199.0), energies))  # changes that keep the mean too
+    # The same return with other actions fails it: 0.2 -> 0.21 is 1% of the energies' mean (1/3), over the 1%.
+    pushes_harder = catalog.CheckFigures(check.returns, (0.5, 0.2 + 0.0034, 0.3))
+    assert check.deviation(pushes_harder) == pytest.approx(0.0034 * 3) and not check.accepts(pushes_harder)
     with pytest.raises(ValueError, match="expected 3 returns, one per episode of the check, got 2"):
-        check.accepts([100.0, -2.0])
+        check.accepts(catalog.CheckFigures((100.0, -2.0), energies))
+    with pytest.raises(ValueError, match="expected 3 action energies, one per episode of the check, got 1"):
+        check.accepts(catalog.CheckFigures(check.returns, (0.5,)))
+
+
+def test_a_robust_policys_check_catches_a_change_that_keeps_its_return(tmp_path):
+    """A policy whose return a 10% smaller actor keeps still fails its check: it pushes less hard."""
+
+    class Scaled:
+        def __init__(self, factor: float) -> None:
+            self.factor = factor
+
+        def predict(self, obs, deterministic=True):
+            return np.full(3, self.factor * 0.5, dtype=np.float32), None
+
+    base = measure.episode_figures(Scaled(1.0), STOCK_ENV, [0, 1], steps=20)
+    scaled = measure.episode_figures(Scaled(0.9), STOCK_ENV, [0, 1], steps=20)
+    assert scaled.action_energies == pytest.approx([0.81 * 0.25] * 2) and base.action_energies == pytest.approx(
+        [0.25] * 2
+    )
+    check = catalog.Check(2, 0, 20, base.returns, base.action_energies, rel_tol=0.05)
+    assert check.accepts(base) and check.deviation(scaled) == pytest.approx(0.19) and not check.accepts(scaled)
 
 
 def test_load_defaults_to_the_best_kind_and_predicts_as_the_zip_does():
@@ -176,6 +203,8 @@ def test_the_catalog_round_trips_and_writes_nan_as_null(tmp_path):
         (lambda item: item["check"].pop("rel_tol"), r"policies\[0\]\.check: missing \['rel_tol'\]"),
         (lambda item: item["check"].pop("steps"), r"policies\[0\]\.check: missing \['steps'\]"),
         (lambda item: item["check"].update(returns=[1.0]), r"check: needs .* got 3 episode\(s\), 200 .* 1 return"),
+        (lambda item: item["check"].update(action_energies=[]), r"check: needs .* one action energy .* 0 action"),
+        (lambda item: item["check"].pop("action_energies"), r"policies\[0\]\.check: missing \['action_energies'\]"),
         (lambda item: item["check"].update(steps=0), r"policies\[0\]\.check: needs at least 1 episode and 1 step"),
         (lambda item: item["check"].update(returns=1.0), r"check: returns must be a list of numbers, got 1\.0"),
         (lambda item: item["check"].update(returns=[1, "a", 2]), r"returns must be a list of numbers"),
@@ -194,19 +223,24 @@ def test_a_bad_catalog_entry_is_an_error_naming_it(tmp_path, change, message):
 
 def test_a_catalog_of_another_format_or_with_two_entries_for_one_kind_is_refused(tmp_path):
     entry = pretrained.find("SimpleHopperDiverse-v0", "rff").to_dict()
-    assert catalog.FORMAT == 2
-    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 2, "policies": [entry, entry]}))
+    assert catalog.FORMAT == 3
+    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 3, "policies": [entry, entry]}))
     with pytest.raises(ValueError, match="two entries for the rff policy of SimpleHopperDiverse-v0"):
         catalog.read_catalog(tmp_path)
-    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 3, "policies": []}))
-    with pytest.raises(ValueError, match="must be a JSON object with format 2"):
+    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 4, "policies": []}))
+    with pytest.raises(ValueError, match="must be a JSON object with format 3"):
         catalog.read_catalog(tmp_path)
     # The first format's checks were whole episodes' mean return: refused, saying so and how to measure them again.
     old = {**entry, "check": {"episodes": 3, "seed": 0, "return_mean": 1181.9, "rel_tol": 0.01}}
     (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 1, "policies": [old]}))
     with pytest.raises(ValueError, match=r"has format 1, an older sb3-npg's \(its checks are the mean return of whole"):
         catalog.read_catalog(tmp_path)
-    with pytest.raises(ValueError, match=r"reads format 2: measure its policies again .*sb3_npg\.pretrained add"):
+    with pytest.raises(ValueError, match=r"reads format 3: measure its policies again .*sb3_npg\.pretrained add"):
+        catalog.read_catalog(tmp_path)
+    # The second format's checks compared returns only.
+    returns_only = {**entry, "check": {key: value for key, value in entry["check"].items() if key != "action_energies"}}
+    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps({"format": 2, "policies": [returns_only]}))
+    with pytest.raises(ValueError, match=r"has format 2, an older sb3-npg's \(its checks compare returns only"):
         catalog.read_catalog(tmp_path)
     (tmp_path / catalog.CATALOG_FILE).write_text("{")
     with pytest.raises(ValueError, match="is not JSON"):
@@ -438,6 +472,32 @@ def test_gallery_measures_again_films_and_rewrites_the_readme_table(tmp_path, ca
     # A README without its markers stops before anything is measured.
     readme.write_text("no markers\n")
     assert f"must hold one line {BEGIN}" in usage_error(gallery, capsys)
+
+
+def test_gallery_on_a_machine_that_cannot_render_stops_first_naming_mujoco_gl(tmp_path, capsys, monkeypatch):
+    import mujoco
+
+    import simplepol_envs.rendering
+
+    make_render_env = simplepol_envs.rendering.make_render_env
+
+    def without_opengl(*args, **kwargs):
+        env = make_render_env(*args, **kwargs)
+
+        def render():
+            raise mujoco.FatalError("an OpenGL platform library has not been loaded into this process")
+
+        env.render = render
+        return env
+
+    monkeypatch.setattr(simplepol_envs.rendering, "make_render_env", without_opengl)
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{BEGIN}\nold table\n{END}\n")
+    gallery = ["gallery", "--readme", str(readme), "--out", str(tmp_path / "docs")]  # the package's own catalog
+    message = usage_error(gallery, capsys)
+    assert "cannot render SimpleHopperDiverse-v0 for the filmstrips (FatalError: an OpenGL platform" in message
+    assert "set MUJOCO_GL=egl" in message
+    assert readme.read_text() == f"{BEGIN}\nold table\n{END}\n" and not (tmp_path / "docs").exists()
 
 
 # -- the README -------------------------------------------------------------------------------------------------------

@@ -32,6 +32,7 @@ from sb3_npg.pretrained.catalog import (
     KINDS,
     MODELS_FOLDER,
     Check,
+    CheckFigures,
     Evaluation,
     GetUp,
     PretrainedPolicy,
@@ -175,14 +176,14 @@ def load(env_id: str, policy: str | None = None, device: str = "cpu") -> NPG:
     return NPG.load(path(env_id, policy), device=device)
 
 
-def measure_check(env_id: str, policy: str | None = None) -> list[float]:
+def measure_check(env_id: str, policy: str | None = None) -> CheckFigures:
     """
     Repeat an entry's check (the first ``check.steps`` steps of episodes of the registered env, its reset seeds, mean
     actions) on the shipped zip; its ``check.accepts`` tells whether the result is within the recorded tolerance.
 
     :param env_id: the env id
     :param policy: the kind; ``None``: the best one shipped
-    :return: the return of each of the check's episodes now
+    :return: the return and action energy of each of the check's episodes now
     """
     from sb3_npg.pretrained.measure import run_check
 
@@ -206,6 +207,7 @@ __all__ = [
     "ALGO",
     "KINDS",
     "Check",
+    "CheckFigures",
     "Evaluation",
     "GetUp",
     "PretrainedPolicy",

@@ -36,6 +36,7 @@ from sb3_npg.pretrained.catalog import (
     CATALOG_FILE,
     KINDS,
     MODELS_FOLDER,
+    CheckFigures,
     PretrainedPolicy,
     entry_file_name,
     read_catalog,
@@ -207,11 +208,14 @@ def describe(entry: PretrainedPolicy) -> str:
             f"{getup.speed_standing:.2f} m/s from standing"
         )
     recorded = entry.check
-    return text + f"; check {_returns(recorded.returns)} over {recorded.steps} steps (rel_tol {recorded.rel_tol:g})"
+    return text + f"; check {_figures(recorded.figures)} over {recorded.steps} steps (rel_tol {recorded.rel_tol:g})"
 
 
-def _returns(returns: Sequence[float]) -> str:
-    return "[" + ", ".join(f"{value:.3f}" for value in returns) + "]"
+def _figures(figures: CheckFigures) -> str:
+    def numbers(values: Sequence[float]) -> str:
+        return "[" + ", ".join(f"{value:.4g}" for value in values) + "]"
+
+    return f"returns {numbers(figures.returns)}, action energies {numbers(figures.action_energies)}"
 
 
 def add(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -302,6 +306,7 @@ def gallery(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     :return: the exit status
     """
     from sb3_npg.pretrained.gallery import (
+        check_rendering,
         filmstrip_start,
         image_name,
         markdown,
@@ -324,6 +329,12 @@ def gallery(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         replace_between_markers(text, "", str(readme))  # a README without its markers stops before any measurement
     except ValueError as error:
         parser.error(f"argument --readme: {error}")
+    filmed = [entry for entry in entries if filmstrip_start(entry) is not None]
+    if filmed:
+        try:
+            check_rendering(filmed[0].env_id)
+        except RuntimeError as error:
+            parser.error(str(error))
     measured, images = [], {}
     for entry in entries:
         zip_path = folder / MODELS_FOLDER / entry.file
@@ -369,8 +380,8 @@ def check(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         deviation, passed = entry.check.deviation(measured), entry.check.accepts(measured)
         failed += not passed
         print(
-            f"{entry.env_id} {entry.policy}: {_returns(measured)} over {entry.check.steps} steps, recorded "
-            f"{_returns(entry.check.returns)} (deviation {deviation:.2g}, rel_tol {entry.check.rel_tol:g}): "
+            f"{entry.env_id} {entry.policy}: {_figures(measured)} over {entry.check.steps} steps, recorded "
+            f"{_figures(entry.check.figures)} (deviation {deviation:.2g}, rel_tol {entry.check.rel_tol:g}): "
             f"{'ok' if passed else 'FAILED'}"
         )
     return 1 if failed else 0

@@ -18,7 +18,7 @@ import typing
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
@@ -28,10 +28,12 @@ CATALOG_FILE = "catalog.json"
 #: The folder of the model zips, beside the catalog.
 MODELS_FOLDER = "models"
 #: The catalog's format; a catalog of another format is refused.
-FORMAT = 2
+FORMAT = 3
 #: What the older formats meant, for the error that refuses them.
 OLDER_FORMATS: dict[int, str] = {
-    1: "its checks are the mean return of whole episodes, which a tiny change of the observations can flip"
+    1: "its checks are the mean return of whole episodes, which a tiny change of the observations can flip",
+    2: "its checks compare returns only, which a policy can keep while it acts otherwise: a stock Hopper's return "
+    "moves by 0.5% when its actor is scaled by 0.9",
 }
 #: Policy kind -> the policy class of its models.
 KINDS: dict[str, str] = {"linear": "LinearPolicy", "rff": "RFFPolicy"}
@@ -55,27 +57,53 @@ class Evaluation:
     return_std: float
 
 
+class CheckFigures(NamedTuple):
+    """
+    What one run of a :class:`Check` measures, one number per episode.
+
+    :param returns: the return of each episode's first ``steps`` steps
+    :param action_energies: the mean square of the (clipped) mean action over those steps: how hard the policy
+        pushes, which moves when it acts otherwise even where the return stays (a robust gait)
+    """
+
+    returns: tuple[float, ...]
+    action_energies: tuple[float, ...]
+
+
+def _relative_change(measured: Sequence[float], recorded: Sequence[float], name: str) -> float:
+    """:return: the largest change of one episode's figure, relative to the recorded figures' mean magnitude"""
+    if len(measured) != len(recorded):
+        raise ValueError(f"expected {len(recorded)} {name}, one per episode of the check, got {len(measured)}")
+    scale = math.fsum(abs(value) for value in recorded) / len(recorded)
+    changes = (abs(float(new) - old) for new, old in zip(measured, recorded, strict=True))
+    return max(changes) / max(scale, 1e-12)
+
+
 @dataclass(frozen=True)
 class Check:
     """
-    A short deterministic evaluation that tells that a shipped policy loads and acts as it did when measured: the
-    return of the first ``steps`` steps (fewer where the episode ends sooner) of each of ``episodes`` episodes of
-    the registered env, reset with seeds ``seed``, ``seed + 1``, ..., mean actions. Short, so that it measures how
-    the policy acts and not where a chaotic whole episode ends up.
+    A short deterministic evaluation that tells that a shipped policy loads and acts as it did when measured: over
+    the first ``steps`` steps (fewer where the episode ends sooner) of each of ``episodes`` episodes of the
+    registered env, reset with seeds ``seed``, ``seed + 1``, ..., mean actions, the return and the mean square of
+    the actions (:class:`CheckFigures`). Short, so that it measures how the policy acts and not where a chaotic whole
+    episode ends up; both figures, because a robust policy can keep its return while acting otherwise.
 
     :param episodes: number of episodes
     :param seed: seed of the first reset
     :param steps: steps of each episode that count
     :param returns: the return of each episode's first ``steps`` steps, measured when the policy was added
-    :param rel_tol: the tolerance of a new measurement, relative to :attr:`scale`: each episode's return must come
-        within ``rel_tol * scale`` of its recorded one. Twice the largest :meth:`deviation` that noise at float32
-        resolution on the observations caused when it was measured, at least 1%
+    :param action_energies: the mean square of the mean actions over those steps, measured then
+    :param rel_tol: the tolerance of a new measurement: each episode's return must come within ``rel_tol`` times
+        the recorded returns' mean magnitude of its recorded one, and its action energy likewise. Twice the largest
+        :meth:`deviation` that noise at float32 resolution on the observations caused when it was measured, at
+        least 1%
     """
 
     episodes: int
     seed: int
     steps: int
     returns: tuple[float, ...]
+    action_energies: tuple[float, ...]
     rel_tol: float
 
     @property
@@ -89,28 +117,26 @@ class Check:
         return math.fsum(self.returns) / len(self.returns)
 
     @property
-    def scale(self) -> float:
-        """
-        :return: the mean magnitude of the recorded returns: what the tolerance is relative to (so that one episode's
-            return near 0 does not make it tight)
-        """
-        return math.fsum(abs(value) for value in self.returns) / len(self.returns)
+    def figures(self) -> CheckFigures:
+        """:return: the recorded figures"""
+        return CheckFigures(self.returns, self.action_energies)
 
-    def deviation(self, measured: Sequence[float]) -> float:
+    def deviation(self, measured: CheckFigures) -> float:
         """
-        :param measured: a new measurement of the returns, one per episode
-        :return: the largest change of an episode's return from the recorded one, relative to :attr:`scale`
-        :raise ValueError: when ``measured`` has not one return per episode
+        :param measured: a new measurement, one return and one action energy per episode
+        :return: the largest change of an episode's return or action energy from the recorded one, relative to the
+            recorded ones' mean magnitude (so that one episode's return near 0 does not make it tight)
+        :raise ValueError: when ``measured`` has not one figure of each per episode
         """
-        if len(measured) != len(self.returns):
-            raise ValueError(f"expected {len(self.returns)} returns, one per episode of the check, got {len(measured)}")
-        changes = (abs(float(new) - old) for new, old in zip(measured, self.returns, strict=True))
-        return max(changes) / max(self.scale, 1e-12)
+        return max(
+            _relative_change(measured.returns, self.returns, "returns"),
+            _relative_change(measured.action_energies, self.action_energies, "action energies"),
+        )
 
-    def accepts(self, measured: Sequence[float]) -> bool:
+    def accepts(self, measured: CheckFigures) -> bool:
         """
-        :param measured: a new measurement of the returns, one per episode
-        :return: whether each is within ``rel_tol * scale`` of the recorded one
+        :param measured: a new measurement, one return and one action energy per episode
+        :return: whether each is within ``rel_tol`` of the recorded one (:meth:`deviation`)
         """
         return self.deviation(measured) <= self.rel_tol
 
@@ -192,10 +218,16 @@ class PretrainedPolicy:
         """
         entry = _from_dict(cls, data, where)
         check = entry.check
-        if check.episodes < 1 or check.steps < 1 or len(check.returns) != check.episodes:
+        if (
+            check.episodes < 1
+            or check.steps < 1
+            or len(check.returns) != check.episodes
+            or len(check.action_energies) != check.episodes
+        ):
             raise ValueError(
-                f"{where}.check: needs at least 1 episode and 1 step and one return per episode, got "
-                f"{check.episodes} episode(s), {check.steps} step(s), {len(check.returns)} return(s)"
+                f"{where}.check: needs at least 1 episode and 1 step and one return and one action energy per "
+                f"episode, got {check.episodes} episode(s), {check.steps} step(s), {len(check.returns)} return(s), "
+                f"{len(check.action_energies)} action energies"
             )
         if entry.policy not in KINDS:
             raise ValueError(f"{where}: policy {entry.policy!r} is not a kind of policy: expected one of {list(KINDS)}")

@@ -49,6 +49,28 @@ def _caption(entry: PretrainedPolicy) -> str:
     return f"{entry.env_id}, {entry.policy} policy (seed {entry.seed}): from {start}"
 
 
+def check_rendering(env_id: str) -> None:
+    """
+    Render one frame of an env, so that a machine that cannot render says so before the gallery measures anything.
+
+    :param env_id: the env id
+    :raise RuntimeError: naming MuJoCo's error and ``MUJOCO_GL``, when no OpenGL context can be made
+    """
+    from simplepol_envs.rendering import make_render_env
+
+    env = make_render_env(env_id, WIDTH, HEIGHT, None)
+    try:
+        env.reset(seed=0)
+        env.render()
+    except Exception as error:  # mujoco.FatalError, GLFW's errors, ...: whichever the OpenGL backend raises
+        raise RuntimeError(
+            f"cannot render {env_id} for the filmstrips ({type(error).__name__}: {error}); on a machine without a "
+            "display, set MUJOCO_GL=egl (or osmesa)"
+        ) from error
+    finally:
+        env.close()
+
+
 def write_filmstrip(model: Any, entry: PretrainedPolicy, path: Path) -> None:
     """
     Film one episode of a policy (reset seed 0, mean actions) from its :func:`filmstrip_start` and write its

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 import simplepol_envs
-from sb3_npg.pretrained.catalog import Check, Evaluation, GetUp
+from sb3_npg.pretrained.catalog import Check, CheckFigures, Evaluation, GetUp
 
 #: Episodes of the evaluation (seeds 0, 1, ...), of the check (the evaluation's first seeds) and lying (and as many
 #: standing) starts of the get-up figures, as ``python -m simplepol_envs.getup`` runs by default.
@@ -40,14 +40,14 @@ CHECK_REPEATS = 4
 MIN_REL_TOL = 0.01
 
 
-def episode_returns(
+def episode_figures(
     model: Any,
     env_id: str,
     seeds: Iterable[int],
     noise: float = 0.0,
     noise_seed: int = 0,
     steps: int | None = None,
-) -> list[float]:
+) -> CheckFigures:
     """
     Run one episode of the registered env per seed, with mean actions on raw observations.
 
@@ -57,38 +57,56 @@ def episode_returns(
     :param noise: standard deviation of Gaussian noise added to each observation the model sees (0: none)
     :param noise_seed: seed of that noise
     :param steps: stop each episode after this many steps (``None``: when it ends)
-    :return: the return of each episode (of its first ``steps`` steps)
+    :return: the return of each episode (of its first ``steps`` steps) and the mean square of its actions, clipped
+        to the action space as the env applies them
     """
     if steps is not None and not (isinstance(steps, int) and steps >= 1):
         raise ValueError(f"steps must be an integer >= 1 or None, got {steps!r}")
     env = simplepol_envs.make(env_id)
+    low, high = env.action_space.low, env.action_space.high
     rng = np.random.default_rng(noise_seed)
-    returns = []
+    returns, energies = [], []
     try:
         for seed in seeds:
             obs, _ = env.reset(seed=seed)
-            total, done, step = 0.0, False, 0
+            total, energy, done, step = 0.0, 0.0, False, 0
             while not done and (steps is None or step < steps):
                 seen = obs + noise * rng.standard_normal(np.shape(obs)) if noise else obs
                 action, _ = model.predict(seen, deterministic=True)
+                energy += float(np.mean(np.square(np.clip(action, low, high))))
                 obs, reward, terminated, truncated, _ = env.step(action)
                 total += float(reward)
                 done, step = terminated or truncated, step + 1
             returns.append(total)
+            energies.append(energy / max(step, 1))
     finally:
         env.close()
-    return returns
+    return CheckFigures(tuple(returns), tuple(energies))
 
 
-def run_check(model: Any, env_id: str, check: Check) -> list[float]:
+def episode_returns(
+    model: Any,
+    env_id: str,
+    seeds: Iterable[int],
+    noise: float = 0.0,
+    noise_seed: int = 0,
+    steps: int | None = None,
+) -> list[float]:
+    """
+    :return: the returns of :func:`episode_figures` (same parameters)
+    """
+    return list(episode_figures(model, env_id, seeds, noise, noise_seed, steps).returns)
+
+
+def run_check(model: Any, env_id: str, check: Check) -> CheckFigures:
     """
     :param model: the model
     :param env_id: the env id of its entry
     :param check: the entry's check
-    :return: the return of each of the check's episodes (their first ``check.steps`` steps) now; ``check.accepts``
-        tells whether they are within its tolerance
+    :return: the return and action energy of each of the check's episodes (their first ``check.steps`` steps) now;
+        ``check.accepts`` tells whether they are within its tolerance
     """
-    return episode_returns(model, env_id, check.seeds, steps=check.steps)
+    return episode_figures(model, env_id, check.seeds, steps=check.steps)
 
 
 def _round_up(value: float, digits: int = 2) -> float:
@@ -100,16 +118,16 @@ def _round_up(value: float, digits: int = 2) -> float:
 def check_tolerance(model: Any, env_id: str, check: Check) -> float:
     """
     The relative tolerance of a check: twice the largest :meth:`~sb3_npg.pretrained.catalog.Check.deviation` of its
-    returns under :data:`CHECK_NOISE` on the observations in :data:`CHECK_REPEATS` runs, at least
+    figures under :data:`CHECK_NOISE` on the observations in :data:`CHECK_REPEATS` runs, at least
     :data:`MIN_REL_TOL`, rounded up to two significant digits.
 
     :param model: the model
     :param env_id: the env id
-    :param check: the check, its returns measured without noise (its ``rel_tol`` is not used)
+    :param check: the check, its figures measured without noise (its ``rel_tol`` is not used)
     :return: the tolerance
     """
     deviations = [
-        check.deviation(episode_returns(model, env_id, check.seeds, CHECK_NOISE, repeat, steps=check.steps))
+        check.deviation(episode_figures(model, env_id, check.seeds, CHECK_NOISE, repeat, steps=check.steps))
         for repeat in range(CHECK_REPEATS)
     ]
     return _round_up(max(MIN_REL_TOL, 2.0 * max(deviations)))
@@ -185,7 +203,7 @@ def measure(
     returns = episode_returns(model, env_id, range(seed, seed + episodes))
     evaluation = Evaluation(episodes, seed, float(np.mean(returns)), float(np.std(returns)))
     seeds = range(seed, seed + check_episodes)
-    check_returns = tuple(episode_returns(model, env_id, seeds, steps=check_steps))
-    unchecked = Check(episodes=check_episodes, seed=seed, steps=check_steps, returns=check_returns, rel_tol=0.0)
+    figures = episode_figures(model, env_id, seeds, steps=check_steps)
+    unchecked = Check(check_episodes, seed, check_steps, figures.returns, figures.action_energies, rel_tol=0.0)
     check = dataclasses.replace(unchecked, rel_tol=check_tolerance(model, env_id, unchecked))
     return evaluation, check, getup_figures(model, env_id, getup_episodes, seed)
