@@ -584,6 +584,12 @@ def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: P
     assert curve["episodes"].is_monotonic_increasing
     del run.scalars["time/episodes"]
     assert results.learning_curve(run)["episodes"].tolist() == curve["episodes"].tolist()
+    # The race evaluates the checkpoints of the training that made the model: the first part's up to the step it was
+    # continued from (not its damaged 3000), then the continuation's, then the final model.
+    race = pd.read_csv(run_dir / "race.csv")
+    assert race["steps"].tolist() == [1000, 2000, 3000, 4000, 4000]
+    assert [model.split("/")[1] for model in race["model"]] == ["Hopper-v5_1"] * 2 + ["Hopper-v5_2"] * 3
+    assert race["episodes"].tolist() == [*curve["episodes"], curve["episodes"].iloc[-1]]  # each step's count
     # The continuation checkpoints too: a later interruption would go on from its newest checkpoint.
     assert newest_checkpoint(spec, run_dir)[0] == run_dir / "npg" / "Hopper-v5_2" / "rl_model_3000_steps.zip"
 
@@ -621,8 +627,10 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
         return run_state(spec, out)
 
     # A finished run with a damaged marker or file is "damaged": kept, never redone without --redo-damaged.
-    for damage in ("truncated-marker", "truncated-model", "model-cut-to-a-third", "no-events", "no-evaluation"):
+    for damage in ("truncated-marker", "truncated-model", "model-cut-to-a-third", "no-events"):
         assert damaged(damage) == "damaged", damage
+    # Its evaluation is derived from the model: without it the run is evaluated again, not trained.
+    assert damaged("no-evaluation") == "unevaluated"
     assert run_state(spec, tmp_path / "empty") == "missing"
     # The same folder with another budget: finished, but not this run; `run` refuses instead of deleting it.
     (other,) = build_grid("table1", budget=2e-4, **fast)

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from sb3_npg.experiments import lifeline
+from sb3_npg.experiments.evaluations import EVALUATIONS
 from sb3_npg.experiments.execution import (
     SAVE_FREQ,
     RayUnreachable,
@@ -132,8 +133,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         default=None,
         metavar="STEPS",
         help="checkpoint every STEPS environment steps (rounded up to whole iterations), so that an interrupted "
-        "run continues from its newest checkpoint when the command is run again; 0: no checkpoints "
-        "(default: 500000)",
+        "run continues from its newest checkpoint when the command is run again; the race evaluation (table1) has "
+        "one point per checkpoint and one for the final model, so --save-freq 50000 gives a point every 50k steps; "
+        "0: no checkpoints, the race has the final point only (default: 500000)",
     )
     show = commands.add_parser(
         "list", help="print the runs of an experiment, their state and commands (no experiment: the experiments)"
@@ -144,6 +146,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     report.add_argument("--out", default="results", help="results folder (default: results/)")
     evaluate = commands.add_parser("evaluate", help="evaluate one trained run folder (done by `run`)")
     evaluate.add_argument("run_dir", help="the run's folder")
+    evaluate.add_argument(
+        "--evaluations",
+        nargs="+",
+        metavar="NAME",
+        help=f"only these evaluations ({', '.join(EVALUATIONS)}), added to the run's spec.json if it lacks them "
+        "(e.g. race for a run trained before table1 named it); the others' entries in evaluation.json and their "
+        "files are kept (default: every evaluation of spec.json, anew)",
+    )
     return parser.parse_args(argv)
 
 
@@ -159,11 +169,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("\n".join(f"  {name:<11} {experiment.description}" for name, experiment in EXPERIMENTS.items()))
         return 0
     if args.command == "evaluate":
-        from sb3_npg.experiments.evaluation import evaluate_run
+        from sb3_npg.experiments.evaluation import add_evaluations, evaluate_run, load_spec
 
-        evaluation = evaluate_run(args.run_dir)
+        if args.evaluations:
+            try:
+                add_evaluations(load_spec(Path(args.run_dir)), args.evaluations)
+            except ValueError as error:  # an unknown evaluation, or one that does not apply to the run
+                print(f"error: {error}", file=sys.stderr)
+                return 2
+        evaluation = evaluate_run(args.run_dir, args.evaluations)
         if "stoc" in evaluation:  # the returns
             print(f"stoc {evaluation['stoc']['return_mean']:.2f}, mean {evaluation['mean']['return_mean']:.2f}")
+        if "race" in evaluation:
+            race = evaluation["race"]
+            reached = race["steps_to_threshold"]
+            print(
+                f"race: threshold {race['threshold']:g} "
+                + (f"reached at {reached} steps" if reached is not None else "not reached")
+                + f", best return {race['best_return']:.2f} over {race['checkpoints']} points"
+            )
         return 0
     if args.command == "report":
         from sb3_npg.experiments.report import write_report

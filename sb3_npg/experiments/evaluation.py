@@ -1,26 +1,31 @@
 """
 Evaluation of a trained run, after its zoo training: each evaluation its spec names
-(:mod:`~sb3_npg.experiments.evaluations`: the final return with sampled and with mean actions, and for the
-robustness experiment the distance travelled under perturbations, :mod:`simplepol_envs.robustness`).
+(:mod:`~sb3_npg.experiments.evaluations`: the final return with sampled and with mean actions; for the
+robustness experiment the distance travelled under perturbations, :mod:`simplepol_envs.robustness`; for Table 1's
+tasks the race, the mean-action return of every checkpoint, :mod:`~sb3_npg.experiments.race`), or only some of them
+(``evaluate RUN --evaluations race``: the others' entries and files are kept).
 
 Why after training and not the zoo's ``EvalCallback``: the paper's learning curves and Table 2 use the returns of
 the training rollouts (TensorBoard's ``rollout/ep_rew_mean``), so periodic evaluations would only cost samples and
 time; Table 1's "stoc" and "mean" columns are the final policy's, measured here on fresh seeded episodes with the
 run's saved VecNormalize statistics (frozen). The results go to ``evaluation.json`` and, as ``final/*`` scalars at
-the last training step, into the run's TensorBoard folder, where the report reads them.
+the last training step, into the run's TensorBoard folder, where the report reads them. The race's learning curve
+of the mean action is measured after training too, from the checkpoints the training writes anyway (to resume).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from sb3_npg.experiments.evaluations import EVAL_SEED, Context, get_evaluation
+from sb3_npg.experiments.evaluations import EVAL_SEED, Context, frozen_env, get_evaluation
 from sb3_npg.experiments.grid import RunSpec, algorithm_class
 from sb3_npg.experiments.layout import EVALUATION_FILE, SPEC_FILE, model_path, vecnormalize_path, write_json
 
-__all__ = ["EVAL_SEED", "evaluate_run", "load_spec"]
+__all__ = ["EVAL_SEED", "add_evaluations", "evaluate_run", "load_spec", "read_evaluation"]
 
 
 def load_spec(run_dir: Path) -> RunSpec:
@@ -32,25 +37,66 @@ def load_spec(run_dir: Path) -> RunSpec:
         return RunSpec.from_dict(json.load(file))
 
 
-def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
+def read_evaluation(run_dir: Path) -> dict[str, Any] | None:
+    """
+    :param run_dir: the run's folder
+    :return: its ``evaluation.json``, or ``None`` when missing or unreadable
+    """
+    try:
+        with open(run_dir / EVALUATION_FILE) as file:
+            evaluation = json.load(file)
+    except (OSError, ValueError):
+        return None
+    return evaluation if isinstance(evaluation, dict) else None
+
+
+def add_evaluations(spec: RunSpec, names: Sequence[str]) -> RunSpec:
+    """
+    :param spec: a run
+    :param names: evaluations
+    :return: ``spec`` naming them too, after its own
+    :raise ValueError: for an unknown evaluation, or one that does not apply to the run's env
+    """
+    added = []
+    for name in names:
+        if not get_evaluation(name).applies(spec.env_id):
+            raise ValueError(f"The evaluation {name!r} does not apply to {spec.env_id}")
+        if name not in spec.evaluations and name not in added:
+            added.append(name)
+    return dataclasses.replace(spec, evaluations=(*spec.evaluations, *added)) if added else spec
+
+
+def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dict[str, Any]:
     """
     Evaluate the trained model of a run folder with each evaluation of its spec (their files, such as
-    ``robustness.csv``, and TensorBoard ``final/*`` scalars) and write ``evaluation.json``.
+    ``robustness.csv``, and TensorBoard ``final/*`` scalars) and write ``evaluation.json``, which lists them as
+    ``evaluated``.
 
     :param run_dir: the run's folder (with ``spec.json`` and the zoo's outputs)
-    :return: the evaluation: ``num_timesteps``, ``vecnormalize`` and the entries of each evaluation
+    :param names: evaluate only these (``None``: all of the spec's, ``evaluation.json`` written anew); one the spec
+        does not name is added to ``spec.json``; the entries of the others already in ``evaluation.json``, and
+        their files, are kept
+    :return: the evaluation: ``num_timesteps``, ``vecnormalize``, ``evaluated`` and the entries of each evaluation
+    :raise ValueError: for an unknown evaluation or one that does not apply to the run's env
     """
     import torch as th
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    import simplepol_envs
-    from simplepol_envs.loading import check_algo, load_vecnormalize
+    from simplepol_envs.loading import check_algo
 
     th.set_num_threads(1)
     run_dir = Path(run_dir)
     spec = load_spec(run_dir)
-    evaluations = [get_evaluation(name) for name in spec.evaluations]
+    previous: dict[str, Any] = {}
+    if names is not None:
+        before = spec
+        spec = add_evaluations(spec, names)
+        previous = read_evaluation(run_dir) or {}
+        # An evaluation.json written before it listed its evaluations holds those of the spec it was made with.
+        done = set(previous.get("evaluated", before.evaluations if previous else ()))
+        names = [name for name in spec.evaluations if name in names]
+    else:
+        done, names = set(), list(spec.evaluations)
+    evaluations = [get_evaluation(name) for name in names]
     path = model_path(run_dir, spec)
     if not path.is_file():
         raise FileNotFoundError(f"No saved model at {path}")
@@ -63,16 +109,19 @@ def evaluate_run(run_dir: str | Path) -> dict[str, Any]:
             "(an interrupted training saves its model too)"
         )
     statistics = vecnormalize_path(run_dir, spec)
+    if spec != load_spec(run_dir):
+        write_json(run_dir / SPEC_FILE, spec.to_dict())
 
-    def make_env(env_id: str) -> DummyVecEnv | VecNormalize:
-        def make() -> Monitor:
-            return Monitor(simplepol_envs.make(env_id))
-
-        return DummyVecEnv([make]) if statistics is None else load_vecnormalize(str(statistics), make)
+    def make_env(env_id: str) -> Any:
+        return frozen_env(env_id, statistics)
 
     context = Context(spec, run_dir, model, make_env, normalized=statistics is not None)
-    evaluation: dict[str, Any] = {"num_timesteps": int(model.num_timesteps), "vecnormalize": statistics is not None}
+    evaluation: dict[str, Any] = previous | {
+        "num_timesteps": int(model.num_timesteps),
+        "vecnormalize": statistics is not None,
+    }
     for entry in evaluations:
         evaluation.update(entry.run(context))
+    evaluation["evaluated"] = [name for name in spec.evaluations if name in done or name in names]
     write_json(run_dir / EVALUATION_FILE, evaluation)
     return evaluation

@@ -10,7 +10,11 @@ the report loop over a run's entries.
 - ``"robustness"``: the distance travelled under pushes or turns (:mod:`simplepol_envs.robustness`) on the task's
   Peaked configuration, ``robustness.csv``, Figure 5;
 - ``"getup"``: on the Diverse Hopper and Walker runs, the share of lying starts the policy gets up from, how fast,
-  and its speed then against from standing starts (:mod:`simplepol_envs.getup`), ``getup.csv``.
+  and its speed then against from standing starts (:mod:`simplepol_envs.getup`), ``getup.csv``;
+- ``"race"``: on the six stock tasks (those with a threshold in :data:`sb3_npg.experiments.paper.THRESHOLDS`), the
+  mean-action return of every checkpoint of the training and of the final model, each with its own frozen
+  VecNormalize statistics, and the steps and episodes to the threshold (:mod:`sb3_npg.experiments.race`),
+  ``race.csv``.
 
 Adding one: write what it runs on the model (an :class:`Evaluation`'s ``run``, writing its files into the run
 folder) and, for the report, how its rows become a table (a :class:`Section`), then add it to :data:`EVALUATIONS`
@@ -24,7 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sb3_npg.experiments.layout import ROBUSTNESS_FILE
+from sb3_npg.experiments import paper
+from sb3_npg.experiments.layout import RACE_FILE, ROBUSTNESS_FILE
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -59,6 +64,25 @@ class Context:
     normalized: bool
 
 
+def frozen_env(env_id: str, statistics: str | Path | None) -> VecEnv:
+    """
+    :param env_id: the env id
+    :param statistics: VecNormalize statistics (a ``.pkl``), or ``None``
+    :return: one copy of the env (in a ``Monitor``) as a ``VecEnv``, wrapped in the statistics, frozen (no updates,
+        rewards not normalized), when given
+    """
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    import simplepol_envs
+    from simplepol_envs.loading import load_vecnormalize
+
+    def make() -> Monitor:
+        return Monitor(simplepol_envs.make(env_id))
+
+    return DummyVecEnv([make]) if statistics is None else load_vecnormalize(str(statistics), make)
+
+
 @dataclass(frozen=True)
 class Section:
     """
@@ -69,7 +93,7 @@ class Section:
     :param heading: the markdown above the table
     :param table: finished runs -> ``(rows, table)``
     :param markdown: the table -> markdown
-    :param plot: the table -> a figure (``None``: no plot)
+    :param plot: ``(rows, table)`` -> a figure (``None``: no plot)
     :param caption: the plot's alternative text in the markdown (default: ``suffix``)
     """
 
@@ -77,7 +101,7 @@ class Section:
     heading: str
     table: Callable[[Sequence[Run]], tuple[pd.DataFrame, pd.DataFrame]]
     markdown: Callable[[pd.DataFrame], str]
-    plot: Callable[[pd.DataFrame], Figure] | None = None
+    plot: Callable[[pd.DataFrame, pd.DataFrame], Figure] | None = None
     caption: str = ""
 
 
@@ -93,7 +117,7 @@ class Evaluation:
     :param name: its key in :data:`EVALUATIONS`
     :param run: the evaluation of one run: writes its :attr:`files` into the run folder and returns its entries of
         ``evaluation.json``
-    :param files: the files it writes into the run folder (a finished run without them is damaged)
+    :param files: the files it writes into the run folder (a finished run without them is evaluated again)
     :param applies: env id -> whether the experiment's runs on that env get it
     :param marker: its ``evaluation.json`` entries -> entries of the run's marker ``run.json`` (``None``: none)
     :param section: its part of the report (``None``: none)
@@ -190,7 +214,7 @@ def _robustness_markdown(summary: pd.DataFrame) -> str:
     return robustness_markdown(summary)
 
 
-def _robustness_plot(summary: pd.DataFrame) -> Figure:
+def _robustness_plot(episodes: pd.DataFrame, summary: pd.DataFrame) -> Figure:
     from sb3_npg.experiments.plots import plot_robustness
 
     return plot_robustness(summary)
@@ -276,6 +300,45 @@ def getup_markdown(summary: pd.DataFrame) -> str:
     )
 
 
+def _race_applies(env_id: str) -> bool:
+    return env_id in paper.THRESHOLDS
+
+
+def evaluate_race(context: Context) -> dict[str, Any]:
+    """
+    The race to the threshold of the run's env: see :func:`sb3_npg.experiments.race.evaluate_race`.
+
+    :param context: the trained run
+    :return: ``{"race": {"threshold", "steps_to_threshold", "episodes_to_threshold", "best_return",
+        "final_return", "worst_after", "checkpoints"}}``
+    """
+    from sb3_npg.experiments.race import evaluate_race as run_race
+
+    return run_race(context)
+
+
+def _race_marker(entries: dict[str, Any]) -> dict[str, Any]:
+    return {key: entries["race"][key] for key in ("steps_to_threshold", "best_return")}
+
+
+def _race_table(runs: Sequence[Run]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    from sb3_npg.experiments.tables import race
+
+    return race(runs)
+
+
+def _race_markdown(summary: pd.DataFrame) -> str:
+    from sb3_npg.experiments.markdown import race_markdown
+
+    return race_markdown(summary)
+
+
+def _race_plot(rows: pd.DataFrame, summary: pd.DataFrame) -> Figure:
+    from sb3_npg.experiments.plots import plot_race
+
+    return plot_race(rows, summary)
+
+
 EVALUATIONS: dict[str, Evaluation] = {
     evaluation.name: evaluation
     for evaluation in (
@@ -308,6 +371,28 @@ EVALUATIONS: dict[str, Evaluation] = {
                 "`speed_after_up` (m/s): over those; `ratio`: `speed_after_up / speed_standing`.",
                 getup_table,
                 getup_markdown,
+            ),
+        ),
+        Evaluation(
+            "race",
+            evaluate_race,
+            files=(RACE_FILE,),
+            applies=_race_applies,
+            marker=_race_marker,
+            section=Section(
+                "race",
+                "## Race to the threshold: the mean-action return at each checkpoint\n\n"
+                "Every checkpoint of a run (one per `--save-freq` steps) and its final model, evaluated after "
+                "training with its own frozen VecNormalize statistics, mean actions, the run's `--eval-episodes` "
+                "episodes from the same starts. `reached`: seeds that reached the paper's threshold / seeds run; "
+                "`worst seed`: the slowest seed's steps to it (a seed that never reached it: its final return); "
+                "`steps`, `episodes` (training episodes by then): medians over the seeds that reached it; `best "
+                "return`: the highest checkpoint's (Tianshou's benchmark metric), worst seed / median; `worst "
+                "later`: the lowest return after first reaching it, over the seeds, as % of the threshold.",
+                _race_table,
+                _race_markdown,
+                _race_plot,
+                caption="mean-action return at each checkpoint",
             ),
         ),
     )

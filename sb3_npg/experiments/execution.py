@@ -13,11 +13,14 @@ files are kept. A continued run has made one update fewer per continuation than 
 checkpoint is written at the end of a rollout, before the update on it) and reseeds its envs, so its numbers are
 not bit-identical to an uninterrupted run's.
 A finished run whose spec differs only in its evaluations (another ``--eval-episodes``, an evaluation added to its
-experiment) is "unevaluated": it is evaluated again, with its model kept.
-A folder that got as far as its evaluation (``evaluation.json`` or ``run.json`` present) but is not intact is
-"damaged": it is never deleted; the runner refuses it, or with ``--redo-damaged`` moves it to
-``<runs folder>/damaged/`` and trains the run again. Any other existing run folder (interrupted or crashed before
-its evaluation with no checkpoint to continue from, or made by another spec) is deleted and the run starts again.
+experiment), or that lacks files of its evaluations (``evaluation.json``, ``race.csv``, ...: derived, rewritten), is
+"unevaluated": it is evaluated again, with its model kept; only the evaluations it lacks when its evaluation
+settings are the same (see :func:`pending_evaluations`), every one otherwise.
+A folder that got as far as its evaluation (``evaluation.json`` or ``run.json`` present) whose marker, model or
+TensorBoard events are not intact is "damaged": it is never deleted; the runner refuses it, or with
+``--redo-damaged`` moves it to ``<runs folder>/damaged/`` and trains the run again. Any other existing run folder
+(interrupted or crashed before its evaluation with no checkpoint to continue from, or made by another spec) is
+deleted and the run starts again.
 
 One runner at a time per runs folder (``<out>/<experiment>/.lock``, a ``filelock`` lock); SIGINT, SIGTERM and
 SIGHUP stop the runner and the trainings it started. A runner that ends otherwise (SIGKILL, a crash) takes its
@@ -26,6 +29,7 @@ trainings and evaluations with it: each watches a pipe from the runner (:mod:`sb
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import pickle
@@ -322,9 +326,42 @@ def _marker_spec(marker: dict[str, Any] | None) -> RunSpec | None:
         return None
 
 
+def _evaluation_settings(spec: RunSpec) -> RunSpec:
+    """:return: ``spec`` without the evaluations it names (``robustness_env`` follows from them)"""
+    return dataclasses.replace(spec, evaluations=(), robustness_env=None)
+
+
+def pending_evaluations(spec: RunSpec, run_dir: Path) -> tuple[str, ...]:
+    """
+    The evaluations of ``spec`` that a run folder still needs once its model is trained.
+
+    :param spec: the run
+    :param run_dir: its folder
+    :return: every evaluation of ``spec``, unless the folder holds a finished run (``run.json``) with the same
+        training and evaluation settings (``--eval-episodes``, ...) and an ``evaluation.json``: then those that
+        ``evaluation.json`` does not list as ``evaluated`` (one written before it listed them: those of the marker's
+        spec) or whose files are missing
+    """
+    finished = _marker_spec(read_marker(run_dir))
+    if finished is None or _evaluation_settings(finished) != _evaluation_settings(spec):
+        return spec.evaluations
+    try:
+        with open(run_dir / EVALUATION_FILE) as file:
+            evaluation = json.load(file)
+        done = set(evaluation.get("evaluated", finished.evaluations))
+    except (OSError, ValueError, TypeError, AttributeError):  # missing or unreadable: derived, evaluated again
+        return spec.evaluations
+    return tuple(
+        name
+        for name in spec.evaluations
+        if name not in done or not all((run_dir / file).is_file() for file in get_evaluation(name).files)
+    )
+
+
 def run_damage(run_dir: Path) -> str | None:
     """
-    What is damaged in a run folder that got as far as its evaluation.
+    What is damaged in a run folder that got as far as its evaluation. Missing evaluation files are not damage:
+    they are derived from the model, and the run is evaluated again (:func:`pending_evaluations`).
 
     :param run_dir: the run's folder
     :return: what is wrong (``"its model ... is damaged (...)"``, ...), or ``None`` when the run is intact or did
@@ -344,11 +381,11 @@ def run_damage(run_dir: Path) -> str | None:
     if event_folder(run_dir) is None:
         return f"it has no TensorBoard events under {run_dir / TENSORBOARD_FOLDER}"
     try:
-        needed = [EVALUATION_FILE, *(file for name in finished.evaluations for file in get_evaluation(name).files)]
+        for name in finished.evaluations:
+            get_evaluation(name)
     except ValueError as error:  # an evaluation this version does not have
         return f"its marker names an evaluation this version does not have ({error})"
-    missing = [name for name in needed if not (run_dir / name).is_file()]
-    return f"it has no {' nor '.join(missing)}" if missing else None
+    return None
 
 
 def run_state(spec: RunSpec, out: str | Path) -> str:
@@ -358,10 +395,10 @@ def run_state(spec: RunSpec, out: str | Path) -> str:
     :param spec: the run
     :param out: the results folder
     :return: ``"done"`` (finished, intact), ``"missing"`` (no folder), ``"incomplete"`` (interrupted or failed
-        before its evaluation: to redo), ``"unevaluated"`` (finished, intact, with other evaluation settings: to
-        evaluate again), ``"damaged"`` (it got to its evaluation, but the marker or a file is
-        damaged, see :func:`run_damage`: never deleted) or ``"different"`` (finished with another spec, e.g.
-        another budget)
+        before its evaluation: to redo), ``"unevaluated"`` (finished, intact, with other evaluation settings or
+        without some of its evaluation files: to evaluate again, see :func:`pending_evaluations`), ``"damaged"``
+        (it got to its evaluation, but the marker, the model or the events are damaged, see :func:`run_damage`:
+        never deleted) or ``"different"`` (finished with another spec, e.g. another budget)
     """
     run_dir = spec.folder(out)
     if not run_dir.exists():
@@ -371,9 +408,9 @@ def run_state(spec: RunSpec, out: str | Path) -> str:
     finished = _marker_spec(read_marker(run_dir))
     if finished is None:
         return "incomplete"
-    if finished == spec:
-        return "done"
-    return "unevaluated" if finished.training() == spec.training() else "different"
+    if finished.training() != spec.training():
+        return "different"
+    return "done" if finished == spec and not pending_evaluations(spec, run_dir) else "unevaluated"
 
 
 def keep_previous_evaluation(run_dir: Path) -> Path:
@@ -486,18 +523,28 @@ def execute_run(spec_data: dict[str, Any], out: str, save_freq: int = SAVE_FREQ)
     if _stopping.is_set():
         return vars(RunResult(spec.run_id, "interrupted"))
     run_dir = spec.folder(out)
+    pending = spec.evaluations
     if state == "unevaluated":
+        pending = pending_evaluations(spec, run_dir)
         kept = keep_previous_evaluation(run_dir)
-        print(f"{spec.run_id}: evaluated again with other settings; the previous evaluation is kept in {kept}")
+        if pending == spec.evaluations:
+            print(f"{spec.run_id}: evaluated again, its model kept; the previous evaluation is kept in {kept}")
+        else:  # the same settings: the other evaluations and their files are kept
+            what = f"evaluating {', '.join(pending)}, the others kept" if pending else "nothing to evaluate"
+            print(f"{spec.run_id}: {what}; the previous evaluation is kept in {kept}")
     training = _training_command(spec, out, run_dir, save_freq)
+    evaluate = [sys.executable, "-m", "sb3_npg.experiments", "evaluate", str(run_dir.resolve())]
+    if training is not None:  # a new model: every evaluation
+        pending = spec.evaluations
+    elif pending != spec.evaluations:
+        evaluate += ["--evaluations", *pending]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
     env.setdefault("MUJOCO_GL", "egl")
     start = time.time()
     started_at = datetime.now(UTC).isoformat(timespec="seconds")
     steps = [training] if training is not None else []
-    steps.append(
-        ([sys.executable, "-m", "sb3_npg.experiments", "evaluate", str(run_dir.resolve())], run_dir / EVALUATE_LOG)
-    )
+    if training is not None or pending or not (run_dir / EVALUATION_FILE).is_file():
+        steps.append((evaluate, run_dir / EVALUATE_LOG))
     for command, log in steps:
         if _stopping.is_set():
             return vars(RunResult(spec.run_id, "interrupted", time.time() - start))

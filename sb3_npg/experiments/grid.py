@@ -72,7 +72,8 @@ class Experiment:
     :param folder: the folder of its runs under ``--out`` (experiments sharing runs share it)
     :param evaluations: what each trained run gets, keys of :data:`sb3_npg.experiments.evaluations.EVALUATIONS`
         (``"returns"``: the final returns; ``"robustness"``: the distance under perturbations, on the task's Peaked
-        configuration)
+        configuration; ``"getup"``: getting up from lying starts; ``"race"``: the mean-action return at each
+        checkpoint and the steps to the paper's threshold), each where it applies
     :param report: its report's main table, a key of :data:`sb3_npg.experiments.report.REPORTS` (``"finals"``:
         final returns; ``"table1"`` and ``"table2"``: the paper's tables beside its numbers)
     """
@@ -295,6 +296,7 @@ _TABLE1 = Experiment(
     "Table 1: final return (sampled and mean actions) on the six v5 tasks, NPG linear/RFF and TRPO+MLP",
     STOCK_ENVS,
     (LINEAR, RFF, TRPO),
+    evaluations=("returns", "race"),
     report="table1",
 )
 
@@ -308,6 +310,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             STOCK_ENVS,
             (LINEAR, RFF, TRPO),
             folder="table1",
+            evaluations=_TABLE1.evaluations,  # the same runs: the same evaluations, or each would redo the other's
             report="table2",
         ),
         Experiment(

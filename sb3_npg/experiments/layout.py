@@ -11,7 +11,8 @@ The layout of a results folder, the one place that knows it::
         <algo>/<env>_2/, ...                          continuations from a checkpoint (continuations.json)
         resume/                                       the checkpoint a continuation reads (-i)
         tb/<env>/<ALGO>_1/events.out.tfevents.*       TensorBoard events (final/* scalars added by the evaluation)
-        evaluation.json, robustness.csv               the evaluation
+        evaluation.json                               the evaluation: each evaluation's entries
+        robustness.csv, getup.csv, race.csv           the files of the evaluations that write some
         run.json                                      the completion marker, written last
     <out>/report/                                     the reports
 """
@@ -30,6 +31,8 @@ if TYPE_CHECKING:
 SPEC_FILE = "spec.json"
 EVALUATION_FILE = "evaluation.json"
 ROBUSTNESS_FILE = "robustness.csv"
+#: The race evaluation's learning curve: one row per checkpoint of the training and one for the final model.
+RACE_FILE = "race.csv"
 #: Written by the runner when it continues a run from a checkpoint (see :func:`training_parts`).
 CONTINUATIONS_FILE = "continuations.json"
 MARKER_FILE = "run.json"
@@ -146,6 +149,28 @@ def checkpoints(run_dir: Path, spec: RunSpec) -> list[tuple[int, Path, Path]]:
             steps = int(match.group(1))
             found.append((steps, path, path.with_name(f"rl_model_vecnormalize_{steps}_steps.pkl")))
     return sorted(found, key=lambda item: item[0], reverse=True)
+
+
+def training_checkpoints(run_dir: Path, spec: RunSpec) -> list[tuple[int, Path, Path]]:
+    """
+    The checkpoints of the training that made the run's model: in each zoo folder of :func:`training_parts`, those
+    after the step it started from and up to the step the next part started from (a continuation threw away what
+    its checkpoint's part did after it).
+
+    :param run_dir: the run's folder
+    :param spec: the run
+    :return: ``(steps, model, VecNormalize statistics)`` each (the statistics file may be missing), oldest first
+    """
+    parts = training_parts(run_dir, spec)
+    found = []
+    for index, (folder, start) in enumerate(parts):
+        stop = parts[index + 1][1] if index + 1 < len(parts) else None
+        for path in folder.glob("rl_model_*_steps.zip"):
+            match = CHECKPOINT.fullmatch(path.name)
+            if match and start < int(match.group(1)) and (stop is None or int(match.group(1)) <= stop):
+                steps = int(match.group(1))
+                found.append((steps, path, path.with_name(f"rl_model_vecnormalize_{steps}_steps.pkl")))
+    return sorted(found, key=lambda item: item[0])
 
 
 def event_folder(run_dir: Path) -> Path | None:

@@ -129,6 +129,36 @@ def robustness_markdown(summary: pd.DataFrame) -> str:
     return "\n\n".join(tables)
 
 
+def race_markdown(summary: pd.DataFrame) -> str:
+    """
+    :param summary: the summary of :func:`sb3_npg.experiments.tables.race`
+    :return: a row per env and variant: the threshold, seeds reaching it / seeds run, the worst seed's steps to it
+        (``not reached (final X)``), the medians over the seeds that reached it, the best return (worst seed /
+        median) and the worst later return as % of the threshold
+    """
+    rows = []
+    for row in summary.itertuples(index=False):
+        if math.isnan(row.worst_steps):
+            worst = f"seed {row.worst_seed}: not reached (final {row.worst_final:.0f})"
+        else:
+            worst = f"seed {row.worst_seed}: {row.worst_steps:.0f}"
+        rows.append(
+            {
+                "env": row.env,
+                "variant": row.variant,
+                "threshold": _number(row.threshold),
+                "reached": f"{row.reached}/{row.seeds}",
+                "worst seed: steps": worst,
+                "steps (median)": _number(row.steps) or "n/a",
+                "episodes (median)": _number(row.episodes) or "n/a",
+                "best return (worst / median)": f"{row.best_worst:.0f} / {row.best_median:.0f}",
+                "worst later": "n/a" if math.isnan(row.worst_after) else f"{row.worst_after:.0%}",
+            }
+        )
+    columns = ["env", "variant", "threshold", "reached", "worst seed: steps", "steps (median)", "episodes (median)"]
+    return markdown_table(pd.DataFrame(rows, columns=[*columns, "best return (worst / median)", "worst later"]))
+
+
 def diagnostics_markdown(table: pd.DataFrame) -> str:
     """
     :param table: output of :func:`sb3_npg.experiments.tables.training_diagnostics`

@@ -1,4 +1,7 @@
-"""The reports' figures: learning curves (mean and spread over seeds) and Figure 5's distance under perturbations."""
+"""
+The reports' figures: learning curves (mean and spread over seeds), Figure 5's distance under perturbations and
+the race's mean-action return at each checkpoint.
+"""
 
 from __future__ import annotations
 
@@ -92,3 +95,39 @@ def plot_robustness(summary: pd.DataFrame) -> Figure:
         panel_size=(4.5, 3.4),
         legend_fontsize=7,
     )
+
+
+def plot_race(rows: pd.DataFrame, summary: pd.DataFrame) -> Figure:
+    """
+    The race: the mean-action return at each checkpoint against the steps, one panel per env, one line per seed
+    (a color per variant), the threshold as a dashed line.
+
+    :param rows: the rows of :func:`sb3_npg.experiments.tables.race` (``race.csv`` of every run)
+    :param summary: its summary (the thresholds)
+    :return: the figure
+    """
+    envs = list(dict.fromkeys(rows["env"])) if len(rows) else []
+    columns = max(1, min(3, len(envs)))
+    panels = max(1, math.ceil(len(envs) / columns))
+    figure = Figure(figsize=(4.5 * columns, 3.4 * panels))
+    axes = figure.subplots(panels, columns, squeeze=False)
+    variants = list(dict.fromkeys(rows["variant"])) if len(rows) else []
+    for axis, env in zip(axes.flat, envs, strict=False):
+        labelled = set()
+        for (variant, _), curve in rows[rows["env"] == env].groupby(["variant", "seed"], sort=False):
+            label = None if variant in labelled else variant  # one legend entry per variant, not per seed
+            labelled.add(variant)
+            color = f"C{variants.index(variant)}"
+            axis.plot(curve["steps"], curve["return_mean"], color=color, marker="o", markersize=3, label=label)
+        threshold = summary.loc[summary["env"] == env, "threshold"]
+        if len(threshold):
+            axis.axhline(float(threshold.iloc[0]), color="gray", linestyle="--", linewidth=1, label="paper threshold")
+        axis.set_title(env)
+        axis.set_xlabel("timesteps")
+        axis.set_ylabel("mean-action return at a checkpoint")
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=7)
+    for axis in list(axes.flat)[len(envs) :]:
+        axis.set_visible(False)
+    figure.tight_layout()
+    return figure

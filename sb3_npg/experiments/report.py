@@ -132,9 +132,9 @@ def write_report(name: str, out: str | Path) -> dict[str, Path]:
         if len(summary):
             sections.append(section.heading)
             sections.append(section.markdown(summary))
-        if section.plot is not None:
+        if section.plot is not None and len(summary):
             written[f"{evaluation.name}_png"] = folder / f"{name}_{section.suffix}.png"
-            section.plot(summary).savefig(written[f"{evaluation.name}_png"], dpi=120)
+            section.plot(rows, summary).savefig(written[f"{evaluation.name}_png"], dpi=120)
             sections.append(f"![{section.caption or section.suffix}]({written[f'{evaluation.name}_png'].name})")
 
     diagnostics = training_diagnostics(runs)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_npg.experiments.execution import run_damage, run_state
+from sb3_npg.experiments.execution import pending_evaluations, run_damage, run_state
 from sb3_npg.experiments.grid import Experiment, RunSpec, Variant, get_experiment
 from sb3_npg.experiments.layout import MARKER_FILE, event_folder, monitor_files, read_marker, training_parts
 from simplepol_envs.extras import missing_extra
@@ -112,8 +112,8 @@ class LeftOut(UserWarning):
 def find_runs(out: str | Path, name: str) -> tuple[list[Run], list[str]]:
     """
     The finished runs of an experiment, and what was left out: folders with a marker (``run.json``) that are
-    damaged (see :func:`~sb3_npg.experiments.execution.run_damage`: a model cut short, no events, ...) or not runs
-    of this folder.
+    damaged (see :func:`~sb3_npg.experiments.execution.run_damage`: a model cut short, no events, ...), that lack
+    files of their evaluations, or that are not runs of this folder.
 
     :param out: the results folder
     :param name: the experiment
@@ -132,7 +132,14 @@ def find_runs(out: str | Path, name: str) -> tuple[list[Run], list[str]]:
             left_out.append(f"{run_dir} is damaged: {damage}; it is left out ({redo})")
             continue
         spec = RunSpec.from_dict(read_marker(run_dir)["spec"])  # type: ignore[index]  (readable: not damaged)
-        if run_dir.name != spec.run_id or run_state(spec, out) != "done":
+        state = run_state(spec, out) if run_dir.name == spec.run_id else "foreign"
+        if state == "unevaluated":  # its own spec, so only evaluation files are missing
+            left_out.append(
+                f"{run_dir} lacks files of its evaluations ({', '.join(pending_evaluations(spec, run_dir))}): it is "
+                f"left out (`python -m sb3_npg.experiments run {name} ...` evaluates it again, its model kept)"
+            )
+            continue
+        if state != "done":
             left_out.append(f"{run_dir} holds the run {spec.run_id}, not a finished run of its folder: it is left out")
             continue
         runs.append(Run(spec, run_dir, read_scalars(event_folder(run_dir))))
@@ -155,13 +162,18 @@ def load_runs(out: str | Path, name: str) -> list[Run]:
     return runs
 
 
-def _monitor_episodes(run: Run, steps: np.ndarray) -> np.ndarray:
+def monitor_episodes(run_dir: Path, spec: RunSpec, steps: np.ndarray) -> np.ndarray | None:
     """
-    Episodes finished by each global step, from the Monitor files (envs step in lockstep). A run continued from
-    a checkpoint has one zoo folder per part: a part's episodes count from the step it started from up to the
-    step the next part started from (what a part did after that checkpoint was thrown away).
+    Training episodes finished by each global step, from the run's Monitor files (envs step in lockstep). A run
+    continued from a checkpoint has one zoo folder per part: a part's episodes count from the step it started from
+    up to the step the next part started from (what a part did after that checkpoint was thrown away).
+
+    :param run_dir: the run's folder
+    :param spec: the run
+    :param steps: global steps
+    :return: the episode count at each step, or ``None`` when the run has no Monitor file
     """
-    parts = training_parts(run.folder, run.spec)
+    parts = training_parts(run_dir, spec)
     ends = []
     for index, (folder, start) in enumerate(parts):
         stop = parts[index + 1][1] if index + 1 < len(parts) else np.inf
@@ -169,8 +181,15 @@ def _monitor_episodes(run: Run, steps: np.ndarray) -> np.ndarray:
         for path in files:
             part_ends = start + np.cumsum(pd.read_csv(path, skiprows=1)["l"].to_numpy()) * len(files)
             ends.append(part_ends[part_ends <= stop])
-    ends_all = np.sort(np.concatenate(ends)) if ends else np.zeros(0)
-    return np.searchsorted(ends_all, steps, side="right").astype(float)
+    if not ends:
+        return None
+    return np.searchsorted(np.sort(np.concatenate(ends)), steps, side="right").astype(float)
+
+
+def _monitor_episodes(run: Run, steps: np.ndarray) -> np.ndarray:
+    """:func:`monitor_episodes` of a finished run, 0 where it has no Monitor file."""
+    episodes = monitor_episodes(run.folder, run.spec, steps)
+    return np.zeros(len(steps)) if episodes is None else episodes
 
 
 def learning_curve(run: Run) -> pd.DataFrame:
