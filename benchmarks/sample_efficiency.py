@@ -9,6 +9,9 @@ evaluation whose mean return reaches the threshold marks the run's figures. The 
 Wall-clock is the training's own (``train_s``): the evaluations are the race's measurement, not part of either
 algorithm, and they cost the same per step for both (SB3 ``predict``, one PyTorch call per step), so counting them
 would hide the per-step cost of training that differs. The total elapsed time is kept too (``wall_s``).
+The same steps and episodes figures, measured after training from the checkpoints, resumable and in the report, come
+from the runner's race evaluation (``python -m sb3_npg.experiments run table1 --steps 1000000 --save-freq 50000
+--only 'rff__HalfCheetah-v5__*'``); this script is for the training wall-clock, side by side.
 Hyperparameters are read and preprocessed by rl_zoo3's own ``ExperimentManager`` from the config file, so a race
 entry trains exactly what ``sb3-npg-zoo train --algo A --env E -conf zoo_configs/F.yml`` trains. Runs go
 ``--workers`` at a time in separate processes, one torch thread each.

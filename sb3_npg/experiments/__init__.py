@@ -8,7 +8,7 @@ Ray execution and reports beside the paper's numbers::
 Modules: :mod:`~sb3_npg.experiments.grid` (what each experiment runs), :mod:`~sb3_npg.experiments.layout` (the
 results folder's layout), :mod:`~sb3_npg.experiments.execution` (running a grid, resume, Ray),
 :mod:`~sb3_npg.experiments.evaluation` (evaluating a trained run), :mod:`~sb3_npg.experiments.evaluations` (the
-evaluations: final returns, robustness),
+evaluations: final returns, robustness, getting up, the race; :mod:`~sb3_npg.experiments.race`),
 :mod:`~sb3_npg.experiments.results` (the finished runs' scalars and learning curves),
 :mod:`~sb3_npg.experiments.tables`, :mod:`~sb3_npg.experiments.plots` and :mod:`~sb3_npg.experiments.markdown`
 (the reports' parts), :mod:`~sb3_npg.experiments.report` (writing a report), :mod:`~sb3_npg.experiments.paper`
