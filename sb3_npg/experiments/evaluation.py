@@ -19,11 +19,21 @@ import dataclasses
 import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sb3_npg.experiments.evaluations import EVAL_SEED, Context, frozen_env, get_evaluation
 from sb3_npg.experiments.grid import RunSpec, algorithm_class
-from sb3_npg.experiments.layout import EVALUATION_FILE, SPEC_FILE, model_path, vecnormalize_path, write_json
+from sb3_npg.experiments.layout import (
+    EVALUATION_FILE,
+    SPEC_FILE,
+    model_path,
+    read_marker,
+    vecnormalize_path,
+    write_json,
+)
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.vec_env import VecEnv
 
 __all__ = ["EVAL_SEED", "add_evaluations", "evaluate_run", "load_spec", "read_evaluation"]
 
@@ -91,8 +101,13 @@ def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dic
         before = spec
         spec = add_evaluations(spec, names)
         previous = read_evaluation(run_dir) or {}
-        # An evaluation.json written before it listed its evaluations holds those of the spec it was made with.
-        done = set(previous.get("evaluated", before.evaluations if previous else ()))
+        # An evaluation.json written before it listed its evaluations holds those of the run it finished (the
+        # marker's spec; the runner may have rewritten spec.json since).
+        try:
+            made_with = RunSpec.from_dict(read_marker(run_dir)["spec"]).evaluations  # type: ignore[index]
+        except (TypeError, ValueError, KeyError, AttributeError):  # no marker, or not a readable one
+            made_with = before.evaluations
+        done = set(previous.get("evaluated", made_with if previous else ()))
         names = [name for name in spec.evaluations if name in names]
     else:
         done, names = set(), list(spec.evaluations)
@@ -112,7 +127,7 @@ def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dic
     if spec != load_spec(run_dir):
         write_json(run_dir / SPEC_FILE, spec.to_dict())
 
-    def make_env(env_id: str) -> Any:
+    def make_env(env_id: str) -> VecEnv:
         return frozen_env(env_id, statistics)
 
     context = Context(spec, run_dir, model, make_env, normalized=statistics is not None)
