@@ -1,7 +1,9 @@
 """
 The README's literal call, ``NPG(policy, env_id, seed=s).learn(steps)`` with nothing else, over seeds: train, save
 ``model.zip`` alone (no VecNormalize file), then measure it with ``python -m simplepol_envs.getup`` (20 lying and
-20 standing starts, mean actions). Prints one line per seed, the worst seed first, and "seeds meeting / seeds run".
+20 standing starts, mean actions) on a task with lying starts, or by its mean-action return over 20 episodes
+(reset seeds 0-19, as the shipped policies are measured) on any other env, such as the stock ``Hopper-v5``. Prints
+one line per seed, the worst seed first, and "seeds meeting / seeds run".
 
 A stopped run continues from its newest checkpoint (every ``--save-freq`` steps) when the same command is run again;
 a finished one (its ``model.zip`` exists) is only evaluated. Example::
@@ -9,7 +11,13 @@ a finished one (its ``model.zip`` exists) is only evaluated. Example::
     python benchmarks/literal_call.py --policy RFFPolicy --seeds 0 1 2 3 4 --steps 2000000 --out results/literal
 
 ``--npg-kwargs delta:0.05`` (rl-zoo's ``k:v`` syntax) tries another default: the call becomes
-``NPG(policy, env_id, seed=s, delta=0.05)``, everything else unchanged.
+``NPG(policy, env_id, seed=s, delta=0.05)``, everything else unchanged. What NPG's defaults cost on a stock task,
+against the previous ones::
+
+    python benchmarks/literal_call.py --env Hopper-v5 --seeds 0 1 2 --steps 1000000 --out results/defaults/new
+    python benchmarks/literal_call.py --env Hopper-v5 --seeds 0 1 2 --steps 1000000 --out results/defaults/old \
+        --npg-kwargs n_steps:4096 gamma:0.995 gae_lambda:0.97 delta:0.05 \
+        "policy_kwargs:dict(normalize_observations=False)"
 """
 
 from __future__ import annotations
@@ -73,12 +81,30 @@ def getup(model: Path, env_id: str) -> dict[str, float]:
     return pd.read_csv(model.parent / "getup.csv").iloc[0].to_dict()
 
 
+#: Episodes of the mean-action return on an env without lying starts (reset seeds 0, 1, ...).
+RETURN_EPISODES = 20
+
+
+def mean_return(model: Path, env_id: str) -> dict[str, float]:
+    """:return: the mean-action return of ``RETURN_EPISODES`` episodes of ``env_id`` (its mean and std)"""
+    import numpy as np
+
+    from sb3_npg import NPG
+    from sb3_npg.pretrained.measure import episode_returns
+
+    returns = episode_returns(NPG.load(model, device="cpu"), env_id, range(RETURN_EPISODES))
+    return {"episodes": RETURN_EPISODES, "return_mean": float(np.mean(returns)), "return_std": float(np.std(returns))}
+
+
 def one_seed(
     policy: str, env_id: str, seed: int, steps: int, out: Path, save_freq: int, npg_kwargs: dict[str, Any]
 ) -> dict[str, float]:
+    from sb3_npg.pretrained.measure import has_getup
+
     run = out / f"{policy}_seed{seed}"
     model = train(policy, env_id, seed, steps, run, save_freq, npg_kwargs)
-    return {"policy": policy, "seed": seed, **getup(model, env_id)}
+    figures = getup(model, env_id) if has_getup(env_id) else mean_return(model, env_id)
+    return {"policy": policy, "seed": seed, **figures}
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -92,6 +118,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--min-up", type=float, default=0.9, help="goal: share of lying starts up within 2 s")
     parser.add_argument("--min-speed", type=float, default=1.2, help="goal: speed from standing (m/s)")
     parser.add_argument("--min-ratio", type=float, default=0.8, help="goal: speed once up / speed from standing")
+    parser.add_argument(
+        "--min-return",
+        type=float,
+        default=None,
+        help="goal on an env without lying starts: mean-action return (default: the paper's Table 2 threshold)",
+    )
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument(
         "--npg-kwargs", nargs="+", action=StoreDict, default={}, help="candidate defaults as k:v (rl-zoo syntax)"
@@ -106,19 +138,41 @@ def main(argv: Sequence[str] | None = None) -> None:
             for policy, seed in jobs
         ]
         table = pd.DataFrame([future.result() for future in futures])
-    table["meets"] = (
-        (table["up_share"] >= args.min_up)
-        & (table["speed_standing"] >= args.min_speed)
-        & (table["ratio"] >= args.min_ratio)
-    )
-    table = table.sort_values(["policy", "speed_standing"])  # the worst seed first
     pd.set_option("display.width", 200)
+    if "return_mean" in table:
+        report_returns(table, args.env, args.min_return)
+    else:
+        report_getup(table, args.min_up, args.min_speed, args.min_ratio)
     table.to_csv(args.out / "literal_call.csv", index=False)
+
+
+def report_getup(table: pd.DataFrame, min_up: float, min_speed: float, min_ratio: float) -> None:
+    """Mark and print the seeds that meet the get-up goal, the worst seed first."""
+    table["meets"] = (
+        (table["up_share"] >= min_up) & (table["speed_standing"] >= min_speed) & (table["ratio"] >= min_ratio)
+    )
+    table.sort_values(["policy", "speed_standing"], inplace=True)  # the worst seed first
     print(table[["policy", "seed", "up_share", "time_to_up", "speed_after_up", "speed_standing", "ratio", "meets"]])
     for policy, rows in table.groupby("policy"):
         print(
             f"{policy}: {int(rows['meets'].sum())} / {len(rows)} seeds meet the goal; worst speed from standing "
             f"{rows['speed_standing'].min():.2f} m/s, median {rows['speed_standing'].median():.2f} m/s"
+        )
+
+
+def report_returns(table: pd.DataFrame, env_id: str, min_return: float | None) -> None:
+    """Mark and print the seeds whose mean-action return meets ``min_return``, the worst seed first."""
+    from sb3_npg.experiments.paper import THRESHOLDS
+
+    goal = min_return if min_return is not None else THRESHOLDS.get(env_id)
+    table["meets"] = table["return_mean"] >= goal if goal is not None else float("nan")
+    table.sort_values(["policy", "return_mean"], inplace=True)  # the worst seed first
+    print(table[["policy", "seed", "return_mean", "return_std", "meets"]])
+    for policy, rows in table.groupby("policy"):
+        reached = f"{int(rows['meets'].sum())} / {len(rows)} seeds reach {goal:g}; " if goal is not None else ""
+        print(
+            f"{policy}: {reached}worst mean-action return {rows['return_mean'].min():.1f}, "
+            f"median {rows['return_mean'].median():.1f}"
         )
 
 
