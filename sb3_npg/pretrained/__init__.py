@@ -11,9 +11,9 @@ Trained policies shipped with sb3-npg as package data. One call loads one, ready
     action, _ = model.predict(observation, deterministic=True)
 
 :func:`available` lists the shipped policies with their figures (:class:`PretrainedPolicy`: how each was trained,
-its mean-action return, its get-up figures, its :class:`Check`), :func:`path` gives a zip's path and
-:func:`measure_check` repeats an entry's check. ``simplepol-play SimpleHopperDiverse-v0`` plays the shipped policy
-(:func:`shipped_model` is what the simplepol commands find through the entry point group
+its mean-action return, its get-up figures, its :class:`TurnBack`, its :class:`Check`), :func:`path` gives a zip's
+path and :func:`measure_check` repeats an entry's check. ``simplepol-play SimpleHopperDiverse-v0`` plays the shipped
+policy (:func:`shipped_model` is what the simplepol commands find through the entry point group
 ``simplepol_envs.pretrained``). ``python -m sb3_npg.pretrained add ...`` adds one and ``... gallery`` re-measures
 them all and rebuilds the README's table (see :mod:`sb3_npg.pretrained.__main__`).
 """
@@ -36,6 +36,7 @@ from sb3_npg.pretrained.catalog import (
     Evaluation,
     GetUp,
     PretrainedPolicy,
+    TurnBack,
     read_catalog,
 )
 
@@ -80,6 +81,7 @@ def table() -> pd.DataFrame:
     rows = []
     for entry in available():
         getup = dataclasses.asdict(entry.getup) if entry.getup is not None else {}
+        turn = dataclasses.asdict(entry.turn) if entry.turn is not None else {}
         rows.append(
             {
                 "env_id": entry.env_id,
@@ -90,6 +92,8 @@ def table() -> pd.DataFrame:
                 "return_std": entry.evaluation.return_std,
                 **{name: getup.get(name) for name in ("up_share", "time_to_up", "speed_after_up", "speed_standing")},
                 "ratio": getup.get("ratio"),
+                **{f"turn_{name}": turn.get(name) for name in ("angle", "distance_unturned", "distance_turned")},
+                "turn_ratio": turn.get("ratio"),
                 "check_steps": entry.check.steps,
                 "check_return_mean": entry.check.return_mean,
                 "check_rel_tol": entry.check.rel_tol,
@@ -211,6 +215,7 @@ __all__ = [
     "Evaluation",
     "GetUp",
     "PretrainedPolicy",
+    "TurnBack",
     "available",
     "find",
     "load",

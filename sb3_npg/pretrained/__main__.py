@@ -13,8 +13,8 @@
   ``--out`` and rewrite the README's table between ``<!-- pretrained:begin -->`` and ``<!-- pretrained:end -->``.
 
 ``--dir`` names another catalog folder than the package's own (``sb3_npg/pretrained``, where a source checkout
-writes); ``--episodes``, ``--check-episodes``, ``--check-steps`` and ``--getup-episodes`` change the measurements
-(default 20, 3, 200, 20).
+writes); ``--episodes``, ``--check-episodes``, ``--check-steps``, ``--getup-episodes`` and ``--turn-episodes`` change
+the measurements (default 20, 3, 200, 20, 5).
 """
 
 from __future__ import annotations
@@ -42,11 +42,13 @@ from sb3_npg.pretrained.catalog import (
     read_catalog,
     write_catalog,
 )
+from sb3_npg.pretrained.gallery import angle_text, turned
 from sb3_npg.pretrained.measure import (
     CHECK_EPISODES,
     CHECK_STEPS,
     EVALUATION_EPISODES,
     GETUP_EPISODES,
+    TURN_EPISODES,
     measure,
     run_check,
 )
@@ -178,13 +180,20 @@ def figures(env_id: str, zip_path: Path, args: argparse.Namespace) -> dict[str, 
     """
     :param env_id: the env id of the entry
     :param zip_path: its zip, as shipped
-    :param args: the command line (``--episodes``, ``--check-episodes``, ``--check-steps``, ``--getup-episodes``)
+    :param args: the command line (``--episodes``, ``--check-episodes``, ``--check-steps``, ``--getup-episodes``,
+        ``--turn-episodes``)
     :return: the fields of a catalog entry that the zip gives, measured now: ``sha256``, ``num_timesteps``,
-        ``evaluation``, ``check``, ``getup``
+        ``evaluation``, ``check``, ``getup``, ``turn``
     """
     model = _load_npg(zip_path)
-    evaluation, check, getup = measure(
-        model, env_id, args.episodes, args.check_episodes, args.getup_episodes, check_steps=args.check_steps
+    evaluation, check, getup, turn = measure(
+        model,
+        env_id,
+        args.episodes,
+        args.check_episodes,
+        args.getup_episodes,
+        check_steps=args.check_steps,
+        turn_episodes=args.turn_episodes,
     )
     return {
         "sha256": sha256(zip_path),
@@ -192,6 +201,7 @@ def figures(env_id: str, zip_path: Path, args: argparse.Namespace) -> dict[str, 
         "evaluation": evaluation,
         "check": check,
         "getup": getup,
+        "turn": turn,
     }
 
 
@@ -207,6 +217,8 @@ def describe(entry: PretrainedPolicy) -> str:
             f"; up {getup.up_share:.0%} within {getup.within:g} s, {getup.speed_after_up:.2f} m/s once up, "
             f"{getup.speed_standing:.2f} m/s from standing"
         )
+    if entry.turn is not None:
+        text += f"; after a +-{angle_text(entry.turn.angle)} turn {turned(entry.turn)}"
     recorded = entry.check
     return text + f"; check {_figures(recorded.figures)} over {recorded.steps} steps (rel_tol {recorded.rel_tol:g})"
 
@@ -463,6 +475,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive_int,
         default=GETUP_EPISODES,
         help="lying and standing starts of the get-up figures (default: 20)",
+    )
+    measuring.add_argument(
+        "--turn-episodes",
+        type=positive_int,
+        default=TURN_EPISODES,
+        help=f"episodes per angle of the turn-back (default: {TURN_EPISODES})",
     )
     commands = parser.add_subparsers(dest="action", required=True, metavar="{list,check,add,gallery}")
     listing = commands.add_parser("list", parents=[common], help="the shipped policies and their figures")

@@ -2,7 +2,8 @@
 The catalog of the shipped policies: ``catalog.json`` in the folder of :mod:`sb3_npg.pretrained`, one entry per env
 and policy kind, the zips in its ``models/`` folder. An entry says how the policy was trained (seed, commit, command,
 steps) and what it measured (its mean-action return, the get-up figures of ``python -m simplepol_envs.getup`` on
-the tasks with lying starts, and a short :class:`Check` that a fresh install can repeat).
+the tasks with lying starts, the turn-back of Figure 5's turn test on the tasks whose body can turn, and a short
+:class:`Check` that a fresh install can repeat).
 
 The JSON mirrors the dataclasses (``dataclasses.asdict``, a tuple as a list); a figure that is not a number (a NaN
 time to get up when the policy never got up) is written as ``null``.
@@ -168,6 +169,30 @@ class GetUp:
 
 
 @dataclass(frozen=True)
+class TurnBack:
+    """
+    Whether a policy turns back to its desired direction (+x) after its heading is changed: Figure 5's turn test
+    (:func:`simplepol_envs.robustness.evaluate_robustness`, mean actions) on the task's Peaked configuration (the
+    stock start facing +x), the body turned about the vertical by ``angle`` and by ``-angle`` at 2 s, ``episodes``
+    episodes per angle (and as many unturned), reset with seeds ``seed``, ``seed + 1``, ...
+
+    :param episodes: episodes per angle
+    :param seed: seed of the first reset
+    :param angle: the turn (rad)
+    :param distance_unturned: the mean distance along +x over an unturned episode (m)
+    :param distance_turned: the mean over the episodes turned by ``angle`` and by ``-angle`` (m)
+    :param ratio: ``distance_turned / distance_unturned`` (NaN when the latter is 0)
+    """
+
+    episodes: int
+    seed: int
+    angle: float
+    distance_unturned: float
+    distance_turned: float
+    ratio: float
+
+
+@dataclass(frozen=True)
 class PretrainedPolicy:
     """
     One shipped policy.
@@ -184,6 +209,7 @@ class PretrainedPolicy:
     :param evaluation: its mean-action return
     :param check: the short evaluation a fresh install repeats
     :param getup: the get-up figures (``None`` for a task without lying starts)
+    :param turn: the turn-back (``None`` for a task whose body cannot turn; a catalog entry without it reads so)
     """
 
     env_id: str
@@ -198,6 +224,7 @@ class PretrainedPolicy:
     evaluation: Evaluation
     check: Check
     getup: GetUp | None = None
+    turn: TurnBack | None = None
 
     @property
     def policy_class(self) -> str:
@@ -229,6 +256,8 @@ class PretrainedPolicy:
                 f"episode, got {check.episodes} episode(s), {check.steps} step(s), {len(check.returns)} return(s), "
                 f"{len(check.action_energies)} action energies"
             )
+        if entry.turn is not None and entry.turn.episodes < 1:
+            raise ValueError(f"{where}.turn: needs at least 1 episode per angle, got {entry.turn.episodes}")
         if entry.policy not in KINDS:
             raise ValueError(f"{where}: policy {entry.policy!r} is not a kind of policy: expected one of {list(KINDS)}")
         if Path(entry.file).name != entry.file or not entry.file.endswith(".zip"):

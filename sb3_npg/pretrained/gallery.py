@@ -1,7 +1,8 @@
 """
 The gallery of the shipped policies: a filmstrip per policy of a Diverse task (:mod:`simplepol_envs.filmstrip`'s
 functions; from a lying start where the task has them, else from one of the env's own starts) and the README's table
-of their figures, written between the marker comments :data:`BEGIN` and :data:`END`.
+of their figures (the turn-back's column only once a policy has one), written between the marker comments
+:data:`BEGIN` and :data:`END`.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import simplepol_envs
-from sb3_npg.pretrained.catalog import PretrainedPolicy
-from sb3_npg.pretrained.measure import GETUP_CONFIGURATION
+from sb3_npg.pretrained.catalog import PretrainedPolicy, TurnBack
+from sb3_npg.pretrained.measure import GETUP_CONFIGURATION, TURN_CONFIGURATION, TURN_TIME
 
 #: The README's table is the text between these two lines.
 BEGIN = "<!-- pretrained:begin -->"
@@ -99,16 +100,36 @@ def _number(value: float, text: str) -> str:
     return "n/a" if math.isnan(value) else text
 
 
+def angle_text(angle: float) -> str:
+    """:return: an angle as a fraction of pi where it is one (``pi/2``), else in radians (``1.2 rad``)"""
+    for denominator in range(1, 13):
+        if math.isclose(angle * denominator, math.pi):
+            return "pi" if denominator == 1 else f"pi/{denominator}"
+    return f"{angle:.3g} rad"
+
+
+def turned(turn: TurnBack) -> str:
+    """:return: how far a policy goes after a turn, against unturned (``92% of unturned (143 m)``)"""
+    share = _number(turn.ratio, f"{turn.ratio:.0%}")
+    return f"{share} of unturned ({turn.distance_unturned:.0f} m)"
+
+
 def markdown(entries: Sequence[PretrainedPolicy], images: Mapping[tuple[str, str], str]) -> str:
     """
     :param entries: the shipped policies
     :param images: ``(env_id, policy)`` -> the path of its filmstrip relative to the README, for those that have one
-    :return: the README's gallery: the table of figures, how each was trained, the filmstrips
+    :return: the README's gallery: the table of figures, how each was trained, the filmstrips; the turn-back's column
+        only where a policy has one
     """
-    lines = [
+    turns = [entry.turn for entry in entries if entry.turn is not None]
+    angles = "/".join(sorted({angle_text(turn.angle) for turn in turns}))
+    header = (
         "| env | policy | load | return (mean actions) | up within 2 s of a lying start | time to get up "
-        "| speed once up | speed from standing |",
-        "|---|---|---|---|---|---|---|---|",
+        "| speed once up | speed from standing |"
+    )
+    lines = [
+        header + (f" after a +-{angles} turn |" if turns else ""),
+        "|---|---|---|---|---|---|---|---|" + ("---|" if turns else ""),
     ]
     for entry in entries:
         evaluation, getup = entry.evaluation, entry.getup
@@ -123,6 +144,8 @@ def markdown(entries: Sequence[PretrainedPolicy], images: Mapping[tuple[str, str
                 _number(getup.speed_after_up, f"{getup.speed_after_up:.2f} m/s"),
                 _number(getup.speed_standing, f"{getup.speed_standing:.2f} m/s"),
             ]
+        if turns:
+            row.append("" if entry.turn is None else turned(entry.turn))
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
     episodes = sorted({entry.evaluation.episodes for entry in entries})
@@ -131,6 +154,14 @@ def markdown(entries: Sequence[PretrainedPolicy], images: Mapping[tuple[str, str
     if starts:
         counts = "/".join(map(str, starts))
         note += f"; get-up: `python -m simplepol_envs.getup`, {counts} lying and as many standing starts"
+    if turns:
+        counts = "/".join(map(str, sorted({turn.episodes for turn in turns})))
+        seeds = "/".join(map(str, sorted({turn.seed for turn in turns})))
+        note += (
+            f"; turn: Figure 5's turn test (`python -m simplepol_envs.robustness`) on the task's "
+            f"{TURN_CONFIGURATION} configuration, its heading turned at {TURN_TIME:g} s, distance along +x over the "
+            f"episode, {counts} episodes per angle (reset seeds from {seeds})"
+        )
     lines += [note + ". Trained by:", ""]
     for entry in entries:
         lines.append(

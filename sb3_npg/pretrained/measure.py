@@ -1,8 +1,9 @@
 """
 What a shipped policy is measured by: its mean-action return on the registered env (:func:`episode_returns`), the
 short :class:`~sb3_npg.pretrained.catalog.Check` a fresh install repeats (:func:`check_tolerance` states how close
-a new measurement must come) and, on the Diverse tasks with lying starts, the get-up figures of
-``python -m simplepol_envs.getup`` (:func:`getup_figures`, which needs the ``plots`` extra).
+a new measurement must come), on the Diverse tasks with lying starts the get-up figures of
+``python -m simplepol_envs.getup`` (:func:`getup_figures`) and on the Diverse tasks whose body can turn the
+turn-back of Figure 5's turn test (:func:`turn_figures`); both need the ``plots`` extra.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Any
 import numpy as np
 
 import simplepol_envs
-from sb3_npg.pretrained.catalog import Check, CheckFigures, Evaluation, GetUp
+from sb3_npg.pretrained.catalog import Check, CheckFigures, Evaluation, GetUp, TurnBack
 
 #: Episodes of the evaluation (seeds 0, 1, ...), of the check (the evaluation's first seeds) and lying (and as many
 #: standing) starts of the get-up figures, as ``python -m simplepol_envs.getup`` runs by default.
@@ -29,8 +30,17 @@ GETUP_EPISODES = 20
 CHECK_STEPS = 200
 #: Seconds a lying start has to get up (``simplepol_envs.getup``'s default).
 GETUP_WITHIN = 2.0
-#: The configuration whose policies get the get-up figures (and a filmstrip in the gallery).
+#: The configuration whose policies get the get-up figures and the turn-back (and a filmstrip in the gallery).
 GETUP_CONFIGURATION = "Diverse"
+#: The turn-back as the Diverse Ant's results measured it (docs/results): 5 episodes per angle, reset seeds 10000,
+#: 10001, ... (not the evaluation's, so that the figures compare with those results), turned by +-pi/2 at 2 s: the
+#: largest turn of Figure 5, the one the goal names (after a heading change of +-pi/2 the policy turns back).
+TURN_EPISODES = 5
+TURN_SEED = 10000
+TURN_ANGLE = math.pi / 2
+TURN_TIME = 2.0
+#: The configuration the turn is measured on: the stock start facing +x, so that only the turn changes the heading.
+TURN_CONFIGURATION = "Peaked"
 #: The check's tolerance comes from the returns of :data:`CHECK_REPEATS` runs of the check with Gaussian noise of
 #: this standard deviation on the raw observations (the float32 resolution of an observation of about 10): how much
 #: a platform's last bits may move them.
@@ -171,6 +181,56 @@ def getup_figures(model: Any, env_id: str, episodes: int = GETUP_EPISODES, seed:
     return GetUp(episodes=episodes, seed=seed, within=GETUP_WITHIN, ratio=float(summary["ratio"]), **figures)
 
 
+def has_turn(env_id: str) -> bool:
+    """
+    :param env_id: a gymnasium id
+    :return: whether its policies get the turn-back: the :data:`GETUP_CONFIGURATION` of a task whose body can turn
+        (:func:`simplepol_envs.perturbations.can_turn`)
+    """
+    try:
+        task, configuration = simplepol_envs.split_env_id(env_id)
+    except ValueError:
+        return False
+    if configuration != GETUP_CONFIGURATION:
+        return False
+    from simplepol_envs.perturbations import can_turn
+
+    env = simplepol_envs.make(simplepol_envs.env_id(task, TURN_CONFIGURATION))
+    try:
+        return can_turn(env)
+    finally:
+        env.close()
+
+
+def turn_figures(model: Any, env_id: str, episodes: int = TURN_EPISODES, seed: int = TURN_SEED) -> TurnBack | None:
+    """
+    :param model: the model
+    :param env_id: the env id (a Diverse one)
+    :param episodes: episodes per angle (0, :data:`TURN_ANGLE` and its opposite)
+    :param seed: seed of the first reset of each angle
+    :return: the turn-back (:func:`simplepol_envs.robustness.evaluate_robustness` on the task's
+        :data:`TURN_CONFIGURATION`, mean actions), or ``None`` when :func:`has_turn` says the env has none
+    """
+    if not has_turn(env_id):
+        return None
+    from simplepol_envs.robustness import evaluate_robustness
+
+    task, _ = simplepol_envs.split_env_id(env_id)
+    rows = evaluate_robustness(
+        model,
+        simplepol_envs.env_id(task, TURN_CONFIGURATION),
+        magnitudes=(0.0, TURN_ANGLE, -TURN_ANGLE),
+        perturbation="turn",
+        n_episodes=episodes,
+        perturb_time=TURN_TIME,
+        seed=seed,
+    )
+    unturned = float(rows.loc[rows["magnitude"] == 0.0, "distance"].mean())
+    turned = float(rows.loc[rows["magnitude"] != 0.0, "distance"].mean())
+    ratio = turned / unturned if unturned != 0 else math.nan
+    return TurnBack(episodes, seed, TURN_ANGLE, distance_unturned=unturned, distance_turned=turned, ratio=ratio)
+
+
 def measure(
     model: Any,
     env_id: str,
@@ -179,7 +239,8 @@ def measure(
     getup_episodes: int = GETUP_EPISODES,
     seed: int = 0,
     check_steps: int = CHECK_STEPS,
-) -> tuple[Evaluation, Check, GetUp | None]:
+    turn_episodes: int = TURN_EPISODES,
+) -> tuple[Evaluation, Check, GetUp | None, TurnBack | None]:
     """
     Every figure of a catalog entry.
 
@@ -190,13 +251,16 @@ def measure(
     :param getup_episodes: lying and standing starts of the get-up figures
     :param seed: seed of the first reset of each
     :param check_steps: steps of each episode of the check
-    :return: the evaluation, the check and the get-up figures (``None`` where :func:`has_getup` says so)
+    :param turn_episodes: episodes per angle of the turn-back (reset with seeds from :data:`TURN_SEED`)
+    :return: the evaluation, the check, the get-up figures and the turn-back (each ``None`` where :func:`has_getup`
+        or :func:`has_turn` says so)
     """
     for name, value in (
         ("episodes", episodes),
         ("check_episodes", check_episodes),
         ("getup_episodes", getup_episodes),
         ("check_steps", check_steps),
+        ("turn_episodes", turn_episodes),
     ):
         if not (isinstance(value, int) and value >= 1):
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
@@ -206,4 +270,5 @@ def measure(
     figures = episode_figures(model, env_id, seeds, steps=check_steps)
     unchecked = Check(check_episodes, seed, check_steps, figures.returns, figures.action_energies, rel_tol=0.0)
     check = dataclasses.replace(unchecked, rel_tol=check_tolerance(model, env_id, unchecked))
-    return evaluation, check, getup_figures(model, env_id, getup_episodes, seed)
+    getup = getup_figures(model, env_id, getup_episodes, seed)
+    return evaluation, check, getup, turn_figures(model, env_id, turn_episodes)
