@@ -67,6 +67,7 @@ def test_every_shipped_zip_is_the_one_measured_and_acts_on_raw_observations(env_
     assert model.num_timesteps == entry.num_timesteps
     diverse = env_id in simplepol_envs.ENV_IDS and simplepol_envs.split_env_id(env_id)[1] == "Diverse"
     assert (entry.getup is not None) == diverse  # get-up figures for the Diverse tasks only
+    assert (entry.turn is not None) == measure.has_turn(env_id)
 
 
 @pytest.mark.slow
@@ -174,6 +175,44 @@ def test_the_package_data_stays_small_and_holds_only_cataloged_zips():
     assert zips == {entry.file for entry in pretrained.available()}
 
 
+@pytest.mark.parametrize("env_id", [*simplepol_envs.ENV_IDS, STOCK_ENV, "Swimmer-v5"])
+def test_the_turn_back_is_measured_on_the_diverse_tasks_whose_body_can_turn(env_id):
+    assert measure.has_turn(env_id) == (env_id in ("SimpleSwimmerDiverse-v0", "SimpleAntDiverse-v0"))
+    assert measure.has_getup(env_id) == (env_id in ("SimpleHopperDiverse-v0", "SimpleWalkerDiverse-v0"))
+
+
+def test_the_turn_back_is_the_one_of_the_ant_results():
+    """5 episodes per angle from seed 10000, +-pi/2 at 2 s: the Diverse Ant's results measured it so."""
+    turn = (measure.TURN_EPISODES, measure.TURN_SEED, measure.TURN_ANGLE, measure.TURN_TIME)
+    assert turn == (5, 10000, np.pi / 2, 2.0)
+    with pytest.raises(ValueError, match="turn_episodes must be an integer >= 1, got 0"):
+        measure.measure(None, "SimpleSwimmerDiverse-v0", turn_episodes=0)
+
+
+def test_the_gallery_and_the_table_show_the_turn_back_only_once_a_policy_has_one(monkeypatch):
+    from sb3_npg.pretrained.__main__ import describe
+    from sb3_npg.pretrained.gallery import markdown
+
+    hopper = pretrained.find("SimpleHopperDiverse-v0", "rff")
+    assert "after a " not in markdown([hopper], {})  # so that the README's table stays as it is until one is shipped
+    swimmer = dataclasses.replace(
+        hopper, env_id="SimpleSwimmerDiverse-v0", file="SimpleSwimmerDiverse-v0_rff.zip", getup=None, turn=a_turn_back()
+    )
+    lines = markdown([hopper, swimmer], {}).split("\n")
+    assert lines[0].endswith("| speed from standing | after a +-pi/2 turn |") and lines[1].count("---") == 9
+    assert lines[2].endswith(" m/s |  |") and lines[3].endswith("|  |  |  |  | 92% of unturned (143 m) |")
+    assert "5 episodes per angle (reset seeds from 10000)" in lines[5]
+    nowhere = dataclasses.replace(swimmer, turn=a_turn_back(distance_unturned=0.0, ratio=np.nan))
+    assert markdown([nowhere], {}).split("\n")[2].endswith("| n/a of unturned (0 m) |")
+    assert "; after a +-pi/2 turn 92% of unturned (143 m); check returns [" in describe(swimmer)
+    assert "after a " not in describe(hopper)
+    monkeypatch.setattr(pretrained, "_catalog", lambda: (hopper, swimmer))
+    rows = pretrained.table().set_index("env_id")
+    turn = ["turn_angle", "turn_distance_unturned", "turn_distance_turned", "turn_ratio"]
+    assert rows.loc["SimpleSwimmerDiverse-v0", turn].tolist() == [np.pi / 2, 143.0, 131.56, 0.92]
+    assert rows.loc["SimpleHopperDiverse-v0", turn].isna().all()
+
+
 def test_the_kinds_are_the_ones_the_simplepol_commands_offer():
     assert tuple(catalog.KINDS) == PRETRAINED_KINDS
 
@@ -193,9 +232,42 @@ def test_the_catalog_round_trips_and_writes_nan_as_null(tmp_path):
     assert catalog.read_catalog(tmp_path / "empty") == []
 
 
+def a_turn_back(**changes: float) -> catalog.TurnBack:
+    """:return: the turn-back of a policy that goes 92% as far after a turn as unturned"""
+    figures = {"distance_unturned": 143.0, "distance_turned": 131.56, "ratio": 0.92}
+    return catalog.TurnBack(episodes=5, seed=10000, angle=np.pi / 2, **{**figures, **changes})
+
+
+def test_an_entry_without_a_turn_back_reads_as_none_and_one_with_it_round_trips(tmp_path):
+    rff = pretrained.find("SimpleHopperDiverse-v0", "rff")
+    assert rff.turn is None  # the package's format-3 entries have no "turn" key
+    catalog.write_catalog(tmp_path, [rff])
+    content = json.loads((tmp_path / catalog.CATALOG_FILE).read_text())
+    assert content["policies"][0].pop("turn") is None
+    (tmp_path / catalog.CATALOG_FILE).write_text(json.dumps(content))
+    assert catalog.read_catalog(tmp_path) == [rff]
+    turning = dataclasses.replace(rff, env_id="SimpleSwimmerDiverse-v0", getup=None, turn=a_turn_back(ratio=np.nan))
+    catalog.write_catalog(tmp_path, [turning])
+    content = json.loads((tmp_path / catalog.CATALOG_FILE).read_text())
+    assert content["format"] == 3 and content["policies"][0]["turn"]["ratio"] is None
+    (back,) = catalog.read_catalog(tmp_path)
+    assert dataclasses.replace(back, turn=None) == dataclasses.replace(turning, turn=None)
+    assert back.turn.distance_unturned == 143.0 and back.turn.angle == np.pi / 2 and np.isnan(back.turn.ratio)
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [
+        (lambda item: item.update(turn=5), r"policies\[0\]\.turn must be a JSON object, got 5"),
+        (lambda item: item.update(turn={"episodes": 5}), r"policies\[0\]\.turn: missing \['angle', 'distance_turned'"),
+        (
+            lambda item: item.update(turn={**dataclasses.asdict(a_turn_back()), "seed": "a"}),
+            r"policies\[0\]\.turn: seed must be int, got 'a'",
+        ),
+        (
+            lambda item: item.update(turn={**dataclasses.asdict(a_turn_back()), "episodes": 0}),
+            r"policies\[0\]\.turn: needs at least 1 episode per angle, got 0",
+        ),
         (lambda item: item.pop("seed"), r"policies\[0\]: missing \['seed'\]"),
         (lambda item: item.update(colour="red"), r"policies\[0\]: unknown field\(s\) \['colour'\]"),
         (lambda item: item.update(steps="many"), r"policies\[0\]: steps must be int, got 'many'"),
@@ -325,7 +397,7 @@ ZOO_CONFIG = """!!python/object/apply:collections.OrderedDict
     - RFFPolicy
 """
 TRAINING = ["--seed", "0", "--commit", "abcdef1", "--command", "sb3-npg-zoo train --algo npg --env Hopper-v5"]
-QUICK = ["--episodes", "2", "--check-episodes", "1", "--getup-episodes", "1"]
+QUICK = ["--episodes", "2", "--check-episodes", "1", "--getup-episodes", "1", "--turn-episodes", "1"]
 
 
 def zoo_run(tmp_path, zoo_models, statistics=True):
@@ -389,6 +461,40 @@ def test_add_folds_a_zoo_runs_statistics_into_one_measured_zip(tmp_path, zoo_mod
     assert [item.steps for item in catalog.read_catalog(folder)] == [1000]
 
 
+@pytest.fixture(scope="module")
+def swimmer_zip(tmp_path_factory):
+    """An NPG model of the Diverse Swimmer trained one iteration, saved."""
+    path = tmp_path_factory.mktemp("swimmer") / "swimmer.zip"
+    NPG("LinearPolicy", "SimpleSwimmerDiverse-v0", n_steps=64, seed=0).learn(64).save(path)
+    return path
+
+
+def expected_turn_back(path, episodes):
+    """:return: the distances along +x of Figure 5's turn test on the Peaked Swimmer: unturned, turned by +-pi/2"""
+    from simplepol_envs.robustness import evaluate_robustness
+
+    model = NPG.load(path, device="cpu")
+    rows = evaluate_robustness(
+        model, "SimpleSwimmerPeaked-v0", [0.0, np.pi / 2, -np.pi / 2], "turn", n_episodes=episodes, seed=10000
+    )
+    distances = [rows.loc[rows["magnitude"] == angle, "distance"] for angle in (0.0, np.pi / 2, -np.pi / 2)]
+    assert all(len(angle) == episodes for angle in distances)
+    return distances[0].mean(), (distances[1].mean() + distances[2].mean()) / 2
+
+
+def test_add_measures_the_turn_back_of_a_diverse_swimmer(tmp_path, swimmer_zip, capsys):
+    folder = tmp_path / "catalog"
+    argv = ["add", "--dir", str(folder), "--model", str(swimmer_zip), "--env", "SimpleSwimmerDiverse-v0", *TRAINING]
+    assert main([*argv, *QUICK, "--episodes", "1", "--no-vecnormalize"]) == 0
+    (entry,) = catalog.read_catalog(folder)
+    assert entry.getup is None and (entry.turn.episodes, entry.turn.seed, entry.turn.angle) == (1, 10000, np.pi / 2)
+    unturned, turned = expected_turn_back(folder / catalog.MODELS_FOLDER / entry.file, 1)
+    assert entry.turn.distance_unturned == pytest.approx(unturned, rel=1e-9)
+    assert entry.turn.distance_turned == pytest.approx(turned, rel=1e-9)
+    assert entry.turn.ratio == pytest.approx(turned / unturned, rel=1e-9)
+    assert "after a +-pi/2 turn " in capsys.readouterr().out
+
+
 def test_add_refuses_what_would_not_act_on_raw_observations_or_does_not_fit(tmp_path, zoo_models, capsys):
     folder = str(tmp_path / "catalog")
     run = zoo_run(tmp_path, zoo_models, statistics=False)
@@ -423,6 +529,7 @@ def test_add_refuses_what_would_not_act_on_raw_observations_or_does_not_fit(tmp_
         (["--env", "Nope-v0"], "argument --env: 'Nope-v0' is not a registered gymnasium id"),
         (["--policy", "mlp"], "argument --policy: Unknown policy kind 'mlp'"),
         (["--episodes", "0"], "argument --episodes: must be an integer >= 1"),
+        (["--turn-episodes", "0"], "argument --turn-episodes: must be an integer >= 1"),
         (["--vecnormalize", "a.pkl", "--no-vecnormalize"], "not allowed with argument --vecnormalize"),
     ],
 )
@@ -442,7 +549,7 @@ def test_add_keeps_the_package_data_under_its_limit(tmp_path, zoo_models, capsys
 
 
 @pytest.mark.slow
-def test_gallery_measures_again_films_and_rewrites_the_readme_table(tmp_path, capsys):
+def test_gallery_measures_again_films_and_rewrites_the_readme_table(tmp_path, swimmer_zip, capsys):
     env_id = "SimpleHopperDiverse-v0"
     model = NPG("LinearPolicy", env_id, n_steps=64, seed=0)
     model.save(tmp_path / "untrained.zip")
@@ -454,19 +561,25 @@ def test_gallery_measures_again_films_and_rewrites_the_readme_table(tmp_path, ca
     argv = ["add", "--dir", str(folder), "--model", str(tmp_path / "model.zip"), "--env", env_id, *TRAINING, *QUICK]
     assert main(argv) == 0
     (added,) = catalog.read_catalog(folder)
-    assert added.getup is not None and added.getup.episodes == 1
+    assert added.getup is not None and added.getup.episodes == 1 and added.turn is None
+    swimmer = ["--model", str(swimmer_zip), "--env", "SimpleSwimmerDiverse-v0", "--no-vecnormalize"]
+    assert main(["add", "--dir", str(folder), *swimmer, *TRAINING, *QUICK]) == 0
     readme = tmp_path / "README.md"
     readme.write_text(f"# Title\n\n{BEGIN}\nold table\n{END}\n\nthe rest\n")
     out = tmp_path / "docs" / "pretrained"
     gallery = ["gallery", "--dir", str(folder), "--readme", str(readme), "--out", str(out)]
     measuring = ["--episodes", "1", "--check-episodes", "2", "--check-steps", "30", "--getup-episodes", "2"]
-    assert main([*gallery, *measuring]) == 0
-    (entry,) = catalog.read_catalog(folder)
+    assert main([*gallery, *measuring, "--turn-episodes", "2"]) == 0
+    entry, turning = catalog.read_catalog(folder)
     assert entry.evaluation.episodes == 1 and entry.getup.episodes == 2 and entry.sha256 == added.sha256
+    assert entry.turn is None and turning.getup is None and turning.turn.episodes == 2
+    unturned, turned = expected_turn_back(folder / catalog.MODELS_FOLDER / turning.file, 2)
+    assert (turning.turn.distance_unturned, turning.turn.distance_turned) == pytest.approx((unturned, turned))
     assert (entry.check.episodes, entry.check.steps, len(entry.check.returns)) == (2, 30, 2)
     assert (out / f"{env_id}_linear.png").is_file()
     text = readme.read_text()
     assert text.startswith(f"# Title\n\n{BEGIN}\n| env | policy |") and text.endswith(f"{END}\n\nthe rest\n")
+    assert "| speed from standing | after a +-pi/2 turn |" in text and "% of unturned (" in text
     assert "old table" not in text and f'`load("{env_id}", policy="linear")`' in text
     assert f"](docs/pretrained/{env_id}_linear.png)" in text and "commit abcdef1" in text
     # A README without its markers stops before anything is measured.
