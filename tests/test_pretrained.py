@@ -491,7 +491,9 @@ def test_add_measures_the_turn_back_of_a_diverse_swimmer(tmp_path, swimmer_zip, 
     unturned, turned = expected_turn_back(folder / catalog.MODELS_FOLDER / entry.file, 1)
     assert entry.turn.distance_unturned == pytest.approx(unturned, rel=1e-9)
     assert entry.turn.distance_turned == pytest.approx(turned, rel=1e-9)
-    assert entry.turn.ratio == pytest.approx(turned / unturned, rel=1e-9)
+    # The share of the unturned distance, where it went forward unturned (this barely trained one may not).
+    ratio = turned / unturned if unturned > 0 else np.nan
+    assert entry.turn.ratio == pytest.approx(ratio, rel=1e-9, nan_ok=True)
     assert "after a +-pi/2 turn " in capsys.readouterr().out
 
 

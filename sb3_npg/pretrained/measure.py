@@ -209,7 +209,8 @@ def turn_figures(model: Any, env_id: str, episodes: int = TURN_EPISODES, seed: i
     :param episodes: episodes per angle (0, :data:`TURN_ANGLE` and its opposite)
     :param seed: seed of the first reset of each angle
     :return: the turn-back (:func:`simplepol_envs.robustness.evaluate_robustness` on the task's
-        :data:`TURN_CONFIGURATION`, mean actions), or ``None`` when :func:`has_turn` says the env has none
+        :data:`TURN_CONFIGURATION`, mean actions; its ratio NaN when the policy does not go forward unturned), or
+        ``None`` when :func:`has_turn` says the env has none
     """
     if not has_turn(env_id):
         return None
@@ -227,7 +228,8 @@ def turn_figures(model: Any, env_id: str, episodes: int = TURN_EPISODES, seed: i
     )
     unturned = float(rows.loc[rows["magnitude"] == 0.0, "distance"].mean())
     turned = float(rows.loc[rows["magnitude"] != 0.0, "distance"].mean())
-    ratio = turned / unturned if unturned != 0 else math.nan
+    # A share of the unturned distance means something only for a policy that goes forward unturned.
+    ratio = turned / unturned if unturned > 0 else math.nan
     return TurnBack(episodes, seed, TURN_ANGLE, distance_unturned=unturned, distance_turned=turned, ratio=ratio)
 
 
