@@ -64,11 +64,10 @@ class NPG(OnPolicyAlgorithm):
     ``theta += sqrt(delta / g^T F^-1 g) F^-1 g`` with ``F`` the empirical Fisher (eq. 4) and ``F^-1 g`` from
     conjugate gradient; then fit the value function on this iteration's returns.
 
-    Value function default: an MLP (``value_function="mlp"`` in ``policy_kwargs``) regressing standardized returns.
-    On Hopper-v5 (NPG-linear, 400k steps, seed 0, ``python benchmarks/value_function.py --steps 400000``) an MLP on
-    raw returns reached a mean-action return of 1366 against 787 for the paper's quadratic least-squares baseline;
-    with standardized targets the MLP then reached the paper's threshold 3120 after 225k steps
-    (``benchmarks/sample_efficiency.py``). The quadratic one is kept (``value_function="quadratic"``) for comparison.
+    Value function default: an MLP (``value_function="mlp"`` in ``policy_kwargs``) regressing standardized returns,
+    because it learned faster than the paper's quadratic least-squares baseline on Hopper-v5
+    (``python benchmarks/value_function.py``; the figures are in docs/results). The quadratic one is kept
+    (``value_function="quadratic"``) for comparison.
 
     Linear and RFF policies roll out in NumPy (no PyTorch call per environment step); values and
     log-likelihoods are computed for the whole batch at the end of the rollout.
@@ -84,9 +83,10 @@ class NPG(OnPolicyAlgorithm):
     :param gae_lambda: GAE lambda. The default 0.95 (TRPO's in rl-zoo; the paper: 0.97), with ``gamma``
     :param delta: normalized step size, ``dtheta^T F dtheta = delta``. The default 0.1 is twice the paper's 0.05
         (the shipped zoo configs keep 0.05): steps of twice the KL, for the default 16384-sample batches, whose
-        gradients are estimated well enough to support them; or a schedule, as SB3's learning rates: a function of
-        the remaining progress (1 at the start of ``learn``, 0 at its end) that returns the iteration's delta (logged
-        as ``train/delta``), such as SB3's ``LinearSchedule(0.05, 0.0, 1.0)`` (the zoo: ``delta: lin_0.05``)
+        gradients are estimated well enough to support them, so that a poor early policy (sitting, on the Diverse
+        Hopper) is left within the budget; or a schedule, as SB3's learning rates: a function of the remaining
+        progress (1 at the start of ``learn``, 0 at its end) that returns the iteration's delta (logged as
+        ``train/delta``), such as SB3's ``LinearSchedule(0.05, 0.0, 1.0)`` (the zoo: ``delta: lin_0.05``)
     :param cg_max_steps: conjugate gradient iterations for ``F^-1 g``; 0 gives the normalized vanilla
         gradient (the paper's REINFORCE curve, Fig. 4b)
     :param cg_damping: damping added to the Fisher's diagonal (the authors' code: 1e-4)
