@@ -90,9 +90,9 @@ def mean_return(model: Path, env_id: str) -> dict[str, float]:
     import numpy as np
 
     from sb3_npg import NPG
-    from sb3_npg.pretrained.measure import episode_returns
+    from sb3_npg.pretrained.measure import episode_figures
 
-    returns = episode_returns(NPG.load(model, device="cpu"), env_id, range(RETURN_EPISODES))
+    returns = episode_figures(NPG.load(model, device="cpu"), env_id, range(RETURN_EPISODES)).returns
     return {"episodes": RETURN_EPISODES, "return_mean": float(np.mean(returns)), "return_std": float(np.std(returns))}
 
 

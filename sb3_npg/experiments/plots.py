@@ -6,6 +6,7 @@ the race's mean-action return at each checkpoint.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -30,6 +31,25 @@ def _mean_curve(group: pd.DataFrame, x: str) -> tuple[np.ndarray, np.ndarray, np
     grid = grid[grid <= end]
     values = np.array([np.interp(grid, table[x].to_numpy(), table["return"].to_numpy()) for table in per_seed])
     return grid, values.mean(axis=0), values.std(axis=0)
+
+
+def _label_panel(axis: Any, env: str, xlabel: str, ylabel: str, threshold: float | None) -> None:
+    """Title, axis labels, grid and legend of one env's panel; the paper's threshold as a dashed line if given."""
+    if threshold is not None:
+        axis.axhline(threshold, color="gray", linestyle="--", linewidth=1, label="paper threshold")
+    axis.set_title(env)
+    axis.set_xlabel(xlabel)
+    axis.set_ylabel(ylabel)
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=7)
+
+
+def _finish(figure: Figure, axes: np.ndarray, used: int) -> Figure:
+    """Hide the panels after the first ``used`` and tighten the layout."""
+    for axis in list(axes.flat)[used:]:
+        axis.set_visible(False)
+    figure.tight_layout()
+    return figure
 
 
 def plot_curves(
@@ -63,17 +83,10 @@ def plot_curves(
             label = f"{labels[variant.name]} ({seeds} seed{'s' * (seeds > 1)})"
             axis.plot(grid, mean, marker="o" if len(grid) <= 20 else None, markersize=3, label=label)
             axis.fill_between(grid, mean - std, mean + std, alpha=0.2)
-        if thresholds and env in thresholds:
-            axis.axhline(thresholds[env], color="gray", linestyle="--", linewidth=1, label="paper threshold")
-        axis.set_title(env)
-        axis.set_xlabel("timesteps" if x == "step" else "episodes")
-        axis.set_ylabel("training return (sampled actions)")
-        axis.grid(alpha=0.3)
-        axis.legend(fontsize=7)
-    for axis in list(axes.flat)[len(envs) :]:
-        axis.set_visible(False)
-    figure.tight_layout()
-    return figure
+        threshold = thresholds.get(env) if thresholds else None
+        xlabel = "timesteps" if x == "step" else "episodes"
+        _label_panel(axis, env, xlabel, "training return (sampled actions)", threshold)
+    return _finish(figure, axes, len(envs))
 
 
 def plot_robustness(summary: pd.DataFrame) -> Figure:
@@ -120,14 +133,11 @@ def plot_race(rows: pd.DataFrame, summary: pd.DataFrame) -> Figure:
             color = f"C{variants.index(variant)}"
             axis.plot(curve["steps"], curve["return_mean"], color=color, marker="o", markersize=3, label=label)
         threshold = summary.loc[summary["env"] == env, "threshold"]
-        if len(threshold):
-            axis.axhline(float(threshold.iloc[0]), color="gray", linestyle="--", linewidth=1, label="paper threshold")
-        axis.set_title(env)
-        axis.set_xlabel("timesteps")
-        axis.set_ylabel("mean-action return at a checkpoint")
-        axis.grid(alpha=0.3)
-        axis.legend(fontsize=7)
-    for axis in list(axes.flat)[len(envs) :]:
-        axis.set_visible(False)
-    figure.tight_layout()
-    return figure
+        _label_panel(
+            axis,
+            env,
+            "timesteps",
+            "mean-action return at a checkpoint",
+            float(threshold.iloc[0]) if len(threshold) else None,
+        )
+    return _finish(figure, axes, len(envs))

@@ -1,5 +1,5 @@
 """
-What a shipped policy is measured by: its mean-action return on the registered env (:func:`episode_returns`), the
+What a shipped policy is measured by: its mean-action return on the registered env (:func:`episode_figures`), the
 short :class:`~sb3_npg.pretrained.catalog.Check` a fresh install repeats (:func:`check_tolerance` states how close
 a new measurement must come), on the Diverse tasks with lying starts the get-up figures of
 ``python -m simplepol_envs.getup`` (:func:`getup_figures`) and on the Diverse tasks whose body can turn the
@@ -92,20 +92,6 @@ def episode_figures(
     finally:
         env.close()
     return CheckFigures(tuple(returns), tuple(energies))
-
-
-def episode_returns(
-    model: Any,
-    env_id: str,
-    seeds: Iterable[int],
-    noise: float = 0.0,
-    noise_seed: int = 0,
-    steps: int | None = None,
-) -> list[float]:
-    """
-    :return: the returns of :func:`episode_figures` (same parameters)
-    """
-    return list(episode_figures(model, env_id, seeds, noise, noise_seed, steps).returns)
 
 
 def run_check(model: Any, env_id: str, check: Check) -> CheckFigures:
@@ -266,7 +252,7 @@ def measure(
     ):
         if not (isinstance(value, int) and value >= 1):
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    returns = episode_returns(model, env_id, range(seed, seed + episodes))
+    returns = episode_figures(model, env_id, range(seed, seed + episodes)).returns
     evaluation = Evaluation(episodes, seed, float(np.mean(returns)), float(np.std(returns)))
     seeds = range(seed, seed + check_episodes)
     figures = episode_figures(model, env_id, seeds, steps=check_steps)
