@@ -65,8 +65,11 @@ def test_every_shipped_zip_is_the_one_measured_and_acts_on_raw_observations(env_
     model = pretrained.load(env_id, kind)
     assert isinstance(model, NPG) and type(model.policy).__name__ == entry.policy_class
     assert model.num_timesteps == entry.num_timesteps
+    # The Diverse tasks' own figures: the get-up for the Hopper and Walker, the turn-back for the Swimmer and Ant.
+    assert (entry.getup is not None) == measure.has_getup(env_id)
+    assert (entry.turn is not None) == measure.has_turn(env_id)
     diverse = env_id in simplepol_envs.ENV_IDS and simplepol_envs.split_env_id(env_id)[1] == "Diverse"
-    assert (entry.getup is not None) == diverse  # get-up figures for the Diverse tasks only
+    assert diverse == (entry.getup is not None or entry.turn is not None)
     assert (entry.turn is not None) == measure.has_turn(env_id)
 
 
