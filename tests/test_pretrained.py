@@ -119,6 +119,25 @@ def test_a_check_compares_each_episodes_figures_relative_to_their_magnitude():
         check.accepts(catalog.CheckFigures(check.returns, (0.5,)))
 
 
+def test_a_check_takes_the_window_whose_tolerance_is_tighter(monkeypatch):
+    assert measure.check_windows(STOCK_ENV) == (measure.CHECK_STEPS, 1000)  # 200 steps or whole episodes
+    assert measure.check_windows("Pendulum-v1") == (measure.CHECK_STEPS,)  # its episodes are 200 steps
+
+    class Still:
+        def predict(self, obs, deterministic=True):
+            return np.zeros(3, dtype=np.float32), None
+
+    tolerances = {10: 0.3, 20: 0.05}
+    monkeypatch.setattr(measure, "check_tolerance", lambda model, env_id, check: tolerances[check.steps])
+    chosen = measure.choose_check(Still(), STOCK_ENV, 2, 0, (20, 10))
+    assert (chosen.steps, chosen.rel_tol, len(chosen.returns)) == (20, 0.05, 2)  # the chaotic short one loses
+    assert chosen.returns == measure.episode_figures(Still(), STOCK_ENV, [0, 1], steps=20).returns
+    tolerances[20] = 0.3
+    assert measure.choose_check(Still(), STOCK_ENV, 2, 0, (20, 10)).steps == 10  # equal: the shorter one
+    with pytest.raises(ValueError, match="check_steps must be an integer >= 1 or None, got 0"):
+        measure.measure(Still(), STOCK_ENV, check_steps=0)
+
+
 def test_a_robust_policys_check_catches_a_change_that_keeps_its_return(tmp_path):
     """A policy whose return a 10% smaller actor keeps still fails its check: it pushes less hard."""
 
@@ -206,7 +225,7 @@ def test_the_gallery_and_the_table_show_the_turn_back_only_once_a_policy_has_one
     assert lines[2].endswith(" m/s |  |") and lines[3].endswith("|  |  |  |  | 92% of unturned (143 m) |")
     assert "5 episodes per angle (reset seeds from 10000)" in lines[5]
     nowhere = dataclasses.replace(swimmer, turn=a_turn_back(distance_unturned=0.0, ratio=np.nan))
-    assert markdown([nowhere], {}).split("\n")[2].endswith("| n/a of unturned (0 m) |")
+    assert markdown([nowhere], {}).split("\n")[2].endswith("| n/a (unturned: 0 m) |")
     assert "; after a +-pi/2 turn 92% of unturned (143 m); check returns [" in describe(swimmer)
     assert "after a " not in describe(hopper)
     monkeypatch.setattr(pretrained, "_catalog", lambda: (hopper, swimmer))
@@ -584,7 +603,7 @@ def test_gallery_measures_again_films_and_rewrites_the_readme_table(tmp_path, sw
     assert (out / f"{env_id}_linear.png").is_file()
     text = readme.read_text()
     assert text.startswith(f"# Title\n\n{BEGIN}\n| env | policy |") and text.endswith(f"{END}\n\nthe rest\n")
-    assert "| speed from standing | after a +-pi/2 turn |" in text and "% of unturned (" in text
+    assert "| speed from standing | after a +-pi/2 turn |" in text and "unturned" in text
     assert "old table" not in text and f'`load("{env_id}", policy="linear")`' in text
     assert f"](docs/pretrained/{env_id}_linear.png)" in text and "commit abcdef1" in text
     # A README without its markers stops before anything is measured.

@@ -467,8 +467,9 @@ def build_parser() -> argparse.ArgumentParser:
     measuring.add_argument(
         "--check-steps",
         type=positive_int,
-        default=CHECK_STEPS,
-        help=f"steps of each episode of the check (default: {CHECK_STEPS})",
+        default=None,
+        help=f"steps of each episode of the check (default: {CHECK_STEPS} or whole episodes, whichever gives the "
+        "tighter tolerance)",
     )
     measuring.add_argument(
         "--getup-episodes",

@@ -109,9 +109,13 @@ def angle_text(angle: float) -> str:
 
 
 def turned(turn: TurnBack) -> str:
-    """:return: how far a policy goes after a turn, against unturned (``92% of unturned (143 m)``)"""
-    share = _number(turn.ratio, f"{turn.ratio:.0%}")
-    return f"{share} of unturned ({turn.distance_unturned:.0f} m)"
+    """
+    :return: how far a policy goes after a turn, against unturned (``92% of unturned (143 m)``; ``n/a (unturned:
+        -1 m)`` for one that does not go forward unturned)
+    """
+    if math.isnan(turn.ratio):
+        return f"n/a (unturned: {turn.distance_unturned:.0f} m)"
+    return f"{turn.ratio:.0%} of unturned ({turn.distance_unturned:.0f} m)"
 
 
 def markdown(entries: Sequence[PretrainedPolicy], images: Mapping[tuple[str, str], str]) -> str:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -23,10 +23,12 @@ from sb3_npg.pretrained.catalog import Check, CheckFigures, Evaluation, GetUp, T
 EVALUATION_EPISODES = 20
 CHECK_EPISODES = 3
 GETUP_EPISODES = 20
-#: Steps of each episode of the check, the same for every policy: 1.6 s of the Hopper and Walker, long enough to get
-#: up from a lying start and hop, short enough that noise at float32 resolution on the observations moves the returns
-#: by far less than 1% (whole 1000-step episodes are chaotic: whether a policy gets up in time, and all that follows,
-#: flips under it).
+#: The short window of the check: 1.6 s of the Hopper and Walker, long enough to get up from a lying start and hop,
+#: short enough that noise at float32 resolution on the observations moves the returns by far less than 1% (whole
+#: 1000-step episodes are chaotic there: whether a policy gets up in time, and all that follows, flips under it).
+#: The check takes the window, this one or whole episodes, whose tolerance comes out tighter
+#: (:func:`choose_check`): HalfCheetah's first steps are the chaotic ones (its fall onto its feet: 1e-6 on the
+#: observations moves a 200-step return by 8%), while its whole episodes average that out (4%).
 CHECK_STEPS = 200
 #: Seconds a lying start has to get up (``simplepol_envs.getup``'s default).
 GETUP_WITHIN = 2.0
@@ -219,6 +221,40 @@ def turn_figures(model: Any, env_id: str, episodes: int = TURN_EPISODES, seed: i
     return TurnBack(episodes, seed, TURN_ANGLE, distance_unturned=unturned, distance_turned=turned, ratio=ratio)
 
 
+def check_windows(env_id: str) -> tuple[int, ...]:
+    """
+    :param env_id: the env id
+    :return: the windows a check may take: :data:`CHECK_STEPS` and the env's whole episodes (its time limit), when
+        longer
+    """
+    env = simplepol_envs.make(env_id)
+    try:
+        limit = env.spec.max_episode_steps if env.spec is not None else None
+    finally:
+        env.close()
+    return (CHECK_STEPS, limit) if limit is not None and limit > CHECK_STEPS else (CHECK_STEPS,)
+
+
+def choose_check(model: Any, env_id: str, episodes: int, seed: int, windows: Sequence[int]) -> Check:
+    """
+    Measure a check over each window and keep the one with the tightest tolerance (the shorter of equal ones): the
+    window that tells this policy's actions apart best from the noise of the platform's last bits.
+
+    :param model: the model
+    :param env_id: the env id
+    :param episodes: episodes of the check (reset seeds ``seed``, ``seed + 1``, ...)
+    :param seed: seed of the first reset
+    :param windows: the steps of each episode that count, one candidate each
+    :return: the check, with its figures and :func:`check_tolerance`
+    """
+    checks = []
+    for steps in sorted(windows):
+        figures = episode_figures(model, env_id, range(seed, seed + episodes), steps=steps)
+        unchecked = Check(episodes, seed, steps, figures.returns, figures.action_energies, rel_tol=0.0)
+        checks.append(dataclasses.replace(unchecked, rel_tol=check_tolerance(model, env_id, unchecked)))
+    return min(checks, key=lambda check: check.rel_tol)  # min keeps the first (shortest) of equal tolerances
+
+
 def measure(
     model: Any,
     env_id: str,
@@ -226,7 +262,7 @@ def measure(
     check_episodes: int = CHECK_EPISODES,
     getup_episodes: int = GETUP_EPISODES,
     seed: int = 0,
-    check_steps: int = CHECK_STEPS,
+    check_steps: int | None = None,
     turn_episodes: int = TURN_EPISODES,
 ) -> tuple[Evaluation, Check, GetUp | None, TurnBack | None]:
     """
@@ -238,7 +274,7 @@ def measure(
     :param check_episodes: episodes of the check (reset with the evaluation's first seeds)
     :param getup_episodes: lying and standing starts of the get-up figures
     :param seed: seed of the first reset of each
-    :param check_steps: steps of each episode of the check
+    :param check_steps: steps of each episode of the check (``None``: :func:`choose_check` picks them)
     :param turn_episodes: episodes per angle of the turn-back (reset with seeds from :data:`TURN_SEED`)
     :return: the evaluation, the check, the get-up figures and the turn-back (each ``None`` where :func:`has_getup`
         or :func:`has_turn` says so)
@@ -247,16 +283,15 @@ def measure(
         ("episodes", episodes),
         ("check_episodes", check_episodes),
         ("getup_episodes", getup_episodes),
-        ("check_steps", check_steps),
         ("turn_episodes", turn_episodes),
     ):
         if not (isinstance(value, int) and value >= 1):
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if check_steps is not None and not (isinstance(check_steps, int) and check_steps >= 1):
+        raise ValueError(f"check_steps must be an integer >= 1 or None, got {check_steps!r}")
     returns = episode_figures(model, env_id, range(seed, seed + episodes)).returns
     evaluation = Evaluation(episodes, seed, float(np.mean(returns)), float(np.std(returns)))
-    seeds = range(seed, seed + check_episodes)
-    figures = episode_figures(model, env_id, seeds, steps=check_steps)
-    unchecked = Check(check_episodes, seed, check_steps, figures.returns, figures.action_energies, rel_tol=0.0)
-    check = dataclasses.replace(unchecked, rel_tol=check_tolerance(model, env_id, unchecked))
+    windows = (check_steps,) if check_steps is not None else check_windows(env_id)
+    check = choose_check(model, env_id, check_episodes, seed, windows)
     getup = getup_figures(model, env_id, getup_episodes, seed)
     return evaluation, check, getup, turn_figures(model, env_id, turn_episodes)

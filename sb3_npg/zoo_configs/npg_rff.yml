@@ -42,12 +42,15 @@ Swimmer-v5: &rff-swimmer
   n_timesteps: !!float 1e6
   gamma: 0.9999
 
-# HalfCheetah-v5, measured at 700k steps (3 seeds, mean-action evaluation every 50k steps): the threshold 3430 was
-# reached by one seed (550k steps); the others evaluated at 2565 and 3105 at 700k. delta 0.1 or 0.2 and TRPO's
-# gamma 0.99 / lambda 0.95 did not reach it sooner. See the race in docs/results.
+# HalfCheetah-v5 starts with log-std -1 (std 0.37), as the Ant: at log-std 0 the control cost of the exploration
+# noise (0.1 |a|^2 over 6 joints, about 0.35 per step) outweighs what a still-random gait earns forward, and the mean
+# action stayed near 0 for the first 150k steps. 1M steps, seeds 0-2, mean action every 50k steps (the runner's
+# race, 10 episodes): the threshold 3430 after 319k steps on every seed, best 4739 / 4635 / 5267 (log-std 0: 1 of 3
+# seeds, best 2264 / 2319 / 3862). See docs/results.
 HalfCheetah-v5:
   <<: *rff-defaults
   n_timesteps: !!float 6e6
+  policy_kwargs: "dict(n_features=500, log_std_init=-1.0)"
 
 # Walker2d-v5 with 4096-sample iterations: the mean action reached the paper's threshold 4390 on 2 of 3 seeds (650k
 # and 800k steps; the third evaluated at 1394 after 1M), evaluated every 50k steps. See the race in docs/results.
