@@ -131,16 +131,21 @@ def check_tolerance(model: Any, env_id: str, check: Check) -> float:
     return _round_up(max(MIN_REL_TOL, 2.0 * max(deviations)))
 
 
+def _diverse_task(env_id: str) -> str | None:
+    """:return: the task of a :data:`GETUP_CONFIGURATION` ``simplepol_envs`` id, ``None`` for any other id"""
+    try:
+        task, configuration = simplepol_envs.split_env_id(env_id)
+    except ValueError:
+        return None
+    return task if configuration == GETUP_CONFIGURATION else None
+
+
 def has_getup(env_id: str) -> bool:
     """
     :param env_id: a gymnasium id
     :return: whether its policies get the get-up figures: the :data:`GETUP_CONFIGURATION` of a task with lying starts
     """
-    try:
-        _, configuration = simplepol_envs.split_env_id(env_id)
-    except ValueError:
-        return False
-    if configuration != GETUP_CONFIGURATION:
+    if _diverse_task(env_id) is None:
         return False
     from simplepol_envs.getup import make_env
 
@@ -175,11 +180,8 @@ def has_turn(env_id: str) -> bool:
     :return: whether its policies get the turn-back: the :data:`GETUP_CONFIGURATION` of a task whose body can turn
         (:func:`simplepol_envs.perturbations.can_turn`)
     """
-    try:
-        task, configuration = simplepol_envs.split_env_id(env_id)
-    except ValueError:
-        return False
-    if configuration != GETUP_CONFIGURATION:
+    task = _diverse_task(env_id)
+    if task is None:
         return False
     from simplepol_envs.perturbations import can_turn
 
