@@ -27,6 +27,7 @@ from sb3_npg.experiments.layout import (
     EVALUATION_FILE,
     SPEC_FILE,
     model_path,
+    read_json_object,
     read_marker,
     vecnormalize_path,
     write_json,
@@ -52,12 +53,7 @@ def read_evaluation(run_dir: Path) -> dict[str, Any] | None:
     :param run_dir: the run's folder
     :return: its ``evaluation.json``, or ``None`` when missing or unreadable
     """
-    try:
-        with open(run_dir / EVALUATION_FILE) as file:
-            evaluation = json.load(file)
-    except (OSError, ValueError):
-        return None
-    return evaluation if isinstance(evaluation, dict) else None
+    return read_json_object(run_dir / EVALUATION_FILE)
 
 
 def add_evaluations(spec: RunSpec, names: Sequence[str]) -> RunSpec:

@@ -195,12 +195,20 @@ def read_marker(run_dir: Path) -> dict[str, Any] | None:
     :param run_dir: the run's folder
     :return: the completion marker, or ``None`` when missing or unreadable
     """
+    return read_json_object(run_dir / MARKER_FILE)
+
+
+def read_json_object(path: Path) -> dict[str, Any] | None:
+    """
+    :param path: a JSON file
+    :return: its object, or ``None`` when the file is missing, unreadable or holds no JSON object
+    """
     try:
-        with open(run_dir / MARKER_FILE) as file:
-            marker = json.load(file)
+        with open(path) as file:
+            content = json.load(file)
     except (OSError, ValueError):
         return None
-    return marker if isinstance(marker, dict) else None
+    return content if isinstance(content, dict) else None
 
 
 def write_json(path: Path, data: Any) -> None:
