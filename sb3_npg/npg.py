@@ -759,16 +759,26 @@ class NPG(OnPolicyAlgorithm):
         tb_log_name: str = "run",
         progress_bar: bool = False,
     ) -> tuple[int, BaseCallback]:
-        """SB3's set-up; with workers, the training env's reset leaves the VecNormalize statistics alone."""
+        """
+        SB3's set-up, with the step target rounded up to whole iterations (what the training runs, so that the
+        progress bar and the schedules' progress end where it does); with workers, the training env's reset leaves
+        the VecNormalize statistics alone.
+        """
         vec_normalize = self._vec_normalize_env if self.parallel_sampling else None
         frozen = vec_normalize is not None and vec_normalize.training
         if frozen:
             vec_normalize.training = False  # the workers' own reset observations are merged instead
         try:
-            return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+            target, callback = super()._setup_learn(
+                total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+            )
         finally:
             if frozen:
                 vec_normalize.training = True
+        iteration = self.n_steps * self.n_envs
+        iterations = -(-(target - self.num_timesteps) // iteration)
+        self._total_timesteps = self.num_timesteps + iterations * iteration
+        return self._total_timesteps, callback
 
     # -- checks of what load and set_parameters set -----------------------------------------------------------
 

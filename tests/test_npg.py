@@ -326,6 +326,28 @@ def test_callbacks_progress_bar_and_early_stop():
     assert model.num_timesteps == 200
 
 
+def test_learn_rounds_its_step_target_up_to_whole_iterations():
+    """The target the callbacks see (SB3's progress bar counts to it) is what the training runs: whole iterations."""
+
+    class SeeTarget(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.targets: list[int] = []
+
+        def _on_training_start(self) -> None:
+            self.targets.append(self.locals["total_timesteps"])
+
+        def _on_step(self) -> bool:
+            return True
+
+    seen = SeeTarget()
+    model = NPG("LinearPolicy", make_vec_env(PENDULUM, n_envs=2, seed=0), n_steps=100, seed=0)
+    model.learn(250, callback=seen, progress_bar=True)
+    assert seen.targets == [400] and model.num_timesteps == 400
+    model.learn(50, callback=seen, reset_num_timesteps=False)
+    assert seen.targets == [400, 600] and model.num_timesteps == 600
+
+
 def test_vec_normalize_and_several_envs():
     env = VecNormalize(make_vec_env(PENDULUM, n_envs=4, seed=0), norm_reward=True)
     model = NPG("RFFPolicy", env, n_steps=100, seed=0, policy_kwargs={"n_features": 16})
