@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
+import simplepol_envs
+
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
 
@@ -94,6 +96,26 @@ def check_config_file(path: str | Path, env_id: str | None = None) -> dict[str, 
     if env_id is not None and env_id in config and not isinstance(config[env_id], Mapping):
         raise ConfigError(f"-conf {path}: the entry {env_id} is {config[env_id]!r}, not a mapping of hyperparameters")
     return dict(config)
+
+
+def entry_source(config: Mapping[str, Any], env_id: str) -> str | None:
+    """
+    Which entry of a config a task trains with: its own, else, for a configuration of a :mod:`simplepol_envs` task
+    that has none (a variant added to ``TASKS``), the entry of the task's first configuration that has one
+    (``Diverse``: every configuration of a shipped task has the same hyperparameters as its Diverse one).
+
+    :param config: the config, env id -> hyperparameters
+    :param env_id: the env to train
+    :return: the env id whose entry to use, or None when there is none
+    """
+    if env_id in config:
+        return env_id
+    try:
+        task, _ = simplepol_envs.split_env_id(env_id)
+    except ValueError:
+        return None
+    siblings = (simplepol_envs.env_id(task, configuration) for configuration in simplepol_envs.TASKS[task][1])
+    return next((sibling for sibling in siblings if sibling in config), None)
 
 
 def worker_layout(n_workers: int, n_envs: int, n_steps: int) -> tuple[int, int]:

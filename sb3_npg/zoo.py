@@ -10,6 +10,9 @@ Differences from ``python -m rl_zoo3.<command>``:
 
 - ``train --algo npg`` without ``-conf`` reads the shipped ``npg_linear.yml`` (:mod:`sb3_npg.configs`; rl_zoo3 has
   no ``npg.yml``);
+- ``train`` of a configuration of a :mod:`simplepol_envs` task that has no entry in the ``-conf`` file (a variant
+  added to ``simplepol_envs.TASKS``) uses the entry of the task's Diverse configuration, and says so; the zoo
+  would stop with "Hyperparameters not found";
 - ``enjoy``, ``record_video`` and ``record_training`` read ``logs/`` by default instead of
   ``rl-trained-agents/``, and never download from the Hugging Face hub;
 - ``record_training`` runs this module's ``record_video`` (so that ``npg`` is known) and uses the ffmpeg of
@@ -63,6 +66,7 @@ import rl_zoo3.enjoy
 import rl_zoo3.exp_manager
 import rl_zoo3.train
 import rl_zoo3.utils
+import yaml
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from rl_zoo3.utils import ALGOS
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -72,7 +76,14 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 import simplepol_envs  # noqa: F401  (registers the Simple*-v0 tasks)
-from sb3_npg.configs import DEFAULT_CONFIG, ConfigError, check_config_file, config_file, worker_layout
+from sb3_npg.configs import (
+    DEFAULT_CONFIG,
+    ConfigError,
+    check_config_file,
+    config_file,
+    entry_source,
+    worker_layout,
+)
 from sb3_npg.experiments import lifeline
 from sb3_npg.hyperparams_opt import convert_npg_params, current_context, sample_npg_params, search_context
 from sb3_npg.npg import NPG
@@ -138,12 +149,45 @@ class ExperimentManager(rl_zoo3.exp_manager.ExperimentManager):
 
         :return: the hyperparameters and the ones saved in ``config.yml``
         """
-        hyperparams, saved_hyperparams = super().read_hyperparameters()
+        with self._entry_of_its_task():
+            hyperparams, saved_hyperparams = super().read_hyperparameters()
         if self.continue_training:
             self._check_vecnormalize(hyperparams.get("normalize", False))
         if self.algo == ALGO and spread_env_copies(hyperparams):
             saved_hyperparams = OrderedDict((key, hyperparams[key]) for key in sorted(hyperparams))
         return hyperparams, saved_hyperparams
+
+    @contextmanager
+    def _entry_of_its_task(self) -> Iterator[None]:
+        """
+        While the zoo reads a YAML config that has no entry for a variant of a :mod:`simplepol_envs` task, give it
+        the entry of the task's Diverse configuration (:func:`sb3_npg.configs.entry_source`), and say so; the zoo
+        saves it in the run's ``config.yml``. rl_zoo3 reads the file inside ``read_hyperparameters`` with no hook
+        for the lookup, so its module's ``yaml`` is replaced for the call by one whose ``safe_load`` adds the entry.
+        """
+        env_id = self.env_name.gym_id
+        if not str(self.config).endswith((".yml", ".yaml")):
+            yield
+            return
+        config = check_config_file(self.config, env_id)
+        source = entry_source(config, env_id)
+        if source in (None, env_id):
+            yield
+            return
+        print(f"{env_id} has no entry in {self.config}: it trains with the entry of {source}, the same task's")
+
+        class WithEntry:
+            def __getattr__(self, name: str) -> Any:
+                return getattr(yaml, name)
+
+            @staticmethod
+            def safe_load(stream: Any) -> Any:
+                loaded = yaml.safe_load(stream)
+                loaded[env_id] = loaded[source]
+                return loaded
+
+        with _patched(rl_zoo3.exp_manager, "yaml", WithEntry()):
+            yield
 
     def _check_vecnormalize(self, normalize: Any) -> None:
         """

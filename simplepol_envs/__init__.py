@@ -102,7 +102,11 @@ def split_env_id(name: str) -> tuple[str, str]:
     raise ValueError(f"{name!r} is not a simplepol_envs id: expected one of {', '.join(ENV_IDS)}")
 
 
-def _register() -> None:
+def register() -> None:
+    """
+    Register every id of :data:`TASKS` with gymnasium that is not registered yet (done on import; call it again
+    after adding a configuration to ``TASKS`` at run time).
+    """
     for task, (entry_point, configurations) in TASKS.items():
         for configuration, kwargs in configurations.items():
             name = env_id(task, configuration)
@@ -126,7 +130,7 @@ def make(env_name: str, **kwargs: Any) -> gym.Env:
         ) from error
 
 
-_register()
+register()
 
 __all__ = [
     "ENV_IDS",
@@ -139,5 +143,6 @@ __all__ = [
     "TurnPerturbation",
     "env_id",
     "make",
+    "register",
     "split_env_id",
 ]

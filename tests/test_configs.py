@@ -22,6 +22,7 @@ from sb3_npg.configs import (
     check_config_file,
     config_file,
     config_names,
+    entry_source,
     read_config,
     worker_layout,
 )
@@ -158,3 +159,13 @@ def test_worker_layout_keeps_the_batch_or_says_why_it_cannot() -> None:
         r"333\.333 steps, not an integer; choose n_workers dividing 1000",
     ):
         worker_layout(3, 1, 1000)
+
+
+def test_entry_source_is_the_envs_own_entry_else_its_tasks_first_configuration() -> None:
+    config = {"Hopper-v5": {}, "SimpleHopperDiverse-v0": {}, "SimpleHopperPeaked-v0": {}}
+    assert entry_source(config, "Hopper-v5") == "Hopper-v5"
+    assert entry_source(config, "SimpleHopperPeaked-v0") == "SimpleHopperPeaked-v0"
+    assert entry_source(config, "SimpleHopperTerminate-v0") == "SimpleHopperDiverse-v0"
+    assert entry_source({"SimpleHopperPeaked-v0": {}}, "SimpleHopperTerminate-v0") == "SimpleHopperPeaked-v0"
+    assert entry_source(config, "SimpleWalkerDiverse-v0") is None  # no configuration of its task has one
+    assert entry_source(config, "Walker2d-v5") is None  # a stock task never borrows another's entry

@@ -11,6 +11,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+import gymnasium as gym
 import optuna
 import pytest
 import yaml
@@ -19,8 +20,9 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+import simplepol_envs
 from sb3_npg import NPG, zoo
-from sb3_npg.configs import ConfigError, config_file
+from sb3_npg.configs import ConfigError, config_file, read_config
 
 STEPS = 3000
 # Small budgets: one env, 1000-step iterations (a full episode of the Simple tasks, which never terminate).
@@ -233,6 +235,34 @@ def test_train_with_sampling_workers_spreads_the_env_copies(tmp_path: Path) -> N
     for index in (0, 1):  # the workers' episodes reach the training env's Monitor files
         rows = (run / f"{index}.monitor.csv").read_text().splitlines()
         assert len(rows) > 2 and rows[1] == "r,l,t"
+
+
+def test_a_task_variant_added_to_tasks_trains_with_its_tasks_entry(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """CONTRIBUTING's "a task variant": one configuration in ``TASKS``; the zoo trains it with every shipped config."""
+    entry_point, configurations = simplepol_envs.TASKS["Hopper"]
+    lying = {**configurations, "Lying": {"prone_fraction": 1.0}}
+    monkeypatch.setitem(simplepol_envs.TASKS, "Hopper", (entry_point, lying))
+    variant = simplepol_envs.env_id("Hopper", "Lying")
+    simplepol_envs.register()
+    try:
+        assert gym.spec(variant).kwargs == {"prone_fraction": 1.0}
+        for name, algo in [("npg_rff.yml", "npg"), ("npg_linear.yml", "npg"), ("trpo.yml", "trpo"), ("ppo.yml", "ppo")]:
+            logs = tmp_path / name
+            conf = str(config_file(name))
+            args = ["--env", variant, "-conf", conf, "-n", "256", "--eval-freq", "-1", "--seed", "0", "-f", str(logs)]
+            zoo.main(["train", "--algo", algo, *args, "-params", "n_steps:128", "--num-threads", "1"])
+            assert f"{variant} has no entry in {conf}: it trains with the entry of SimpleHopperDiverse-v0" in (
+                capsys.readouterr().out
+            )
+            (run,) = (logs / algo).iterdir()
+            saved = dict(yaml.unsafe_load((run / variant / "config.yml").read_text()))
+            expected = {**read_config(name)["SimpleHopperDiverse-v0"], "n_steps": 128}
+            assert saved == {key: expected[key] for key in sorted(expected)}, name
+            assert (run / f"{variant}.zip").is_file()
+    finally:
+        gym.registry.pop(variant, None)
 
 
 def test_spread_env_copies_keeps_the_batch_or_leaves_it() -> None:
