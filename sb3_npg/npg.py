@@ -22,6 +22,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch.func import functional_call
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
+from sb3_npg import sampling
 from sb3_npg.natural_gradient import (
     AnalyticGaussianFisher,
     EmpiricalFisher,
@@ -46,7 +47,6 @@ from sb3_npg.sampling import (
     make_sampler,
     merge_statistics,
     record_episodes,
-    rollout_segment,
 )
 from sb3_npg.sanitize import NonFiniteGuard
 from sb3_npg.value_functions import fit_least_squares, fit_regression
@@ -428,7 +428,8 @@ class NPG(OnPolicyAlgorithm):
         # does not need (see SegmentVecEnv); any other VecEnv (VecNormalize, a subclass, SubprocVecEnv) as it steps.
         stepped = SegmentVecEnv.sharing(env) if type(env) is DummyVecEnv else env
         on_step = functools.partial(self._after_step, env, callback, rollout_buffer)
-        batch = rollout_segment(
+        # Looked up on its module, as the workers do: a changed loop reaches both.
+        batch = sampling.rollout_segment(
             stepped, self._last_obs, mean_action, noise, on_step=on_step, repair=self.non_finite.repair
         )
         if batch is None:

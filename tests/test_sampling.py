@@ -24,8 +24,16 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_npg.npg
-from sb3_npg import NPG
-from sb3_npg.sampling import SamplingError, SegmentVecEnv, env_recipes, rollout_segment, worker_setups
+from sb3_npg import NPG, sampling
+from sb3_npg.sampling import (
+    SampleRequest,
+    SamplingError,
+    SegmentVecEnv,
+    SegmentWorker,
+    env_recipes,
+    rollout_segment,
+    worker_setups,
+)
 
 PENDULUM = "Pendulum-v1"
 
@@ -514,3 +522,32 @@ def test_worker_seeds_follow_sb3s_env_seeding_then_the_start_count():
     later = worker_setups(recipes, 2, seed=10, start=1)
     assert later[0].env_seed not in (10, 13) and later[0].env_seed == worker_setups(recipes, 2, 10, 1)[0].env_seed
     assert [setup.env_seed for setup in worker_setups(recipes, 2, seed=None, start=0)] == [None, None]
+
+
+def test_a_changed_rollout_loop_samples_the_training_processs_batch_and_every_workers(monkeypatch):
+    """
+    CONTRIBUTING's "how a batch is sampled": ``rollout_segment`` is the one loop. Changed (here: no exploration
+    noise), it samples both the training process's batch and a worker's segment (what each process or Ray actor runs).
+    """
+    original, shapes = rollout_segment, []
+
+    def noiseless(env, first_observations, mean_action, noise, *args, **kwargs):
+        shapes.append(noise.shape)
+        return original(env, first_observations, mean_action, np.zeros_like(noise), *args, **kwargs)
+
+    monkeypatch.setattr(sampling, "rollout_segment", noiseless)
+    model = NPG("LinearPolicy", make_vec_env(PENDULUM, n_envs=2, seed=0), n_steps=50, seed=0)
+    _, callback = model._setup_learn(100)
+    assert model.collect_rollouts(model.env, callback, model.rollout_buffer, 50)
+    buffer = model.rollout_buffer
+    observations = th.as_tensor(buffer.observations.reshape(100, -1))
+    mean = model.policy.get_distribution(observations).distribution.mean.detach().numpy()
+    np.testing.assert_allclose(buffer.actions.reshape(100, -1), mean, rtol=1e-5, atol=1e-6)
+
+    worker = SegmentWorker(env_recipes(model.env), env_seed=0, noise_seed=np.random.SeedSequence(0))
+    mean_action = model.policy.numpy_mean_action()
+    segment = worker.sample(SampleRequest(mean_action=mean_action, std=np.ones(1), normalizer=None, n_steps=20))
+    acted_on = segment.observations[:-1].astype(np.float32).reshape(40, -1)
+    np.testing.assert_allclose(segment.actions.reshape(40, -1), mean_action(acted_on), rtol=1e-5, atol=1e-6)
+    assert shapes == [(50, 2, 1), (20, 2, 1)]
+    worker.close()
