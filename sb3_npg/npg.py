@@ -107,6 +107,11 @@ class NPG(OnPolicyAlgorithm):
     :param sampler_kwargs: ``ray_address`` (a Ray cluster: the workers run there as actors; with it even one worker
         is remote) and ``timeout`` (seconds a worker may take to start or to return one batch, default 600; then
         the training stops with an error)
+    :param rollout_buffer_class: the buffer class (SB3's ``RolloutBuffer`` by default, or a subclass of it, as TRPO
+        takes one). NPG fills its arrays for the whole batch at once (``observations``, ``actions``, ``rewards``,
+        ``episode_starts``, ``values``, ``log_probs``), not step by step through ``add``, then calls its
+        ``compute_returns_and_advantage`` (SB3's own, or a faster float32-identical one unless the class overrides it)
+    :param rollout_buffer_kwargs: keyword arguments of the buffer class
     :param stats_window_size: window of the rollout logging, in episodes
     :param tensorboard_log: TensorBoard log folder (None: no logging)
     :param policy_kwargs: keyword arguments of the policy (``log_std_init``, ``value_function``,
@@ -164,6 +169,8 @@ class NPG(OnPolicyAlgorithm):
         vf_ridge: float = 1e-5,
         n_workers: int = 1,
         sampler_kwargs: dict[str, Any] | None = None,
+        rollout_buffer_class: type[RolloutBuffer] | None = None,
+        rollout_buffer_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -176,6 +183,13 @@ class NPG(OnPolicyAlgorithm):
         if not (isinstance(policy, str) or (isinstance(policy, type) and issubclass(policy, NPGPolicy))):
             raise ValueError(
                 f"NPG: policy must be one of {sorted(self.policy_aliases)} or an NPGPolicy subclass, got {policy!r}"
+            )
+        if rollout_buffer_class is not None and not (
+            isinstance(rollout_buffer_class, type) and issubclass(rollout_buffer_class, RolloutBuffer)
+        ):
+            raise ValueError(
+                f"NPG: rollout_buffer_class must be SB3's RolloutBuffer or a subclass of it (NPG needs Box "
+                f"observations and fills the buffer's arrays), got {rollout_buffer_class!r}"
             )
         if seed is not None and not _is_int(seed):
             raise ValueError(f"NPG: seed must be an integer or None, got {seed!r}")
@@ -209,6 +223,8 @@ class NPG(OnPolicyAlgorithm):
             max_grad_norm=0.0,
             use_sde=False,
             sde_sample_freq=-1,
+            rollout_buffer_class=rollout_buffer_class,
+            rollout_buffer_kwargs=rollout_buffer_kwargs,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             policy_kwargs=policy_kwargs,
@@ -860,14 +876,16 @@ def compute_returns_and_advantage(rollout_buffer: RolloutBuffer, last_values: th
     of a Hopper-v5 rollout. Here everything but the recursion is computed for the whole batch at once (elementwise:
     the same roundings as step by step), and the recursion ``A_t = delta_t + gamma lambda (1 - done_t) A_{t+1}`` runs
     on float32 scalars, the arithmetic of SB3's float32 arrays. A ``gamma`` or ``gae_lambda`` that is not a Python
-    number (a NumPy float64 makes SB3 compute in float64) is left to SB3's loop.
+    number (a NumPy float64 makes SB3 compute in float64), and a buffer class with its own
+    ``compute_returns_and_advantage``, are left to the buffer's.
 
     :param rollout_buffer: the full buffer (``rewards``, ``values``, ``episode_starts``; its ``gamma``, ``gae_lambda``)
     :param last_values: the values of the observations after the last step, one per env copy
     :param dones: whether the last step ended an episode, one per env copy
     """
     gamma, gae_lambda = rollout_buffer.gamma, rollout_buffer.gae_lambda
-    if not (type(gamma) in (int, float) and type(gae_lambda) in (int, float)):
+    overridden = type(rollout_buffer).compute_returns_and_advantage is not RolloutBuffer.compute_returns_and_advantage
+    if overridden or not (type(gamma) in (int, float) and type(gae_lambda) in (int, float)):
         rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones)
         return
     values, rewards = rollout_buffer.values, rollout_buffer.rewards

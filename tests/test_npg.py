@@ -503,3 +503,39 @@ def test_training_gives_the_previous_releases_parameters_bitwise_on_float32_obse
     )
     model.learn(1024)
     np.testing.assert_array_equal(parameters_to_vector(model.policy.parameters()).detach().numpy(), expected)
+
+
+class MonteCarloBuffer(RolloutBuffer):
+    """A buffer subclass with its own advantages: plain discounted returns minus the values (GAE with lambda 1)."""
+
+    calls = 0
+
+    def compute_returns_and_advantage(self, last_values: th.Tensor, dones: np.ndarray) -> None:
+        type(self).calls += 1
+        self.gae_lambda = 1.0
+        super().compute_returns_and_advantage(last_values, dones)
+
+
+def test_a_rollout_buffer_class_is_filled_and_its_own_advantages_are_used(tmp_path):
+    model = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=0, rollout_buffer_class=MonteCarloBuffer)
+    _, callback = model._setup_learn(200)
+    assert model.collect_rollouts(model.env, callback, model.rollout_buffer, 200)
+    buffer = model.rollout_buffer
+    assert type(buffer) is MonteCarloBuffer and MonteCarloBuffer.calls == 1
+    assert buffer.full and np.count_nonzero(buffer.actions) == buffer.actions.size
+    reference = RolloutBuffer(200, model.observation_space, model.action_space, gamma=model.gamma, gae_lambda=1.0)
+    for name in ("observations", "actions", "rewards", "episode_starts", "values", "log_probs"):
+        setattr(reference, name, getattr(buffer, name).copy())
+    with th.no_grad():
+        last_values = model.policy.predict_values(model.policy.obs_to_tensor(model._last_obs)[0])
+    reference.compute_returns_and_advantage(last_values, model._last_episode_starts)
+    np.testing.assert_array_equal(buffer.advantages, reference.advantages)
+    model.learn(200)
+    model.save(tmp_path / "model.zip")
+    assert NPG.load(tmp_path / "model.zip").rollout_buffer_class is MonteCarloBuffer
+
+
+@pytest.mark.parametrize("bad", [dict, "RolloutBuffer", RolloutBuffer(8, gym.spaces.Box(-1, 1), gym.spaces.Box(-1, 1))])
+def test_a_rollout_buffer_class_that_is_not_a_rollout_buffer_is_refused(bad):
+    with pytest.raises(ValueError, match="rollout_buffer_class must be SB3's RolloutBuffer or a subclass"):
+        NPG("LinearPolicy", PENDULUM, rollout_buffer_class=bad)
