@@ -120,8 +120,8 @@ def test_a_check_compares_each_episodes_figures_relative_to_their_magnitude():
 
 
 def test_a_check_takes_the_window_whose_tolerance_is_tighter(monkeypatch):
-    assert measure.check_windows(STOCK_ENV) == (measure.CHECK_STEPS, 1000)  # 200 steps or whole episodes
-    assert measure.check_windows("Pendulum-v1") == (measure.CHECK_STEPS,)  # its episodes are 200 steps
+    assert measure.check_windows(STOCK_ENV) == (50, measure.CHECK_STEPS, 1000)  # 50, 200 steps or whole episodes
+    assert measure.check_windows("Pendulum-v1") == (50, measure.CHECK_STEPS)  # its episodes are 200 steps
 
     class Still:
         def predict(self, obs, deterministic=True):
@@ -133,7 +133,7 @@ def test_a_check_takes_the_window_whose_tolerance_is_tighter(monkeypatch):
     assert (chosen.steps, chosen.rel_tol, len(chosen.returns)) == (20, 0.05, 2)  # the chaotic short one loses
     assert chosen.returns == measure.episode_figures(Still(), STOCK_ENV, [0, 1], steps=20).returns
     tolerances[20] = 0.3
-    assert measure.choose_check(Still(), STOCK_ENV, 2, 0, (20, 10)).steps == 10  # equal: the shorter one
+    assert measure.choose_check(Still(), STOCK_ENV, 2, 0, (20, 10)).steps == 20  # equal: the longer one
     with pytest.raises(ValueError, match="check_steps must be an integer >= 1 or None, got 0"):
         measure.measure(Still(), STOCK_ENV, check_steps=0)
 
@@ -458,7 +458,8 @@ def test_add_folds_a_zoo_runs_statistics_into_one_measured_zip(tmp_path, zoo_mod
         "abcdef1",
     )
     assert entry.steps == entry.num_timesteps == model.num_timesteps and entry.getup is None  # no lying starts
-    assert (entry.evaluation.episodes, entry.check.episodes, entry.check.seeds, entry.check.steps) == (2, 1, [0], 200)
+    # every window as tight: the longest, whole episodes
+    assert (entry.evaluation.episodes, entry.check.episodes, entry.check.seeds, entry.check.steps) == (2, 1, [0], 1000)
     shipped = folder / catalog.MODELS_FOLDER / entry.file
     assert hashlib.sha256(shipped.read_bytes()).hexdigest() == entry.sha256 and normalizes_inside(str(shipped))
     raw = observations(env, 10)

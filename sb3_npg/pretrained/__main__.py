@@ -48,6 +48,7 @@ from sb3_npg.pretrained.measure import (
     CHECK_STEPS,
     EVALUATION_EPISODES,
     GETUP_EPISODES,
+    SHORT_CHECK_STEPS,
     TURN_EPISODES,
     measure,
     run_check,
@@ -468,8 +469,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--check-steps",
         type=positive_int,
         default=None,
-        help=f"steps of each episode of the check (default: {CHECK_STEPS} or whole episodes, whichever gives the "
-        "tighter tolerance)",
+        help=f"steps of each episode of the check (default: {SHORT_CHECK_STEPS}, {CHECK_STEPS} or whole episodes, "
+        "whichever gives the tightest tolerance)",
     )
     measuring.add_argument(
         "--getup-episodes",

@@ -26,10 +26,14 @@ GETUP_EPISODES = 20
 #: The short window of the check: 1.6 s of the Hopper and Walker, long enough to get up from a lying start and hop,
 #: short enough that noise at float32 resolution on the observations moves the returns by far less than 1% (whole
 #: 1000-step episodes are chaotic there: whether a policy gets up in time, and all that follows, flips under it).
-#: The check takes the window, this one or whole episodes, whose tolerance comes out tighter
+#: The check takes the window, this one, a shorter one or whole episodes, whose tolerance comes out tightest
 #: (:func:`choose_check`): HalfCheetah's first steps are the chaotic ones (its fall onto its feet: 1e-6 on the
 #: observations moves a 200-step return by 8%), while its whole episodes average that out (4%).
 CHECK_STEPS = 200
+#: The shortest window, for policies whose 200 steps are chaotic too: a Humanoid that falls after about 90 steps
+#: (noise at float32 resolution moves its 200-step returns by 3%, its first 50 steps' by 2%) or a Walker whose
+#: get-up at 1-1.6 s flips under it (13% over 200 steps, 1% over 50).
+SHORT_CHECK_STEPS = 50
 #: Seconds a lying start has to get up (``simplepol_envs.getup``'s default).
 GETUP_WITHIN = 2.0
 #: The configuration whose policies get the get-up figures and the turn-back (and a filmstrip in the gallery).
@@ -226,21 +230,23 @@ def turn_figures(model: Any, env_id: str, episodes: int = TURN_EPISODES, seed: i
 def check_windows(env_id: str) -> tuple[int, ...]:
     """
     :param env_id: the env id
-    :return: the windows a check may take: :data:`CHECK_STEPS` and the env's whole episodes (its time limit), when
-        longer
+    :return: the windows a check may take: :data:`SHORT_CHECK_STEPS`, :data:`CHECK_STEPS` and the env's whole
+        episodes (its time limit), when longer
     """
     env = simplepol_envs.make(env_id)
     try:
         limit = env.spec.max_episode_steps if env.spec is not None else None
     finally:
         env.close()
-    return (CHECK_STEPS, limit) if limit is not None and limit > CHECK_STEPS else (CHECK_STEPS,)
+    windows = (SHORT_CHECK_STEPS, CHECK_STEPS)
+    return (*windows, limit) if limit is not None and limit > CHECK_STEPS else windows
 
 
 def choose_check(model: Any, env_id: str, episodes: int, seed: int, windows: Sequence[int]) -> Check:
     """
-    Measure a check over each window and keep the one with the tightest tolerance (the shorter of equal ones): the
-    window that tells this policy's actions apart best from the noise of the platform's last bits.
+    Measure a check over each window and keep the one with the tightest tolerance (the longer of equal ones, which
+    checks more of the behaviour): the window that tells this policy's actions apart best from the noise of the
+    platform's last bits.
 
     :param model: the model
     :param env_id: the env id
@@ -254,7 +260,7 @@ def choose_check(model: Any, env_id: str, episodes: int, seed: int, windows: Seq
         figures = episode_figures(model, env_id, range(seed, seed + episodes), steps=steps)
         unchecked = Check(episodes, seed, steps, figures.returns, figures.action_energies, rel_tol=0.0)
         checks.append(dataclasses.replace(unchecked, rel_tol=check_tolerance(model, env_id, unchecked)))
-    return min(checks, key=lambda check: check.rel_tol)  # min keeps the first (shortest) of equal tolerances
+    return min(reversed(checks), key=lambda check: check.rel_tol)  # min keeps the first: the longest of equal ones
 
 
 def measure(
