@@ -120,8 +120,8 @@ def test_a_check_compares_each_episodes_figures_relative_to_their_magnitude():
 
 
 def test_a_check_takes_the_window_whose_tolerance_is_tighter(monkeypatch):
-    assert measure.check_windows(STOCK_ENV) == (50, measure.CHECK_STEPS, 1000)  # 50, 200 steps or whole episodes
-    assert measure.check_windows("Pendulum-v1") == (50, measure.CHECK_STEPS)  # its episodes are 200 steps
+    assert measure.check_windows(STOCK_ENV) == (20, 50, measure.CHECK_STEPS, 1000)  # 20, 50, 200 steps or whole
+    assert measure.check_windows("Pendulum-v1") == (20, 50, measure.CHECK_STEPS)  # its episodes are 200 steps
 
     class Still:
         def predict(self, obs, deterministic=True):

@@ -34,6 +34,9 @@ CHECK_STEPS = 200
 #: (noise at float32 resolution moves its 200-step returns by 3%, its first 50 steps' by 2%) or a Walker whose
 #: get-up at 1-1.6 s flips under it (13% over 200 steps, 1% over 50).
 SHORT_CHECK_STEPS = 50
+#: The shortest window, 0.4 s of the Ant, whose contacts make even 50 steps chaotic: noise at float32 resolution on
+#: the observations moves a Diverse Ant's first 50 steps' returns by 10%, its first 20 steps' by 1%.
+SHORTEST_CHECK_STEPS = 20
 #: Seconds a lying start has to get up (``simplepol_envs.getup``'s default).
 GETUP_WITHIN = 2.0
 #: The configuration whose policies get the get-up figures and the turn-back (and a filmstrip in the gallery).
@@ -230,15 +233,15 @@ def turn_figures(model: Any, env_id: str, episodes: int = TURN_EPISODES, seed: i
 def check_windows(env_id: str) -> tuple[int, ...]:
     """
     :param env_id: the env id
-    :return: the windows a check may take: :data:`SHORT_CHECK_STEPS`, :data:`CHECK_STEPS` and the env's whole
-        episodes (its time limit), when longer
+    :return: the windows a check may take: :data:`SHORTEST_CHECK_STEPS`, :data:`SHORT_CHECK_STEPS`,
+        :data:`CHECK_STEPS` and the env's whole episodes (its time limit), when longer
     """
     env = simplepol_envs.make(env_id)
     try:
         limit = env.spec.max_episode_steps if env.spec is not None else None
     finally:
         env.close()
-    windows = (SHORT_CHECK_STEPS, CHECK_STEPS)
+    windows = (SHORTEST_CHECK_STEPS, SHORT_CHECK_STEPS, CHECK_STEPS)
     return (*windows, limit) if limit is not None and limit > CHECK_STEPS else windows
 
 
