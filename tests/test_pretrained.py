@@ -119,6 +119,26 @@ def test_a_check_compares_each_episodes_figures_relative_to_their_magnitude():
         check.accepts(catalog.CheckFigures(check.returns, (0.5,)))
 
 
+def test_a_checks_noise_is_relative_so_an_observation_at_zero_stays_zero():
+    class Recorder:
+        def __init__(self):
+            self.seen = []
+
+        def predict(self, obs, deterministic=True):
+            self.seen.append(np.array(obs, dtype=np.float64))
+            return np.zeros(8, dtype=np.float32), None
+
+    clean, noisy = Recorder(), Recorder()
+    measure.episode_figures(clean, "Ant-v5", [0], steps=5)
+    measure.episode_figures(noisy, "Ant-v5", [0], noise=measure.CHECK_NOISE, steps=5)
+    clean_obs, noisy_obs = np.stack(clean.seen), np.stack(noisy.seen)
+    zero = clean_obs == 0
+    assert zero.sum() > 0 and (~zero).sum() > 0  # Ant-v5's contact forces are 0 while a body touches nothing
+    assert np.all(noisy_obs[zero] == 0)  # left as every platform leaves them
+    change = np.abs(noisy_obs[~zero] - clean_obs[~zero]) / np.abs(clean_obs[~zero])
+    assert 0 < change.max() < 20 * measure.CHECK_NOISE  # the rest moved by about float32's resolution of each
+
+
 def test_a_check_takes_the_window_whose_tolerance_is_tighter(monkeypatch):
     assert measure.check_windows(STOCK_ENV) == (20, 50, measure.CHECK_STEPS, 1000)  # 20, 50, 200 steps or whole
     assert measure.check_windows("Pendulum-v1") == (20, 50, measure.CHECK_STEPS)  # its episodes are 200 steps

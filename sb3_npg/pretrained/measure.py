@@ -23,19 +23,16 @@ from sb3_npg.pretrained.catalog import Check, CheckFigures, Evaluation, GetUp, T
 EVALUATION_EPISODES = 20
 CHECK_EPISODES = 3
 GETUP_EPISODES = 20
-#: The short window of the check: 1.6 s of the Hopper and Walker, long enough to get up from a lying start and hop,
-#: short enough that noise at float32 resolution on the observations moves the returns by far less than 1% (whole
-#: 1000-step episodes are chaotic there: whether a policy gets up in time, and all that follows, flips under it).
-#: The check takes the window, this one, a shorter one or whole episodes, whose tolerance comes out tightest
-#: (:func:`choose_check`): HalfCheetah's first steps are the chaotic ones (its fall onto its feet: 1e-6 on the
-#: observations moves a 200-step return by 8%), while its whole episodes average that out (4%).
+#: The windows of the check. Whole 1000-step episodes are chaotic for many policies (whether a Hopper or Walker
+#: gets up in time, and all that follows, flips under noise at float32 resolution on its observations), and so are
+#: some policies' first steps (HalfCheetah's fall onto its feet, an Ant's first contacts), which whole episodes
+#: average out. So the check takes whichever window, of these and whole episodes, gives the tightest tolerance
+#: (:func:`choose_check`); docs/results lists each shipped policy's tolerance per window.
+#: 200 steps: 1.6 s of the Hopper and Walker, long enough to get up from a lying start and hop.
 CHECK_STEPS = 200
-#: The shortest window, for policies whose 200 steps are chaotic too: a Humanoid that falls after about 90 steps
-#: (noise at float32 resolution moves its 200-step returns by 3%, its first 50 steps' by 2%) or a Walker whose
-#: get-up at 1-1.6 s flips under it (13% over 200 steps, 1% over 50).
+#: 50 steps: a Humanoid that falls after about 90 steps, a Walker whose get-up at 1-1.6 s flips under the noise.
 SHORT_CHECK_STEPS = 50
-#: The shortest window, 0.4 s of the Ant, whose contacts make even 50 steps chaotic: noise at float32 resolution on
-#: the observations moves a Diverse Ant's first 50 steps' returns by 10%, its first 20 steps' by 1%.
+#: 20 steps: 0.4 s of an Ant, whose contacts make even 50 steps chaotic.
 SHORTEST_CHECK_STEPS = 20
 #: Seconds a lying start has to get up (``simplepol_envs.getup``'s default).
 GETUP_WITHIN = 2.0
@@ -51,9 +48,12 @@ TURN_TIME = 2.0
 #: The configuration the turn is measured on: the stock start facing +x, so that only the turn changes the heading.
 TURN_CONFIGURATION = "Peaked"
 #: The check's tolerance comes from the returns of :data:`CHECK_REPEATS` runs of the check with Gaussian noise of
-#: this standard deviation on the raw observations (the float32 resolution of an observation of about 10): how much
-#: a platform's last bits may move them.
-CHECK_NOISE = 1e-6
+#: this standard deviation, relative to each raw observation's magnitude, on the observations: float32's resolution
+#: (the spacing of float32 numbers near x is about 2**-23 |x|), how much a platform's last bits may move them. It is
+#: relative so that an observation that is exactly 0 (an Ant's contact forces while a body touches nothing, 78 of
+#: Ant-v5's 105) stays 0, as it does on any platform; noise of a fixed size there, amplified by the normalization
+#: of a dimension that is almost always 0, made even an Ant's first 10 steps chaotic.
+CHECK_NOISE = 2.0**-23
 CHECK_REPEATS = 4
 #: The smallest relative tolerance of a check.
 MIN_REL_TOL = 0.01
@@ -73,7 +73,8 @@ def episode_figures(
     :param model: any object with SB3's ``predict(obs, deterministic=...)``
     :param env_id: the gymnasium id
     :param seeds: the reset seed of each episode
-    :param noise: standard deviation of Gaussian noise added to each observation the model sees (0: none)
+    :param noise: standard deviation of Gaussian noise added to each observation the model sees, relative to the
+        magnitude of each of its entries (0: none)
     :param noise_seed: seed of that noise
     :param steps: stop each episode after this many steps (``None``: when it ends)
     :return: the return of each episode (of its first ``steps`` steps) and the mean square of its actions, clipped
@@ -90,7 +91,7 @@ def episode_figures(
             obs, _ = env.reset(seed=seed)
             total, energy, done, step = 0.0, 0.0, False, 0
             while not done and (steps is None or step < steps):
-                seen = obs + noise * rng.standard_normal(np.shape(obs)) if noise else obs
+                seen = obs + noise * np.abs(obs) * rng.standard_normal(np.shape(obs)) if noise else obs
                 action, _ = model.predict(seen, deterministic=True)
                 energy += float(np.mean(np.square(np.clip(action, low, high))))
                 obs, reward, terminated, truncated, _ = env.step(action)
