@@ -27,7 +27,7 @@ GETUP_EPISODES = 20
 #: gets up in time, and all that follows, flips under noise at float32 resolution on its observations), and so are
 #: some policies' first steps (HalfCheetah's fall onto its feet, an Ant's first contacts), which whole episodes
 #: average out. So the check takes whichever window, of these and whole episodes, gives the tightest tolerance
-#: (:func:`choose_check`); docs/results lists each shipped policy's tolerance per window.
+#: (:func:`choose_check`); the catalog records the window each shipped policy's check takes.
 #: 200 steps: 1.6 s of the Hopper and Walker, long enough to get up from a lying start and hop.
 CHECK_STEPS = 200
 #: 50 steps: a Humanoid that falls after about 90 steps, a Walker whose get-up at 1-1.6 s flips under the noise.
