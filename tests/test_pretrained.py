@@ -25,7 +25,7 @@ from sb3_npg import NPG
 from sb3_npg.pretrained import catalog, measure
 from sb3_npg.pretrained.__main__ import PACKAGE_FOLDER, SIZE_LIMIT, main, package_data_size
 from sb3_npg.pretrained.folding import fold_vecnormalize
-from sb3_npg.pretrained.gallery import BEGIN, END
+from sb3_npg.pretrained.gallery import BEGIN, END, filmstrip_start
 from simplepol_envs.loading import PRETRAINED_KINDS, normalizes_inside
 
 SHIPPED = [(entry.env_id, entry.policy) for entry in pretrained.available()]
@@ -44,9 +44,9 @@ def test_the_first_policies_are_shipped_with_their_training_and_figures():
         assert entry.num_timesteps >= entry.steps and entry.evaluation.episodes == 20
         assert entry.getup is not None and entry.getup.episodes == 20 and entry.getup.within == 2.0
         check = entry.check
-        assert (check.episodes, check.seeds, check.steps, len(check.returns)) == (3, [0, 1, 2], 200, 3)
+        assert (check.episodes, check.seeds, len(check.returns)) == (3, [0, 1, 2], 3)
         assert len(check.action_energies) == 3 and all(energy > 0 for energy in check.action_energies)
-        assert check.steps == measure.CHECK_STEPS and check.rel_tol >= measure.MIN_REL_TOL == 0.01
+        assert check.steps in measure.check_windows(entry.env_id) and check.rel_tol >= measure.MIN_REL_TOL == 0.01
     rff = pretrained.find("SimpleHopperDiverse-v0", "rff")
     assert rff.getup.up_share == 1.0 and round(rff.getup.speed_standing, 2) == 1.65
     linear = pretrained.find("SimpleHopperDiverse-v0", "linear")
@@ -316,7 +316,7 @@ def test_an_entry_without_a_turn_back_reads_as_none_and_one_with_it_round_trips(
         (lambda item: item.update(seed=True), r"policies\[0\]: seed must be int, got True"),
         (lambda item: item["check"].pop("rel_tol"), r"policies\[0\]\.check: missing \['rel_tol'\]"),
         (lambda item: item["check"].pop("steps"), r"policies\[0\]\.check: missing \['steps'\]"),
-        (lambda item: item["check"].update(returns=[1.0]), r"check: needs .* got 3 episode\(s\), 200 .* 1 return"),
+        (lambda item: item["check"].update(returns=[1.0]), r"check: needs .* got 3 episode\(s\), \d+ .* 1 return"),
         (lambda item: item["check"].update(action_energies=[]), r"check: needs .* one action energy .* 0 action"),
         (lambda item: item["check"].pop("action_energies"), r"policies\[0\]\.check: missing \['action_energies'\]"),
         (lambda item: item["check"].update(steps=0), r"policies\[0\]\.check: needs at least 1 episode and 1 step"),
@@ -653,7 +653,8 @@ def test_gallery_on_a_machine_that_cannot_render_stops_first_naming_mujoco_gl(tm
     readme.write_text(f"{BEGIN}\nold table\n{END}\n")
     gallery = ["gallery", "--readme", str(readme), "--out", str(tmp_path / "docs")]  # the package's own catalog
     message = usage_error(gallery, capsys)
-    assert "cannot render SimpleHopperDiverse-v0 for the filmstrips (FatalError: an OpenGL platform" in message
+    first_filmed = next(entry.env_id for entry in pretrained.available() if filmstrip_start(entry) is not None)
+    assert f"cannot render {first_filmed} for the filmstrips (FatalError: an OpenGL platform" in message
     assert "set MUJOCO_GL=egl" in message
     assert readme.read_text() == f"{BEGIN}\nold table\n{END}\n" and not (tmp_path / "docs").exists()
 
