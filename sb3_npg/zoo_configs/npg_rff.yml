@@ -66,11 +66,15 @@ Humanoid-v5: &rff-large
 
 # Ant-v5 starts with log-std -1 (std 0.37): at log-std 0 the expected control cost of the exploration noise
 # (0.5 E|a|^2, about 2.1 per step) exceeds the survival bonus (1 per step), so ending episodes early paid and the
-# mean-action return fell to 7 after 1M steps (seed 0); from log-std -1 it reached 1489 after 1M steps (threshold
-# 3580 not reached; the paper's RBF budget is 30,000 episodes). Commands in docs/results/README.md.
+# mean-action return fell to 7 after 1M steps (seed 0); from log-std -1 it reached 1489-1597 after 1M steps. TRPO's
+# gamma 0.99 / GAE lambda 0.95 (lower-variance advantages; the gradients of a batch's halves hardly agreed with
+# 0.995 / 0.97): 2029, 1955, 2017 after 1M steps (seeds 0-2), still rising (threshold 3580 not reached; the
+# paper's RBF budget is 30,000 episodes). 4096-sample iterations did no better. Commands in docs/results/README.md.
 Ant-v5:
   <<: *rff-large
   n_timesteps: !!float 3e7
+  gamma: 0.99
+  gae_lambda: 0.95
   policy_kwargs: "dict(n_features=500, log_std_init=-1.0)"
 
 # === simplepol_envs (paper Section 4) ===
