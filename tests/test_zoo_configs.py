@@ -52,13 +52,18 @@ def test_files_start_with_their_provenance(name: str) -> None:
     assert "Expected return" in header
 
 
+#: The entries that leave the paper's discount and GAE lambda, each for a measured reason its file's comment gives:
+#: the Ant's advantages were mostly noise with 0.995 / 0.97 (1M steps, seeds 0-2, 1955-2029 against 1489-1597).
+MEASURED_HORIZONS = {("npg_rff.yml", "Ant-v5"): (0.99, 0.95)}
+
+
 @pytest.mark.parametrize("name", ["npg_linear.yml", "npg_rff.yml"])
 def test_npg_entries_use_the_papers_settings(name: str) -> None:
     for env_id, entry in load(name).items():
         assert entry["delta"] == 0.05, env_id
         # the swimmer's reward arrives slowly: gamma 0.995 stalled, 0.9999 reached the threshold (see the file)
-        assert entry["gamma"] == (0.9999 if "Swimmer" in env_id else 0.995), env_id
-        assert entry["gae_lambda"] == 0.97, env_id
+        papers = (0.9999 if "Swimmer" in env_id else 0.995, 0.97)
+        assert (entry["gamma"], entry["gae_lambda"]) == MEASURED_HORIZONS.get((name, env_id), papers), env_id
         assert entry["cg_max_steps"] == 10, env_id
         assert ast.literal_eval(entry["normalize"]) == {"norm_obs": True, "norm_reward": False}, env_id
         assert 4_000 <= entry["n_envs"] * entry["n_steps"] <= 20_000, env_id
