@@ -8,8 +8,8 @@
 #   damping 1e-4, log_std_init 0: the authors' public follow-up code (mjrl, github.com/aravindr93/mjrl).
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
 #   observation dimension.
-# - n_envs * n_steps = 4096 samples per iteration (measured on Hopper, Swimmer, HalfCheetah and Walker2d, below),
-#   20k for Ant and Humanoid (not tuned), 16384 for the Simple Hopper and Walker tasks (below).
+# - n_envs * n_steps = 4096 samples per iteration (measured on Swimmer, HalfCheetah and Walker2d, below), 6144 for
+#   Hopper (below), 20k for Ant and Humanoid (not tuned), 16384 for the Simple Hopper and Walker tasks (below).
 # - n_timesteps (except Hopper-v5 and Swimmer-v5: 1M, from our runs below): the paper's Table 2 episodes-to-threshold for the RBF policy times 1000 steps (an upper bound for
 #   tasks with termination), rounded up. The Simple*-v0 tasks: the budgets measured below (Hopper 2M, Walker 4M,
 #   Ant 4M; Swimmer: its stock counterpart's); the paper gives no numbers there.
@@ -18,22 +18,26 @@
 # slightly): Swimmer 361, Hopper 3590, HalfCheetah 6477, Walker2d 5631, Ant 4297, Humanoid 6237. Simple*-v0: the
 # paper reports curves only; no target. Measured with these files: docs/results/README.md.
 
-# Hopper-v5, measured against sb3-contrib TRPO (trpo.yml) side by side (benchmarks/sample_efficiency.py, seeds 0-2,
-# mean-action evaluation every 25k steps): the threshold 3120 after a median 250k steps (TRPO: 175k), in 0.72x TRPO's
-# training wall-clock on an evenly loaded machine. TRPO's gamma 0.99 / lambda 0.95, log_std_init -0.5, 2048-sample
-# iterations and a line search (line_search_max_iter) did not reduce the steps. See the race in docs/results.
-Hopper-v5: &rff-defaults
-  n_timesteps: !!float 1e6
-  policy: 'RFFPolicy'
-  n_envs: 1
-  n_steps: 4096
-  gamma: 0.995
-  gae_lambda: 0.97
-  delta: 0.05
-  cg_max_steps: 10
-  cg_damping: !!float 1e-4
-  normalize: "{'norm_obs': True, 'norm_reward': False}"
-  policy_kwargs: "dict(n_features=500, log_std_init=0.0)"
+# Hopper-v5 samples 6144 per iteration (the shared settings below keep 4096 for the entries that inherit them).
+# Runner race, mean action every 30k steps, 10 episodes, 600k steps, seeds 0-2: the threshold 3120 after 492k, 369k
+# and 399k steps, and no later evaluation under 80% of it (98%, 80%, 97%). With 4096 samples the threshold came
+# sooner (a median 250k steps against TRPO's 175k, benchmarks/sample_efficiency.py) but a later evaluation fell to
+# 57% of it; TRPO's gamma 0.99 / lambda 0.95, log_std_init -0.5, 2048-sample iterations and a line search did not
+# help either way. See docs/results.
+Hopper-v5:
+  <<: &rff-defaults
+    n_timesteps: !!float 1e6
+    policy: 'RFFPolicy'
+    n_envs: 1
+    n_steps: 4096
+    gamma: 0.995
+    gae_lambda: 0.97
+    delta: 0.05
+    cg_max_steps: 10
+    cg_damping: !!float 1e-4
+    normalize: "{'norm_obs': True, 'norm_reward': False}"
+    policy_kwargs: "dict(n_features=500, log_std_init=0.0)"
+  n_steps: 6144
 
 # Swimmer-v5: gamma 0.9999, as with the linear policy (with 0.995 NPG-linear stalled near 35 after 500k steps, seed
 # 0: the swimmer's reward arrives slowly); the race uses npg_linear.yml's entry for this task.
