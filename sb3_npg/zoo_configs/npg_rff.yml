@@ -63,10 +63,18 @@ Walker2d-v5:
   <<: *rff-defaults
   n_timesteps: !!float 2.6e7
 
-Humanoid-v5: &rff-large
-  <<: *rff-defaults
-  n_timesteps: !!float 1e8
-  n_steps: 20000
+# Humanoid-v5 with TRPO's gamma 0.99 / GAE lambda 0.95 (as the Ant) and log-std -1.9 (std 0.15, 0.37 of the +-0.4
+# action half-range, as the Ant's -1 is of +-1): 727, 680, 582 after 1M steps (seeds 0-2, mean action, best of the
+# runner's race), against 573 for the linear policy (npg_linear.yml, seed 0). The large tasks' shared settings
+# (20k-sample iterations) keep the paper's horizon and log-std 0 for the entries that inherit them.
+Humanoid-v5:
+  <<: &rff-large
+    <<: *rff-defaults
+    n_timesteps: !!float 1e8
+    n_steps: 20000
+  gamma: 0.99
+  gae_lambda: 0.95
+  policy_kwargs: "dict(n_features=500, log_std_init=-1.9)"
 
 # Ant-v5 starts with log-std -1 (std 0.37): at log-std 0 the expected control cost of the exploration noise
 # (0.5 E|a|^2, about 2.1 per step) exceeds the survival bonus (1 per step), so ending episodes early paid and the
