@@ -36,7 +36,7 @@ from runner_helpers import (
 from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
 
 from sb3_npg import NPG
-from sb3_npg.configs import config_file
+from sb3_npg.configs import config_file, read_config
 from sb3_npg.experiments import EXPERIMENTS, Experiment, Variant, build_grid, paper, results, tables
 from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.execution import checkpoint_freq, model_damage, newest_checkpoint, run_state
@@ -519,7 +519,9 @@ def test_params_give_each_run_sampling_workers() -> None:
     (spec,) = build_grid("table1", seeds=1, only=["rff__Humanoid-v5__seed0"], extra_params=workers)
     command = spec.command("out")
     assert command[command.index("-params") + 1 :] == ["n_workers:2"]
-    assert spec.rollout_steps() == 20000  # the zoo spreads the env copies to the workers and keeps the batch
+    # The zoo spreads the env copies to the workers and keeps the batch: the config entry's n_steps x n_envs.
+    entry = read_config("npg_rff.yml")["Humanoid-v5"]
+    assert spec.rollout_steps() == entry["n_steps"] * entry["n_envs"]
 
 
 @pytest.mark.slow
