@@ -9,7 +9,8 @@
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
 #   observation dimension.
 # - n_envs * n_steps = 4096 samples per iteration (measured on Swimmer, HalfCheetah and Walker2d, below), 6144 for
-#   Hopper (below), 20k for Ant (not tuned), 10k for Humanoid (below), 16384 for the Simple Hopper and Walker tasks (below).
+#   Hopper (below), 20k for Ant (not tuned), 10k for Humanoid (below), 16384 for the Simple Hopper and Walker tasks
+#   (below).
 # - n_timesteps (except Hopper-v5 and Swimmer-v5: 1M, from our runs below): the paper's Table 2 episodes-to-threshold for the RBF policy times 1000 steps (an upper bound for
 #   tasks with termination), rounded up. The Simple*-v0 tasks: the budgets measured below (Hopper 2M, Walker 4M,
 #   Ant 4M; Swimmer: its stock counterpart's); the paper gives no numbers there.
@@ -66,13 +67,9 @@ Walker2d-v5:
 # Humanoid-v5 with TRPO's gamma 0.99 / GAE lambda 0.95 (as the Ant), log-std -1.9 (std 0.15, 0.37 of the +-0.4
 # action half-range, as the Ant's -1 is of +-1) and 10k-sample iterations: best 855, 596, 764 in 1M steps (seeds 0-2,
 # mean action, the runner's race); with 20k samples 727, 680, 582, and the linear policy 573 (npg_linear.yml, seed 0).
-# The large tasks' shared settings (20k-sample iterations) keep the paper's horizon and log-std 0 for the entries
-# that inherit them.
 Humanoid-v5:
-  <<: &rff-large
-    <<: *rff-defaults
-    n_timesteps: !!float 1e8
-    n_steps: 20000
+  <<: *rff-defaults
+  n_timesteps: !!float 1e8
   n_steps: 10000
   gamma: 0.99
   gae_lambda: 0.95
@@ -84,8 +81,11 @@ Humanoid-v5:
 # gamma 0.99 / GAE lambda 0.95 (lower-variance advantages; the gradients of a batch's halves hardly agreed with
 # 0.995 / 0.97): 2029, 1955, 2017 after 1M steps (seeds 0-2), still rising (threshold 3580 not reached; the
 # paper's RBF budget is 30,000 episodes). 4096-sample iterations did no better. Commands in docs/results/README.md.
+# The Ant tasks share 20k-sample iterations (`&rff-large`); the Simple Ant tasks keep the paper's horizon and log-std 0.
 Ant-v5:
-  <<: *rff-large
+  <<: &rff-large
+    <<: *rff-defaults
+    n_steps: 20000
   n_timesteps: !!float 3e7
   gamma: 0.99
   gae_lambda: 0.95
