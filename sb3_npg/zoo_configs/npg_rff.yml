@@ -9,8 +9,8 @@
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
 #   observation dimension.
 # - n_envs * n_steps = 4096 samples per iteration (measured on Swimmer, HalfCheetah and Walker2d, below), 6144 for
-#   Hopper (below), 20k for Ant (not tuned), 10k for Humanoid (below), 16384 for the Simple Hopper and Walker tasks
-#   (below).
+#   Hopper (below), 10k for Ant and Humanoid (below), 20k for the Simple Ant tasks (not tuned), 16384 for the Simple
+#   Hopper and Walker tasks (below).
 # - n_timesteps (except Hopper-v5 and Swimmer-v5: 1M, from our runs below): the paper's Table 2 episodes-to-threshold for the RBF policy times 1000 steps (an upper bound for
 #   tasks with termination), rounded up. The Simple*-v0 tasks: the budgets measured below (Hopper 2M, Walker 4M,
 #   Ant 4M; Swimmer: its stock counterpart's); the paper gives no numbers there.
@@ -75,21 +75,21 @@ Humanoid-v5:
   gae_lambda: 0.95
   policy_kwargs: "dict(n_features=500, log_std_init=-1.9)"
 
-# Ant-v5 starts with log-std -1 (std 0.37): at log-std 0 the expected control cost of the exploration noise
-# (0.5 E|a|^2, about 2.1 per step) exceeds the survival bonus (1 per step), so ending episodes early paid and the
-# mean-action return fell to 7 after 1M steps (seed 0); from log-std -1 it reached 1489-1597 after 1M steps. TRPO's
-# gamma 0.99 / GAE lambda 0.95 (lower-variance advantages; the gradients of a batch's halves hardly agreed with
-# 0.995 / 0.97): 2029, 1955, 2017 after 1M steps (seeds 0-2), still rising (threshold 3580 not reached; the
-# paper's RBF budget is 30,000 episodes). 4096-sample iterations did no better. Commands in docs/results/README.md.
-# The Ant tasks share 20k-sample iterations (`&rff-large`); the Simple Ant tasks keep the paper's horizon and log-std 0.
+# Ant-v5 starts with a small std: at log-std 0 the expected control cost of the exploration noise (0.5 E|a|^2, about
+# 2.1 per step) exceeds the survival bonus (1 per step), so ending episodes early paid and the mean-action return
+# fell to 7 after 1M steps (seed 0); from log-std -1 it reached 1489-1597 after 1M steps. TRPO's gamma 0.99 / GAE
+# lambda 0.95 (lower-variance advantages; the gradients of a batch's halves hardly agreed with 0.995 / 0.97): 2029,
+# 1955, 2017 after 1M steps with 20k-sample iterations (seeds 0-2, the runner's race: best mean-action evaluation
+# every 50k steps); with 10k-sample iterations 2272, 2197, 2180; with 10k and log-std -1.5 (std 0.22, this entry)
+# 2526, 2645, 2474, still rising at 1M (the paper's threshold 3580 not reached; its RBF budget is 30,000 episodes).
+# 4096-sample iterations did no better. Commands in docs/results/README.md.
 Ant-v5:
-  <<: &rff-large
-    <<: *rff-defaults
-    n_steps: 20000
+  <<: *rff-defaults
   n_timesteps: !!float 3e7
+  n_steps: 10000
   gamma: 0.99
   gae_lambda: 0.95
-  policy_kwargs: "dict(n_features=500, log_std_init=-1.0)"
+  policy_kwargs: "dict(n_features=500, log_std_init=-1.5)"
 
 # === simplepol_envs (paper Section 4) ===
 # The Simple Swimmers with the linear entry's batch and budget (16384-sample iterations, 3M steps; see
@@ -132,13 +132,14 @@ SimpleWalkerPeaked-v0:
 SimpleWalkerTerminate-v0:
   <<: *rff-simple-walker
 
-# The Simple Ant tasks: 4M steps (before: 30M, the stock Ant's, never run). At 4M steps, seeds 0, 1, 2 (mean
-# actions): from random start headings the Diverse ant walks 143, 162, 153 m along +x in 50 s, and after its body is
-# turned by +-pi/2 at 2 s it turns back and goes on (28 of 30 episodes as far as unturned). Log-std 0 is kept: the
+# The Simple Ant tasks: 20k-sample iterations and 4M steps (before: 30M, the stock Ant's, never run). At 4M steps,
+# seeds 0, 1, 2 (mean actions): from random start headings the Diverse ant walks 143, 162, 153 m along +x in 50 s,
+# and after its body is turned by +-pi/2 at 2 s it turns back and goes on (28 of 30 episodes as far as unturned). Log-std 0 is kept: the
 # Diverse and Peaked tasks have no survival bonus for the exploration noise's control cost to outweigh (Ant-v5,
 # above). See docs/results/README.md.
 SimpleAntDiverse-v0: &rff-simple-ant
-  <<: *rff-large
+  <<: *rff-defaults
+  n_steps: 20000
   n_timesteps: !!float 4e6
 SimpleAntPeaked-v0:
   <<: *rff-simple-ant
