@@ -54,7 +54,8 @@ def test_files_start_with_their_provenance(name: str) -> None:
 
 #: The entries that leave the paper's discount and GAE lambda, each for a measured reason its file's comment gives:
 #: the Ant's advantages were mostly noise with 0.995 / 0.97 (1M steps, seeds 0-2, 1955-2029 against 1489-1597); the
-#: RFF Humanoid with 0.99 / 0.95 and log-std -1.9 reached 596-855 (seeds 0-2) against the linear policy's 573.
+#: RFF Humanoid with 0.99 / 0.95 and log-std -1.9 reached 710-1173 (seeds 0-2, 5000 samples) against the linear
+#: policy's 573.
 MEASURED_HORIZONS = {("npg_rff.yml", "Ant-v5"): (0.99, 0.95), ("npg_rff.yml", "Humanoid-v5"): (0.99, 0.95)}
 
 
