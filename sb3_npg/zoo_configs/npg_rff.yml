@@ -135,9 +135,9 @@ SimpleWalkerTerminate-v0:
 
 # The Simple Ant tasks: 20k-sample iterations and 4M steps (before: 30M, the stock Ant's, never run). At 4M steps,
 # seeds 0, 1, 2 (mean actions): from random start headings the Diverse ant walks 143, 162, 153 m along +x in 50 s,
-# and after its body is turned by +-pi/2 at 2 s it turns back and goes on (28 of 30 episodes as far as unturned). Log-std 0 is kept: the
-# Diverse and Peaked tasks have no survival bonus for the exploration noise's control cost to outweigh (Ant-v5,
-# above). See docs/results/README.md.
+# and after its body is turned by +-pi/2 at 2 s it turns back and goes on (28 of 30 episodes as far as unturned).
+# Log-std 0 is kept: the Diverse and Peaked tasks have no survival bonus for the exploration noise's control cost to
+# outweigh (Ant-v5, above). See docs/results/README.md.
 SimpleAntDiverse-v0: &rff-simple-ant
   <<: *rff-defaults
   n_steps: 20000
