@@ -23,6 +23,8 @@ ratio to (a). The workers' start-up (once per ``learn()``) is measured apart and
     python benchmarks/throughput.py --steps 4000 --envs Hopper-v5 --setups dummy:1   # quick look
     python benchmarks/throughput.py --setups dummy:1 --candidates linear rff --worker-setups --update-iterations 0 \
         --repeats 3 --clock cpu             # single-process learn() against env.step, with the goals, in CPU time
+    python benchmarks/throughput.py --setups dummy:1 --candidates linear rff --worker-setups --update-iterations 0 \
+        --repeats 3 --one-call --steps 49152   # the same, learn() as one call (quiet machine, wall clock)
     python benchmarks/throughput.py --setups --worker-setups workers:2 --update-iterations 0   # parallel sampling only
     python benchmarks/throughput.py --setups --worker-setups ray:1 ray:2 --ray-address local  # Ray scaling, local head
     python benchmarks/throughput.py --setups --update-iterations 0 --steps 65536 --repeats 3  # median of 3, each
@@ -141,8 +143,51 @@ def interleaved_rates(
     return float(bare), float(raw), float(rate)
 
 
+def one_call_rates(
+    env_id: str, setup: str, algo: type[OnPolicyAlgorithm], policy: str, steps: int, clock: Clock
+) -> tuple[float, float, float]:
+    """
+    Measure ``learn(steps)`` as one call, between two measurements of each loop (a) and (g) of half as many steps
+    (before and after it): what NPG's value fit, which runs in a background thread while the next batch is sampled
+    and is waited for when ``learn`` returns, needs to be measured at all. Steadier on a quiet machine only.
+
+    :param steps: env steps of ``learn()`` (at least a few iterations of ``BATCH`` samples)
+    :return: env steps per second of (a), (g) and ``learn()``
+    """
+    n_steps = max(BATCH // int(setup.split(":")[1]), 1)
+    bare_env, gymnasium_env = make_env(env_id, setup), gym.make(env_id)
+    bare_env.reset()
+    gymnasium_env.reset(seed=0)
+    model = algo(policy, make_env(env_id, setup), n_steps=n_steps, seed=0)
+    loop_seconds, loop_steps = np.zeros(2), np.zeros(2)
+
+    def loops() -> None:
+        start = clock()
+        loop_steps[0] += vec_env_steps(bare_env, steps // 2)
+        middle = clock()
+        loop_steps[1] += gymnasium_steps(gymnasium_env, steps // 2)
+        loop_seconds[:] += [middle - start, clock() - middle]
+
+    loops()
+    start = clock()
+    model.learn(steps)
+    learn_seconds = clock() - start
+    loops()
+    for env in (bare_env, gymnasium_env, model.get_env()):
+        if env is not None:
+            env.close()
+    bare, raw = loop_steps / loop_seconds
+    return float(bare), float(raw), model.num_timesteps / learn_seconds
+
+
 def single_process(
-    envs: list[str], setups: list[str], candidates: list[str], steps: int, repeats: int, clock: Clock
+    envs: list[str],
+    setups: list[str],
+    candidates: list[str],
+    steps: int,
+    repeats: int,
+    clock: Clock,
+    one_call: bool = False,
 ) -> None:
     """
     Print each candidate's ``learn()`` rate and its ratios to (a) the bare ``vec_env.step`` loop and to (g) the
@@ -151,8 +196,10 @@ def single_process(
     (``SINGLE_GOALS``).
 
     :param clock: wall time (``time.perf_counter``) or this process's CPU time (``time.process_time``: steadier on a
-        machine that other jobs load, and the same thing for these one-thread, one-process measurements)
+        machine that other jobs load; it counts NPG's value-fit thread too, so it gives the work, not the speed)
+    :param one_call: measure ``learn()`` as one call between the loops (:func:`one_call_rates`) instead of in turns
     """
+    measure = one_call_rates if one_call else interleaved_rates
     print(f"{'env':12s} {'setup':10s} {'what':16s} {'steps/s':>9s} {'to (a)':>7s} {'to env.step':>12s}")
     for env_id in envs:
         for setup in setups:
@@ -160,7 +207,7 @@ def single_process(
             for _ in range(repeats):
                 for key in candidates:
                     name, algo, policy = CANDIDATES[key]
-                    bare, raw, rate = interleaved_rates(env_id, setup, algo, policy, steps, clock)
+                    bare, raw, rate = measure(env_id, setup, algo, policy, steps, clock)
                     ratios.setdefault(key, []).append((rate / bare, rate / raw))
                     rows = [(setup, "(a) bare step", bare), ("gymnasium", "(g) env.step", raw), (setup, name, rate)]
                     for where, what, value in rows:
@@ -322,6 +369,12 @@ def main() -> None:
         help="single-process table: wall time, or this process's CPU time (steadier on a loaded machine; the "
         "parallel-sampling table always uses wall time, its workers being other processes)",
     )
+    parser.add_argument(
+        "--one-call",
+        action="store_true",
+        help="single-process table: learn() as one call between the loops, not one iteration at a time in turns "
+        "(the value fit that overlaps the next rollout is only seen so; use on a quiet machine)",
+    )
     parser.add_argument("--update-samples", type=int, default=20_000, help="samples per iteration, update share")
     parser.add_argument("--update-iterations", type=int, default=3, help="0: skip the update measurements")
     parser.add_argument(
@@ -340,7 +393,7 @@ def main() -> None:
 
     if args.setups:
         clock = time.process_time if args.clock == "cpu" else time.perf_counter
-        single_process(args.envs, args.setups, args.candidates, args.steps, args.repeats, clock)
+        single_process(args.envs, args.setups, args.candidates, args.steps, args.repeats, clock, args.one_call)
 
     if args.worker_setups:
         parallel_sampling(args.envs, args.worker_setups, args.steps, args.ray_address, args.repeats)

@@ -6,6 +6,7 @@ import inspect
 import math
 import zipfile
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
@@ -49,7 +50,7 @@ from sb3_npg.sampling import (
     record_episodes,
 )
 from sb3_npg.sanitize import NonFiniteGuard
-from sb3_npg.value_functions import fit_least_squares, fit_regression
+from sb3_npg.value_functions import epoch_permutations, fit_least_squares, fit_regression
 
 SelfNPG = TypeVar("SelfNPG", bound="NPG")
 FISHER_ESTIMATORS = ("empirical", "analytic")
@@ -140,6 +141,14 @@ class NPG(OnPolicyAlgorithm):
     other numbers. Every policy samples in workers (an MLP head runs its torch form there). The workers live
     for one ``learn()`` call and start new episodes in the next. The next batch is requested right after the policy
     step, so that the workers sample it while the value function is fitted (before ``on_rollout_start``).
+
+    In one process the value function is fitted in a background thread while the next batch is sampled (PyTorch's
+    and MuJoCo's kernels release the GIL, so the fit runs on another core). It is waited for before that batch's
+    values are computed, before the model's parameters are read or set (``save``, ``get_parameters``,
+    ``set_parameters``, so a ``CheckpointCallback`` saves the fitted value function), and when ``learn`` returns;
+    a callback that reads ``policy.value_net`` during a rollout may see it mid-fit. The fit's minibatch orders are
+    drawn before it starts, so a seed gives the same numbers as a fit in line; its ``train/value_loss`` is logged
+    with the next batch's rollout, in the same log line as before.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -253,6 +262,8 @@ class NPG(OnPolicyAlgorithm):
         self.n_workers = n_workers
         self.sampler_kwargs = dict(sampler_kwargs or {})
         self._sampler: Sampler | None = None
+        self._value_fitter: ThreadPoolExecutor | None = None
+        self._pending_value_fit: Future[float] | None = None
         self._pending_ignores_observations = False
         self.n_sampler_starts = 0  # saved: a continued training's workers draw new seeds
         self.n_episodes = 0
@@ -299,7 +310,7 @@ class NPG(OnPolicyAlgorithm):
         env_recipes(self.env)  # raises if a worker cannot rebuild the env
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_sampler"]
+        return [*super()._excluded_save_params(), "_sampler", "_value_fitter", "_pending_value_fit"]
 
     def start_sampler(self) -> Sampler:
         """
@@ -543,6 +554,7 @@ class NPG(OnPolicyAlgorithm):
         self, rollout_buffer: RolloutBuffer, terminal_steps: list[tuple[int, int, np.ndarray]]
     ) -> None:
         """Batch-compute values and log-likelihoods of a NumPy rollout; bootstrap the truncated episodes."""
+        self.finish_value_fit()  # the values need the value function fitted on the previous batch
         n_rollout_steps, n_envs = rollout_buffer.rewards.shape
         observations = th.as_tensor(rollout_buffer.observations.reshape(n_rollout_steps * n_envs, -1))
         actions = th.as_tensor(rollout_buffer.actions.reshape(n_rollout_steps * n_envs, -1))
@@ -589,15 +601,20 @@ class NPG(OnPolicyAlgorithm):
         if self._sampler is not None and self._sampler.pending is None and self.num_timesteps < self._total_timesteps:
             # The next batch needs only the new policy: the workers sample it while the value function is fitted.
             self._submit_rollout(self.n_steps)
-        value_loss = self._fit_value_function(observations, returns)
+        fit_value_function = self._value_fit(observations, returns)
 
         self._n_updates += 1
-        self.logger.record("train/value_loss", value_loss)
         self.logger.record(
             "train/explained_variance",
             explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()),
         )
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        if self.parallel_sampling:
+            self.logger.record("train/value_loss", fit_value_function())
+        else:  # fitted while this process samples the next batch (see the class docstring)
+            if self._value_fitter is None:
+                self._value_fitter = ThreadPoolExecutor(max_workers=1, thread_name_prefix="npg-value-fit")
+            self._pending_value_fit = self._value_fitter.submit(fit_value_function)
 
     def _policy_step(self, observations: th.Tensor, actions: th.Tensor, advantages: th.Tensor) -> None:
         actor = self.policy.actor
@@ -716,19 +733,31 @@ class NPG(OnPolicyAlgorithm):
         cosine = th.nn.functional.cosine_similarity(first_gradient, second_gradient, dim=0).item()
         self.logger.record("train/grad_agreement", cosine)
 
-    def _fit_value_function(self, observations: th.Tensor, returns: th.Tensor) -> float:
+    def _value_fit(self, observations: th.Tensor, returns: th.Tensor) -> Callable[[], float]:
+        """
+        :return: the value function's fit on this batch, to be called now or in another thread: its inputs (the
+            normalized observations, the minibatch orders drawn from PyTorch's seeded generator) are prepared here
+        """
         flat_obs = self.policy.normalized_observations(observations)
         if self.policy.value_function == "quadratic":
             features = self.policy.value_features(flat_obs)
-            return fit_least_squares(self.policy.value_net, features, returns, self.vf_ridge)
-        return fit_regression(
+            return functools.partial(fit_least_squares, self.policy.value_net, features, returns, self.vf_ridge)
+        return functools.partial(
+            fit_regression,
             self.policy.value_net,
             self.policy.optimizer,
             flat_obs,
             returns,
             self.n_critic_updates,
             self.batch_size,
+            permutations=epoch_permutations(flat_obs.shape[0], self.n_critic_updates),
         )
+
+    def finish_value_fit(self) -> None:
+        """Wait for the value fit running in the background, if any, log its loss and raise what it raised."""
+        pending, self._pending_value_fit = self._pending_value_fit, None
+        if pending is not None:
+            self.logger.record("train/value_loss", pending.result())
 
     def learn(
         self: SelfNPG,
@@ -766,7 +795,16 @@ class NPG(OnPolicyAlgorithm):
                 progress_bar=progress_bar,
             )
         finally:
-            self.close_sampler()
+            try:
+                self.finish_value_fit()
+            finally:
+                self._stop_value_fitter()
+                self.close_sampler()
+
+    def _stop_value_fitter(self) -> None:
+        if self._value_fitter is not None:
+            fitter, self._value_fitter = self._value_fitter, None
+            fitter.shutdown(wait=True)
 
     def _setup_learn(
         self,
@@ -845,6 +883,11 @@ class NPG(OnPolicyAlgorithm):
         _check_hyperparameters(**{name: getattr(model, name) for name in HYPERPARAMETER_RULES})
         return model
 
+    def get_parameters(self) -> dict[str, dict]:
+        """SB3's ``get_parameters`` (what ``save`` writes), once a value fit running in the background has ended."""
+        self.finish_value_fit()
+        return super().get_parameters()
+
     def set_parameters(
         self,
         load_path_or_dict: str | dict[str, dict],
@@ -859,6 +902,7 @@ class NPG(OnPolicyAlgorithm):
         :param device: PyTorch device
         """
         _check_model_file(load_path_or_dict)
+        self.finish_value_fit()
         previous = copy.deepcopy(self.get_parameters())  # the state dicts share the live tensors
         super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
         problems = self.policy.state_problems()

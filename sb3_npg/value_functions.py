@@ -1,7 +1,7 @@
 """Fitting the value function baseline: regression for an MLP, closed-form least squares for linear features."""
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import torch as th
 from torch import nn
@@ -61,6 +61,7 @@ def fit_regression(
     targets: th.Tensor,
     n_epochs: int,
     batch_size: int,
+    permutations: Sequence[th.Tensor] | None = None,
 ) -> float:
     """
     Fit ``net`` to ``targets`` by minibatch gradient descent on the mean squared error.
@@ -72,9 +73,14 @@ def fit_regression(
     :param targets: targets, shape (N,)
     :param n_epochs: passes over the data
     :param batch_size: minibatch size
+    :param permutations: the order of the samples in each epoch (``n_epochs`` permutations of ``range(N)``), or None
+        to draw them with ``th.randperm`` at the start of each epoch; drawn beforehand (:func:`epoch_permutations`),
+        the same draws leave PyTorch's global generator in the same state, so the fit may run in another thread
     :return: the mean minibatch loss of the last epoch, in the targets' units (0 when ``n_epochs`` is 0)
     """
     n_samples = inputs.shape[0]
+    if permutations is not None and len(permutations) != n_epochs:
+        raise ValueError(f"fit_regression: {len(permutations)} permutations for {n_epochs} epochs")
     unit = 1.0
     if isinstance(net, StandardizedRegressor):
         net.shift.fill_(float(targets.mean()))
@@ -84,9 +90,9 @@ def fit_regression(
         net = net.net
     losses: list[th.Tensor] = []
     with multi_tensor_steps(optimizer):
-        for _ in range(n_epochs):
+        for epoch in range(n_epochs):
             losses = []
-            permutation = th.randperm(n_samples)
+            permutation = th.randperm(n_samples) if permutations is None else permutations[epoch]
             # The epoch's rows gathered once and cut into minibatches: the same rows as one gather per minibatch.
             for batch_inputs, batch_targets in zip(
                 inputs[permutation].split(batch_size), targets[permutation].split(batch_size), strict=True
@@ -98,6 +104,15 @@ def fit_regression(
                 losses.append(loss.detach())
     # Only the last epoch's losses are reported: read once, summed as Python floats in order (as item() by item()).
     return unit * sum(th.stack(losses).tolist()) / len(losses) if losses else 0.0
+
+
+def epoch_permutations(n_samples: int, n_epochs: int) -> list[th.Tensor]:
+    """
+    :param n_samples: samples of the batch
+    :param n_epochs: passes over it
+    :return: the per-epoch sample orders that :func:`fit_regression` would draw, drawn now, in the same order
+    """
+    return [th.randperm(n_samples) for _ in range(n_epochs)]
 
 
 @contextlib.contextmanager

@@ -4,7 +4,13 @@ import pytest
 import torch as th
 from torch import nn
 
-from sb3_npg.value_functions import StandardizedRegressor, fit_least_squares, fit_regression, multi_tensor_steps
+from sb3_npg.value_functions import (
+    StandardizedRegressor,
+    epoch_permutations,
+    fit_least_squares,
+    fit_regression,
+    multi_tensor_steps,
+)
 
 
 def test_least_squares_recovers_a_linear_target():
@@ -96,3 +102,27 @@ def test_multi_tensor_steps_only_for_a_cpu_adam_left_at_its_default():
         with multi_tensor_steps(optimizer):
             assert optimizer.param_groups[0]["foreach"] is (before if during is None else during)
         assert optimizer.param_groups[0]["foreach"] is before
+
+
+def test_regression_with_permutations_drawn_beforehand_matches_drawing_them_per_epoch():
+    def fit(drawn_first: bool) -> tuple[th.Tensor, float, th.Tensor]:
+        th.manual_seed(0)
+        net = StandardizedRegressor(nn.Sequential(nn.Linear(3, 16), nn.Tanh(), nn.Linear(16, 1)))
+        optimizer = th.optim.Adam(net.parameters(), lr=1e-2)
+        inputs, targets = th.randn(300, 3), 10.0 * th.randn(300)
+        permutations = epoch_permutations(300, 4) if drawn_first else None
+        loss = fit_regression(net, optimizer, inputs, targets, 4, 64, permutations=permutations)
+        weights = th.cat([parameter.detach().flatten() for parameter in net.parameters()])
+        return weights, loss, th.randn(3)  # the generator's state after the fit
+
+    (weights, loss, after), (weights_first, loss_first, after_first) = fit(False), fit(True)
+    assert th.equal(weights, weights_first) and loss == loss_first
+    assert th.equal(after, after_first)
+
+
+def test_regression_rejects_permutations_of_another_epoch_count():
+    net = nn.Linear(2, 1)
+    with pytest.raises(ValueError, match="2 permutations for 3 epochs"):
+        fit_regression(
+            net, th.optim.Adam(net.parameters()), th.randn(8, 2), th.randn(8), 3, 4, epoch_permutations(8, 2)
+        )
