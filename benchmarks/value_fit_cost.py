@@ -25,17 +25,10 @@ import time
 
 import gymnasium as gym
 import torch as th
+from throughput import gymnasium_steps  # this folder: the same env.step loop as throughput.py
 
 from sb3_npg import NPG
 from sb3_npg.value_functions import fit_regression
-
-
-def env_steps(env: gym.Env, steps: int) -> None:
-    """Step ``env`` with random actions ``steps`` times, resetting it at episode ends."""
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            env.reset()
 
 
 def measure(env_id: str, repeats: int) -> dict[str, float]:
@@ -60,7 +53,7 @@ def measure(env_id: str, repeats: int) -> dict[str, float]:
     seconds: dict[str, list[float]] = {"loop": [], "fit": [], "both": []}
     for _ in range(repeats):
         start = time.perf_counter()
-        env_steps(env, samples)
+        gymnasium_steps(env, samples)
         seconds["loop"].append(time.perf_counter() - start)
         start = time.perf_counter()
         fit()
@@ -68,7 +61,7 @@ def measure(env_id: str, repeats: int) -> dict[str, float]:
         start = time.perf_counter()
         thread = threading.Thread(target=fit)
         thread.start()
-        env_steps(env, samples)
+        gymnasium_steps(env, samples)
         thread.join()
         seconds["both"].append(time.perf_counter() - start)
     env.close()
