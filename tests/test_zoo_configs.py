@@ -54,7 +54,7 @@ def test_files_start_with_their_provenance(name: str) -> None:
 
 #: The entries that leave the paper's discount and GAE lambda, each for a measured reason its file's comment gives:
 #: the Ant's advantages were mostly noise with 0.995 / 0.97 (1M steps, seeds 0-2, 1955-2029 against 1489-1597); the
-#: RFF Humanoid with 0.99 / 0.95 and log-std -1.9 reached 804-2354 (seeds 0-2, 2500 samples) against the linear
+#: RFF Humanoid with 0.99 / 0.95 and log-std -1.9 reached 992-2533 (seeds 0-2, 1250 samples) against the linear
 #: policy's 573.
 MEASURED_HORIZONS = {("npg_rff.yml", "Ant-v5"): (0.99, 0.95), ("npg_rff.yml", "Humanoid-v5"): (0.99, 0.95)}
 
@@ -68,8 +68,8 @@ def test_npg_entries_use_the_papers_settings(name: str) -> None:
         assert (entry["gamma"], entry["gae_lambda"]) == MEASURED_HORIZONS.get((name, env_id), papers), env_id
         assert entry["cg_max_steps"] == 10, env_id
         assert ast.literal_eval(entry["normalize"]) == {"norm_obs": True, "norm_reward": False}, env_id
-        # 2500 (the Humanoid, measured: see its comment) to 20k (the Simple Ant tasks) samples per iteration
-        assert 2_500 <= entry["n_envs"] * entry["n_steps"] <= 20_000, env_id
+        # 1250 (the Humanoid, measured: see its comment) to 20k (the Simple Ant tasks) samples per iteration
+        assert 1_250 <= entry["n_envs"] * entry["n_steps"] <= 20_000, env_id
 
 
 def make_manager(algo: str, env_id: str, config: str, log_folder: Path, **custom: Any) -> ExperimentManager:

@@ -9,7 +9,7 @@
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
 #   observation dimension.
 # - n_envs * n_steps = 4096 samples per iteration (measured on Swimmer, HalfCheetah and Walker2d, below), 6144 for
-#   Hopper (below), 10k for Ant and 2500 for Humanoid (below), 20k for the Simple Ant tasks (not tuned), 16384 for
+#   Hopper (below), 10k for Ant and 1250 for Humanoid (below), 20k for the Simple Ant tasks (not tuned), 16384 for
 #   the Simple Hopper and Walker tasks (below).
 # - n_timesteps (except Hopper-v5 and Swimmer-v5: 1M, from our runs below): the paper's Table 2 episodes-to-threshold for the RBF policy times 1000 steps (an upper bound for
 #   tasks with termination), rounded up. The Simple*-v0 tasks: the budgets measured below (Hopper 2M, Walker 4M,
@@ -65,13 +65,13 @@ Walker2d-v5:
   n_timesteps: !!float 2.6e7
 
 # Humanoid-v5 with TRPO's gamma 0.99 / GAE lambda 0.95 (as the Ant), log-std -1.9 (std 0.15, 0.37 of the +-0.4
-# action half-range) and 2500-sample iterations: best 2354, 1006, 804 in 1M steps (seeds 0-2, mean action, the
-# runner's race); with 5000 samples 834, 710, 1173, with 10k 855, 596, 764, with 20k 727, 680, 582, and the linear
-# policy 573 (npg_linear.yml, seed 0).
+# action half-range) and 1250-sample iterations: best 992, 1372, 2533 in 1M steps (seeds 0-2, mean action, the
+# runner's race); with 2500 samples 2354, 1006, 804, with 5000 834, 710, 1173, with 10k 855, 596, 764, with 20k
+# 727, 680, 582, and the linear policy 573 (npg_linear.yml, seed 0).
 Humanoid-v5:
   <<: *rff-defaults
   n_timesteps: !!float 1e8
-  n_steps: 2500
+  n_steps: 1250
   gamma: 0.99
   gae_lambda: 0.95
   policy_kwargs: "dict(n_features=500, log_std_init=-1.9)"
