@@ -81,16 +81,17 @@ Humanoid-v5:
 # fell to 7 after 1M steps (seed 0); from log-std -1 it reached 1489-1597 after 1M steps. TRPO's gamma 0.99 / GAE
 # lambda 0.95 (lower-variance advantages; the gradients of a batch's halves hardly agreed with 0.995 / 0.97): 2029,
 # 1955, 2017 after 1M steps with 20k-sample iterations (seeds 0-2, the runner's race: best mean-action evaluation
-# every 50k steps); with 10k-sample iterations 2272, 2197, 2180; with 10k and log-std -1.5 (std 0.22, this entry)
-# 2526, 2645, 2474, still rising at 1M (the paper's threshold 3580 not reached; its RBF budget is 30,000 episodes).
-# 4096-sample iterations did no better. Commands in docs/results/README.md.
+# every 50k steps); with 10k-sample iterations 2272, 2197, 2180; with 10k and log-std -1.5 (std 0.22) 2526, 2645,
+# 2474; with 10k and log-std -2 (std 0.14, this entry) 2626, 2698, 2997, still rising at 1M (the paper's threshold
+# 3580 not reached; its RBF budget is 30,000 episodes). 4096- and 5000-sample iterations did no better. Commands in
+# docs/results/README.md.
 Ant-v5:
   <<: *rff-defaults
   n_timesteps: !!float 3e7
   n_steps: 10000
   gamma: 0.99
   gae_lambda: 0.95
-  policy_kwargs: "dict(n_features=500, log_std_init=-1.5)"
+  policy_kwargs: "dict(n_features=500, log_std_init=-2.0)"
 
 # === simplepol_envs (paper Section 4) ===
 # The Simple Swimmers with the linear entry's batch and budget (16384-sample iterations, 3M steps; see
