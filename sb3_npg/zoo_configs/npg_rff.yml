@@ -82,16 +82,16 @@ Humanoid-v5:
 # lambda 0.95 (lower-variance advantages; the gradients of a batch's halves hardly agreed with 0.995 / 0.97): 2029,
 # 1955, 2017 after 1M steps with 20k-sample iterations (seeds 0-2, the runner's race: best mean-action evaluation
 # every 50k steps); with 10k-sample iterations 2272, 2197, 2180; with 10k and log-std -1.5 (std 0.22) 2526, 2645,
-# 2474; with 10k and log-std -2 (std 0.14, this entry) 2626, 2698, 2997, still rising at 1M (the paper's threshold
-# 3580 not reached; its RBF budget is 30,000 episodes). 4096- and 5000-sample iterations did no better. Commands in
-# docs/results/README.md.
+# 2474; log-std -2 2626, 2698, 2997; log-std -2.5 (std 0.08, this entry) 2855, 2772, 2794, still rising at 1M (the
+# paper's threshold 3580 not reached; its RBF budget is 30,000 episodes). 4096- and 5000-sample iterations did no
+# better. Commands in docs/results/README.md.
 Ant-v5:
   <<: *rff-defaults
   n_timesteps: !!float 3e7
   n_steps: 10000
   gamma: 0.99
   gae_lambda: 0.95
-  policy_kwargs: "dict(n_features=500, log_std_init=-2.0)"
+  policy_kwargs: "dict(n_features=500, log_std_init=-2.5)"
 
 # === simplepol_envs (paper Section 4) ===
 # The Simple Swimmers with the linear entry's batch and budget (16384-sample iterations, 3M steps; see
