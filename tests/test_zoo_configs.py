@@ -58,6 +58,10 @@ def test_files_start_with_their_provenance(name: str) -> None:
 #: policy's 573.
 MEASURED_HORIZONS = {("npg_rff.yml", "Ant-v5"): (0.99, 0.95), ("npg_rff.yml", "Humanoid-v5"): (0.99, 0.95)}
 
+#: The one entry with fewer than 4000 samples per iteration: the RFF Humanoid's worst seed rose with each halving of
+#: its batch (1M steps, seeds 0-2: 20k 582, 10k 596, 5000 710, 2500 804, 1250 992; see its comment).
+MEASURED_BATCHES = {("npg_rff.yml", "Humanoid-v5"): 1250}
+
 
 @pytest.mark.parametrize("name", ["npg_linear.yml", "npg_rff.yml"])
 def test_npg_entries_use_the_papers_settings(name: str) -> None:
@@ -68,8 +72,11 @@ def test_npg_entries_use_the_papers_settings(name: str) -> None:
         assert (entry["gamma"], entry["gae_lambda"]) == MEASURED_HORIZONS.get((name, env_id), papers), env_id
         assert entry["cg_max_steps"] == 10, env_id
         assert ast.literal_eval(entry["normalize"]) == {"norm_obs": True, "norm_reward": False}, env_id
-        # 1250 (the Humanoid, measured: see its comment) to 20k (the Simple Ant tasks) samples per iteration
-        assert 1_250 <= entry["n_envs"] * entry["n_steps"] <= 20_000, env_id
+        samples = entry["n_envs"] * entry["n_steps"]
+        if (name, env_id) in MEASURED_BATCHES:
+            assert samples == MEASURED_BATCHES[(name, env_id)], env_id
+        else:
+            assert 4_000 <= samples <= 20_000, env_id
 
 
 def make_manager(algo: str, env_id: str, config: str, log_folder: Path, **custom: Any) -> ExperimentManager:
