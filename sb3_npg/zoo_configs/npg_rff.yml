@@ -5,7 +5,8 @@
 # Where the values come from:
 # - delta 0.05, gae_lambda 0.97, 500 features ("up to 500" in the paper; the bandwidth nu is estimated from the
 #   first batch of observations, as the paper's "mean pairwise distance" rule): the paper. gamma 0.995, 10 CG steps,
-#   damping 1e-4, log_std_init 0: the authors' public follow-up code (mjrl, github.com/aravindr93/mjrl).
+#   damping 1e-4, log_std_init 0: the authors' public follow-up code (mjrl, github.com/aravindr93/mjrl). Ant-v5
+#   uses 1000 features (measured, below).
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
 #   observation dimension.
 # - n_envs * n_steps = 4096 samples per iteration (measured on Swimmer, HalfCheetah and Walker2d, below), 6144 for
@@ -82,8 +83,9 @@ Humanoid-v5:
 # lambda 0.95 (lower-variance advantages; the gradients of a batch's halves hardly agreed with 0.995 / 0.97): 2029,
 # 1955, 2017 after 1M steps with 20k-sample iterations (seeds 0-2, the runner's race: best mean-action evaluation
 # every 50k steps); with 10k-sample iterations 2272, 2197, 2180; with 10k and log-std -1.5 (std 0.22) 2526, 2645,
-# 2474; log-std -2 2626, 2698, 2997; log-std -2.5 (std 0.08, this entry) 2855, 2772, 2794, still rising at 1M (the
-# paper's threshold 3580 not reached; its RBF budget is 30,000 episodes). 4096- and 5000-sample iterations did no
+# 2474; log-std -2 2626, 2698, 2997; log-std -2.5 (std 0.08) 2855, 2772, 2794; log-std -2.5 with 1000 features
+# (this entry) 2850, 2830, 2922, still rising at 1M (the paper's threshold 3580 not reached; its RBF budget is 30,000
+# episodes). 4096- and 5000-sample iterations, delta 0.1 (2742, 2936, 2786) and 2000 features (seed 1: 2792) did no
 # better. Commands in docs/results/README.md.
 Ant-v5:
   <<: *rff-defaults
@@ -91,7 +93,7 @@ Ant-v5:
   n_steps: 10000
   gamma: 0.99
   gae_lambda: 0.95
-  policy_kwargs: "dict(n_features=500, log_std_init=-2.5)"
+  policy_kwargs: "dict(n_features=1000, log_std_init=-2.5)"
 
 # === simplepol_envs (paper Section 4) ===
 # The Simple Swimmers with the linear entry's batch and budget (16384-sample iterations, 3M steps; see
