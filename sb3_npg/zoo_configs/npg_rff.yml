@@ -68,7 +68,9 @@ Walker2d-v5:
 # Humanoid-v5 with TRPO's gamma 0.99 / GAE lambda 0.95 (as the Ant), log-std -1.9 (std 0.15, 0.37 of the +-0.4
 # action half-range) and 1250-sample iterations: best 992, 1372, 2533 in 1M steps (seeds 0-2, mean action, the
 # runner's race); with 2500 samples 2354, 1006, 804, with 5000 834, 710, 1173, with 10k 855, 596, 764, with 20k
-# 727, 680, 582, and the linear policy 573 (npg_linear.yml, seed 0).
+# 727, 680, 582, and the linear policy 573 (npg_linear.yml, seed 0). Trained on: the paper's threshold 5280 at
+# 1.5M steps / 8,604 episodes (seed 2) and 1.75M / 11,500 (seed 0; the paper's linear policy: 79,800), best 7043 at
+# 6M (seed 2, the shipped RFF policy) and 6796 at 4M (seed 0), above the paper's 6440 / 6849.
 Humanoid-v5:
   <<: *rff-defaults
   n_timesteps: !!float 1e8
