@@ -247,6 +247,23 @@ class ZooRun:
             return arguments, hyperparams["normalize"]
         return None, None
 
+    def env_kwargs(self) -> dict[str, Any]:
+        """
+        :return: the ``gym.make`` arguments the run's env was made with, read as rl-zoo's ``enjoy`` reads them:
+            ``args.yml``'s ``env_kwargs`` (``--env-kwargs``) when given, else ``config.yml``'s (the
+            hyperparameters' ``env_kwargs``), else none
+        :raise ValueError: when a file holds ``env_kwargs`` that are not a mapping
+        """
+        for name in ("args.yml", "config.yml"):
+            path = os.path.join(self.stats_folder, name)
+            value = read_zoo_file(path).get("env_kwargs")
+            if value is None:
+                continue
+            if not isinstance(value, dict):
+                raise ValueError(f"{path}: env_kwargs is {value!r}, expected a mapping of gym.make arguments")
+            return dict(value)
+        return {}
+
 
 def zoo_run(path: str) -> ZooRun | None:
     """

@@ -460,3 +460,20 @@ def test_a_run_finished_before_the_race_gets_the_race_alone(race_out: Path, tmp_
     marker = json.loads((other / MARKER_FILE).read_text())
     assert marker["spec"]["evaluations"] == ["returns", "race"] and "best_return" in marker
     assert run_state(trpo, out) == "done"
+
+
+@pytest.mark.slow
+def test_a_run_trained_with_env_kwargs_is_evaluated_and_raced_on_the_env_they_make(tmp_path: Path) -> None:
+    from sb3_npg import NPG
+
+    # Hopper-v5 with its x position observed: 12 observations instead of 11, so the default env would not fit.
+    kwargs = "env_kwargs:dict(exclude_current_positions_from_observation=False)"
+    args = ["table1", "--seeds", "1", "--steps", "2048", "--params", "n_steps:1024", kwargs, "--eval-episodes", "2"]
+    assert main(["run", *args, "--save-freq", "1024", "--only", RACE_RUNS[0], "--out", str(tmp_path)]) == 0
+    run_dir = tmp_path / "table1" / RACE_RUNS[0]
+    model = NPG.load(run_dir / "npg" / "Hopper-v5_1" / "Hopper-v5.zip", device="cpu")
+    assert model.observation_space.shape == (12,)
+    curve = pd.read_csv(run_dir / "race.csv")
+    assert curve["steps"].tolist() == [1024, 2048, 2048] and curve["return_mean"].gt(0).all()
+    evaluation = json.loads((run_dir / "evaluation.json").read_text())
+    assert evaluation["mean"]["return_mean"] == pytest.approx(curve["return_mean"].iloc[-1])

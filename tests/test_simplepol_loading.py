@@ -188,6 +188,19 @@ def test_zoo_run_reads_the_layout(models, tmp_path):
     assert zoo_run(str(uuid)) == loading.ZooRun(folder=str(uuid), algo="sac", env_id=ENV_ID)  # train --uuid
 
 
+def test_a_zoo_runs_env_kwargs_are_args_yml_s_else_config_yml_s_as_rl_zoo_enjoy_reads_them(models, tmp_path):
+    pairs = "!!python/object/apply:collections.OrderedDict\n- - - env_kwargs\n    - {}\n"
+    config = pairs.format("frame_skip: 2")
+    run = make_run(tmp_path / "config", "ppo", models["ppo"], config=config, args=pairs.format("null"))
+    assert zoo_run(str(run)).env_kwargs() == {"frame_skip": 2}
+    run = make_run(tmp_path / "both", "ppo", models["ppo"], config=config, args=pairs.format("{reset_noise_scale: 0}"))
+    assert zoo_run(str(run)).env_kwargs() == {"reset_noise_scale": 0}  # --env-kwargs replace the config's
+    assert zoo_run(str(make_run(tmp_path / "none", "ppo", models["ppo"]))).env_kwargs() == {}
+    run = make_run(tmp_path / "bad", "ppo", models["ppo"], config=pairs.format("frame_skip"))
+    with pytest.raises(ValueError, match=r"config.yml: env_kwargs is 'frame_skip', expected a mapping"):
+        zoo_run(str(run)).env_kwargs()
+
+
 @pytest.mark.parametrize("pyyaml", [True, False])
 def test_read_zoo_file_reads_rl_zoos_pairs(tmp_path, monkeypatch, pyyaml):
     if not pyyaml:

@@ -87,7 +87,7 @@ def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dic
     """
     import torch as th
 
-    from simplepol_envs.loading import check_algo
+    from simplepol_envs.loading import check_algo, zoo_run
 
     th.set_num_threads(1)
     run_dir = Path(run_dir)
@@ -120,13 +120,15 @@ def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dic
             "(an interrupted training saves its model too)"
         )
     statistics = vecnormalize_path(run_dir, spec)
+    zoo = zoo_run(str(path))
+    env_kwargs = {} if zoo is None else zoo.env_kwargs()
     if spec != load_spec(run_dir):
         write_json(run_dir / SPEC_FILE, spec.to_dict())
 
     def make_env(env_id: str) -> VecEnv:
-        return frozen_env(env_id, statistics)
+        return frozen_env(env_id, statistics, env_kwargs)
 
-    context = Context(spec, run_dir, model, make_env, normalized=statistics is not None)
+    context = Context(spec, run_dir, model, make_env, normalized=statistics is not None, env_kwargs=env_kwargs)
     evaluation: dict[str, Any] = previous | {
         "num_timesteps": int(model.num_timesteps),
         "vecnormalize": statistics is not None,

@@ -24,7 +24,7 @@ and name it in the experiments that want it.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -55,6 +55,8 @@ class Context:
     :param make_env: env id -> one copy of that env, a ``VecEnv``, wrapped in the run's VecNormalize statistics
         (frozen) when it has some
     :param normalized: whether the run has VecNormalize statistics
+    :param env_kwargs: the ``gym.make`` arguments the run was trained with (rl-zoo's ``env_kwargs``), which
+        ``make_env`` passes on
     """
 
     spec: RunSpec
@@ -62,12 +64,14 @@ class Context:
     model: BaseAlgorithm
     make_env: Callable[[str], VecEnv]
     normalized: bool
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
-def frozen_env(env_id: str, statistics: str | Path | None) -> VecEnv:
+def frozen_env(env_id: str, statistics: str | Path | None, env_kwargs: dict[str, Any] | None = None) -> VecEnv:
     """
     :param env_id: the env id
     :param statistics: VecNormalize statistics (a ``.pkl``), or ``None``
+    :param env_kwargs: ``gym.make`` arguments (rl-zoo's ``env_kwargs``)
     :return: one copy of the env (in a ``Monitor``) as a ``VecEnv``, wrapped in the statistics, frozen (no updates,
         rewards not normalized), when given
     """
@@ -78,7 +82,7 @@ def frozen_env(env_id: str, statistics: str | Path | None) -> VecEnv:
     from simplepol_envs.loading import load_vecnormalize
 
     def make() -> Monitor:
-        return Monitor(simplepol_envs.make(env_id))
+        return Monitor(simplepol_envs.make(env_id, **(env_kwargs or {})))
 
     return DummyVecEnv([make]) if statistics is None else load_vecnormalize(str(statistics), make)
 
@@ -197,6 +201,7 @@ def evaluate_robustness(context: Context) -> dict[str, Any]:
         n_episodes=spec.robustness_episodes,
         seed=EVAL_SEED,
         vec_normalize=context.make_env(env_id) if context.normalized else None,
+        env_kwargs=context.env_kwargs,
     )
     episodes.to_csv(context.run_dir / ROBUSTNESS_FILE, index=False)
     return {"robustness_env": env_id}
@@ -252,6 +257,7 @@ def evaluate_getup(context: Context) -> dict[str, Any]:
         n_episodes=GETUP_STARTS,
         seed=EVAL_SEED,
         vec_normalize=context.make_env(env_id) if context.normalized else None,
+        env_kwargs=context.env_kwargs,
     )
     episodes.to_csv(context.run_dir / GETUP_FILE, index=False)
     return {"getup": summarize(episodes)}

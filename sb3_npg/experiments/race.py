@@ -87,7 +87,7 @@ def race_curve(context: Context) -> pd.DataFrame:
     for index, (steps, path, statistics) in enumerate(points):
         final = index == len(points) - 1
         model = context.model if final else algorithm.load(str(path), device="cpu")
-        env = context.make_env(spec.env_id) if final else frozen_env(spec.env_id, statistics)
+        env = context.make_env(spec.env_id) if final else frozen_env(spec.env_id, statistics, context.env_kwargs)
         env.seed(EVAL_SEED + spec.seed)
         returns, _ = evaluate_policy(
             model, env, n_eval_episodes=spec.eval_episodes, deterministic=True, return_episode_rewards=True
