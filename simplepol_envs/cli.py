@@ -22,7 +22,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from simplepol_envs.loading import PRETRAINED_KINDS, add_model_arguments, pretrained_model
+from simplepol_envs.loading import PRETRAINED_KINDS, add_model_arguments, pretrained_model, zoo_run
 
 
 def deprecated(old: str, new: str) -> None:
@@ -254,6 +254,10 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | No
     ``args.algo`` (unless given). A shipped policy normalizes its observations itself: ``--vecnormalize`` with it is
     a usage error, and no statistics are looked for.
 
+    A model from an rl-zoo run is played on the env its run was trained on, as rl-zoo's ``enjoy`` does: the run's
+    ``env_kwargs`` (see :meth:`~simplepol_envs.loading.ZooRun.env_kwargs`) updated by ``--env-kwargs``; models
+    whose runs made their envs differently are a usage error.
+
     :param parser: the tool's parser
     :param argv: arguments (``None``: ``sys.argv``)
     :return: the parsed arguments; ``args.env`` is the env id
@@ -288,7 +292,25 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | No
         if args.algo is None:
             args.algo = algos if args.many_models else algos[0]
         args.no_vecnormalize = True
+    else:
+        args.env_kwargs = {**_runs_env_kwargs(parser, models), **args.env_kwargs}
     return args
+
+
+def _runs_env_kwargs(parser: argparse.ArgumentParser, models: Sequence[str]) -> dict[str, Any]:
+    """:return: the ``env_kwargs`` of the rl-zoo runs the models belong to (the same for all of them)"""
+    found: dict[str, dict[str, Any]] = {}
+    for model in models:
+        run = zoo_run(model)
+        if run is not None:
+            try:
+                found[model] = run.env_kwargs()
+            except ValueError as error:
+                parser.error(f"argument --model: {error}")
+    if len({repr(sorted(kwargs.items())) for kwargs in found.values()}) > 1:
+        listed = "; ".join(f"{model}: {kwargs}" for model, kwargs in found.items())
+        parser.error(f"argument --model: the runs made their envs with different env_kwargs ({listed})")
+    return next(iter(found.values()), {})
 
 
 def output_file(out: str | None, name: str, suffix: str, option: str = "--out") -> str | None:

@@ -322,3 +322,31 @@ def test_cli_play_records_the_shipped_policy_from_the_env_id_alone(tmp_path, cap
     )
     assert (tmp_path / "play.mp4").stat().st_size > 0
     assert f"wrote {tmp_path / 'play.mp4'}" in capsys.readouterr().out
+
+
+def _zoo_run_with_env_kwargs(root: Path, env_kwargs: str) -> str:
+    """An rl-zoo run folder of Hopper-v5 whose config.yml holds ``env_kwargs`` (a YAML flow mapping)."""
+    settings = root / "npg" / "Hopper-v5_1" / "Hopper-v5"
+    settings.mkdir(parents=True)
+    (settings / "config.yml").write_text(
+        f"!!python/object/apply:collections.OrderedDict\n- - - env_kwargs\n    - {env_kwargs}\n"
+    )
+    return str(settings.parent)
+
+
+def test_cli_a_zoo_runs_model_plays_on_the_env_its_run_made_updated_by_env_kwargs(tmp_path, capsys):
+    run = _zoo_run_with_env_kwargs(tmp_path / "a", "{frame_skip: 2, reset_noise_scale: 0.1}")
+    args = cli.parse_command_line(parser(), ["Hopper-v5", "--model", run])
+    assert args.env_kwargs == {"frame_skip": 2, "reset_noise_scale": 0.1}
+    args = cli.parse_command_line(parser(), ["Hopper-v5", "--model", run, "--env-kwargs", "frame_skip:4"])
+    assert args.env_kwargs == {"frame_skip": 4, "reset_noise_scale": 0.1}  # the command line wins, as in enjoy
+    assert cli.parse_command_line(parser(), ["Hopper-v5", "--model", "m.zip"]).env_kwargs == {}  # not a zoo run
+    other = _zoo_run_with_env_kwargs(tmp_path / "b", "{frame_skip: 3}")
+    with pytest.raises(SystemExit) as stopped:
+        cli.parse_command_line(parser(many_models=True), ["Hopper-v5", "--model", run, other])
+    message = capsys.readouterr().err
+    assert stopped.value.code == 2 and "the runs made their envs with different env_kwargs" in message
+    assert cli.parse_command_line(parser(many_models=True), ["Hopper-v5", "--model", run, run]).env_kwargs == {
+        "frame_skip": 2,
+        "reset_noise_scale": 0.1,
+    }
