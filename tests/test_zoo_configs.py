@@ -109,6 +109,10 @@ def test_every_entry_builds_and_trains(name: str, env_id: str, tmp_path: Path) -
     assert model.n_steps == entry["n_steps"]
     assert model.env.num_envs == entry["n_envs"]
     assert model.gamma == entry["gamma"]
+    # An entry's env_kwargs (Ant-v5's observation without contact forces) make the env it trains on.
+    made = simplepol_envs.make(env_id, **entry.get("env_kwargs", {}))
+    assert model.observation_space == made.observation_space
+    made.close()
     if algo == "npg":
         assert isinstance(model.policy, RFFPolicy if entry["policy"] == "RFFPolicy" else LinearPolicy)
         assert model.delta == entry["delta"]

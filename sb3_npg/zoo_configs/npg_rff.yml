@@ -86,15 +86,19 @@ Humanoid-v5:
 # 1955, 2017 after 1M steps with 20k-sample iterations (seeds 0-2, the runner's race: best mean-action evaluation
 # every 50k steps); with 10k-sample iterations 2272, 2197, 2180; with 10k and log-std -1.5 (std 0.22) 2526, 2645,
 # 2474; log-std -2 2626, 2698, 2997; log-std -2.5 (std 0.08) 2855, 2772, 2794; log-std -2.5 with 1000 features
-# (this entry) 2850, 2830, 2922, still rising at 1M (the paper's threshold 3580 not reached; its RBF budget is 30,000
-# episodes). 4096- and 5000-sample iterations, delta 0.1 (2742, 2936, 2786) and 2000 features (seed 1: 2792) did no
-# better. Commands in docs/results/README.md.
+# 2850, 2830, 2922. The env observes its 27 positions and velocities without the 78 contact-force entries
+# (include_cfrc_ext_in_observation=False, as Ant-v4's default; Gym's Ant-v3 under MuJoCo 2, where Tianshou's
+# figures come from, observed them as zeros): 3071, 2928, 2912 (this entry; the paper's threshold 3580 not reached,
+# its RBF budget is 30,000 episodes). 4096- and 5000-sample iterations, delta 0.1 (2742, 2936, 2786), 2000 features
+# (seed 1: 2792) and 15 or 25 CG steps did no better. Commands in docs/results/README.md.
 Ant-v5:
   <<: *rff-defaults
   n_timesteps: !!float 3e7
   n_steps: 10000
   gamma: 0.99
   gae_lambda: 0.95
+  env_kwargs:
+    include_cfrc_ext_in_observation: false
   policy_kwargs: "dict(n_features=1000, log_std_init=-2.5)"
 
 # === simplepol_envs (paper Section 4) ===

@@ -13,7 +13,7 @@
 # Measured on gymnasium v5 (benchmarks/sample_efficiency.py, mean-action evaluation every 25k steps): see the race in
 # docs/results/README.md.
 
-Ant-v5: &mujoco-defaults
+Hopper-v5: &mujoco-defaults
   normalize: true
   n_envs: 2
   n_timesteps: !!float 1e6
@@ -28,12 +28,18 @@ Ant-v5: &mujoco-defaults
   n_critic_updates: 20
   learning_rate: !!float 1e-3
 
+# rl-zoo's entry is for Ant-v4, which observes 27 positions and velocities (use_contact_forces=False by default);
+# Ant-v5 adds 78 contact-force entries unless include_cfrc_ext_in_observation=False, so this entry sets it. Measured
+# (the runner's race at 1M steps, seeds 0-2, best mean-action evaluation every 50k steps): 2886, 2405, 4024, against
+# 2525, 762, 478 with the contact forces observed. See docs/results/README.md.
+Ant-v5:
+  <<: *mujoco-defaults
+  env_kwargs:
+    include_cfrc_ext_in_observation: false
+
 HalfCheetah-v5:
   <<: *mujoco-defaults
   target_kl: 0.04
-
-Hopper-v5:
-  <<: *mujoco-defaults
 
 Walker2d-v5:
   <<: *mujoco-defaults
