@@ -561,6 +561,10 @@ def test_add_refuses_what_would_not_act_on_raw_observations_or_does_not_fit(tmp_
     assert "argument --steps: the model counts 1,024 steps, fewer than 2,000,000" in message
     mismatched = ["add", "--dir", folder, "--env", "Pendulum-v1", *TRAINING, "--model", str(bare), "--no-vecnormalize"]
     assert "Observation space mismatch" in usage_error(mismatched, capsys)
+    # A run whose env was made with env_kwargs plays on another env than the one a shipped policy is loaded for.
+    (run / STOCK_ENV / "config.yml").write_text(ZOO_CONFIG + "  - - env_kwargs\n    - {frame_skip: 2}\n")
+    message = usage_error([*base, "--model", str(run)], capsys)
+    assert f"was trained on {STOCK_ENV} made with env_kwargs {{'frame_skip': 2}}" in message
     assert not (tmp_path / "catalog" / catalog.CATALOG_FILE).exists()
 
 

@@ -139,6 +139,14 @@ def shippable_model(
     from sb3_npg.pretrained.folding import fold_vecnormalize
 
     path = model_file(model, env_id)
+    run = zoo_run(path)
+    env_kwargs = run.env_kwargs() if run is not None else {}
+    if env_kwargs:
+        raise ValueError(
+            f"{path!r} was trained on {env_id} made with env_kwargs {env_kwargs} (its rl-zoo run says so); a "
+            f"shipped policy is measured and loaded for gym.make({env_id!r}) as registered: ship one trained "
+            "without env_kwargs"
+        )
     loaded = load_model(path, ALGO)
     env = simplepol_envs.make(env_id)
     try:
@@ -161,7 +169,6 @@ def shippable_model(
         return Shippable(folded, path, statistics, f"{path} with {statistics} folded into its policy")
     if inside:
         return Shippable(loaded, path, None, f"{path} (its policy normalizes its observations)")
-    run = zoo_run(path)
     source, setting = run.normalize_setting() if run is not None else (None, None)
     if source is not None and normalizes_observations(setting):
         raise ValueError(
