@@ -88,9 +88,10 @@ Humanoid-v5:
 # 2474; log-std -2 2626, 2698, 2997; log-std -2.5 (std 0.08) 2855, 2772, 2794; log-std -2.5 with 1000 features
 # 2850, 2830, 2922. The env observes its 27 positions and velocities without the 78 contact-force entries
 # (include_cfrc_ext_in_observation=False, as Ant-v4's default; Gym's Ant-v3 under MuJoCo 2, where Tianshou's
-# figures come from, observed them as zeros): 3071, 2928, 2912 (this entry; the paper's threshold 3580 not reached,
-# its RBF budget is 30,000 episodes). 4096- and 5000-sample iterations, delta 0.1 (2742, 2936, 2786), 2000 features
-# (seed 1: 2792) and 15 or 25 CG steps did no better. Commands in docs/results/README.md.
+# figures come from, observed them as zeros): 3071, 2928, 2912, and on fresh seeds 3, 4 3089, 3100 against 2757,
+# 2856 with the forces (this entry; the paper's threshold 3580 not reached, its RBF budget is 30,000 episodes).
+# 4096- and 5000-sample iterations, delta 0.1 (2742, 2936, 2786), 2000 features (seed 1: 2792) and 15 or 25 CG
+# steps did no better. Commands in docs/results/README.md.
 Ant-v5:
   <<: *rff-defaults
   n_timesteps: !!float 3e7
