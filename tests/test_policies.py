@@ -88,7 +88,8 @@ def test_mlp_policy_has_hidden_layers_and_its_numpy_mean_is_the_torch_mean():
     with th.no_grad():
         policy.actor.action_net.weight.normal_()
     obs = th.randn(4, 3)
-    np.testing.assert_allclose(policy.numpy_mean_action()(obs.numpy()), policy.mean_and_log_std(obs)[0].detach())
+    mean = policy.mean_and_log_std(obs)[0].detach()
+    np.testing.assert_allclose(policy.numpy_mean_action()(obs.numpy()), mean, rtol=1e-6)  # summed in another order
 
 
 @pytest.mark.parametrize(
@@ -174,7 +175,8 @@ def test_normalized_policy_feeds_normalized_observations_to_actor_and_value_func
     normalized = (obs.double() - th.as_tensor(batch.mean(0))) / th.sqrt(th.as_tensor(batch.var(0)) + 1e-8)
     th.testing.assert_close(policy.normalized_observations(obs), normalized.float(), rtol=1e-4, atol=1e-4)
     th.testing.assert_close(policy.mean_and_log_std(obs)[0], policy.actor(normalized.float())[0], rtol=1e-4, atol=1e-4)
-    np.testing.assert_allclose(policy.numpy_mean_action()(obs.numpy()), policy.mean_and_log_std(obs)[0].detach())
+    mean = policy.mean_and_log_std(obs)[0].detach()
+    np.testing.assert_allclose(policy.numpy_mean_action()(obs.numpy()), mean, rtol=1e-6)  # summed in another order
     # predict reads the statistics, never updates them
     count = float(policy.observation_normalizer.count)
     policy.predict(batch[:10].astype(np.float32))
