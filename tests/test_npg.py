@@ -496,9 +496,9 @@ def test_training_gives_the_previous_releases_parameters_on_float32_observations
     # Recorded at commit 0ba6927 with the same call (Pendulum's observations are float32, so acting on them in float32
     # changes nothing; on float64 observations the one rollout loop now acts on the float32 values the update sees).
     # Compared to float32 rounding, not bitwise: on another CPU the float32 kernels (AVX2 or AVX-512, MKL's code
-    # path) round differently; across those kernels the parameters differed by at most 2.5e-6 here, while any change
-    # to the update moves them by far more. The recorded RFF run is not compared: the same last-bit differences in
-    # its first step become differences of 0.1-0.8 in its parameters after the second rollout, on any kernels.
+    # path) round differently; across those kernels the parameters differed by at most 2.5e-6, while delta 0.0505
+    # instead of 0.05 moves them by 1.3e-3, cg_damping 2e-4 by 3.1e-4 and gae_lambda 0.971 by 6.3e-3. The recorded
+    # RFF run is not compared: last-bit differences in its first step grow to 0.1-0.8 after the second rollout.
     expected = np.load(Path(__file__).parent / "data" / "pendulum_v0_training.npz")[name]
     env = make_vec_env(PENDULUM, n_envs=2, seed=0)
     if n_workers > 1:
