@@ -307,10 +307,11 @@ def _runs_env_kwargs(parser: argparse.ArgumentParser, models: Sequence[str]) -> 
                 found[model] = run.env_kwargs()
             except ValueError as error:
                 parser.error(f"argument --model: {error}")
-    if len({repr(sorted(kwargs.items())) for kwargs in found.values()}) > 1:
+    first = next(iter(found.values()), {})
+    if any(kwargs != first for kwargs in found.values()):
         listed = "; ".join(f"{model}: {kwargs}" for model, kwargs in found.items())
         parser.error(f"argument --model: the runs made their envs with different env_kwargs ({listed})")
-    return next(iter(found.values()), {})
+    return first
 
 
 def output_file(out: str | None, name: str, suffix: str, option: str = "--out") -> str | None:
