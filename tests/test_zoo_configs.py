@@ -62,11 +62,15 @@ MEASURED_HORIZONS = {("npg_rff.yml", "Ant-v5"): (0.99, 0.95), ("npg_rff.yml", "H
 #: its batch (1M steps, seeds 0-2: 20k 582, 10k 596, 5000 710, 2500 804, 1250 992; see its comment).
 MEASURED_BATCHES = {("npg_rff.yml", "Humanoid-v5"): 1250}
 
+#: The one entry with a step larger than the paper's 0.05: the RFF Humanoid's worst seed at 1M steps rose from 808 to
+#: 1903 with delta 0.1 (seeds 0-4, the same machine; see its comment).
+MEASURED_DELTAS = {("npg_rff.yml", "Humanoid-v5"): 0.1}
+
 
 @pytest.mark.parametrize("name", ["npg_linear.yml", "npg_rff.yml"])
 def test_npg_entries_use_the_papers_settings(name: str) -> None:
     for env_id, entry in load(name).items():
-        assert entry["delta"] == 0.05, env_id
+        assert entry["delta"] == MEASURED_DELTAS.get((name, env_id), 0.05), env_id
         # the swimmer's reward arrives slowly: gamma 0.995 stalled, 0.9999 reached the threshold (see the file)
         papers = (0.9999 if "Swimmer" in env_id else 0.995, 0.97)
         assert (entry["gamma"], entry["gae_lambda"]) == MEASURED_HORIZONS.get((name, env_id), papers), env_id

@@ -6,7 +6,7 @@
 # - delta 0.05, gae_lambda 0.97, 500 features ("up to 500" in the paper; the bandwidth nu is estimated from the
 #   first batch of observations, as the paper's "mean pairwise distance" rule): the paper. gamma 0.995, 10 CG steps,
 #   damping 1e-4, log_std_init 0: the authors' public follow-up code (mjrl, github.com/aravindr93/mjrl). Ant-v5
-#   uses 1000 features (measured, below).
+#   uses 1000 features and Humanoid-v5 delta 0.1 (measured, below).
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
 #   observation dimension.
 # - n_envs * n_steps = 4096 samples per iteration (measured on Swimmer, HalfCheetah and Walker2d, below), 6144 for
@@ -66,17 +66,20 @@ Walker2d-v5:
   n_timesteps: !!float 2.6e7
 
 # Humanoid-v5 with TRPO's gamma 0.99 / GAE lambda 0.95 (as the Ant), log-std -1.9 (std 0.15, 0.37 of the +-0.4
-# action half-range) and 1250-sample iterations: best 992, 1372, 2533 in 1M steps (seeds 0-2, mean action, the
-# runner's race); with 2500 samples 2354, 1006, 804, with 5000 834, 710, 1173, with 10k 855, 596, 764, with 20k
-# 727, 680, 582, and the linear policy 573 (npg_linear.yml, seed 0). Trained on: the paper's threshold 5280 at
-# 1.5M steps / 8,604 episodes (seed 2) and 1.75M / 11,500 (seed 0; the paper's linear policy: 79,800), best 7043 at
-# 6M (seed 2, the shipped RFF policy) and 6796 at 4M (seed 0), above the paper's 6440 / 6849.
+# action half-range), 1250-sample iterations and delta 0.1: best 1903, 5514, 4427, 1915, 5517 in 1M steps (seeds 0-4,
+# mean action, the runner's race, a CPU with AVX-512); with delta 0.05 on the same machine 4415, 808, 5544, 952,
+# 1413, and on another 992, 1372, 2533 (seeds 0-2). With delta 0.05 and 2500 samples 2354, 1006, 804, with 5000
+# 834, 710, 1173, with 10k 855, 596, 764, with 20k 727, 680, 582; 625 samples 856 (seed 1); the linear policy 573
+# (npg_linear.yml, seed 0). Trained on with delta 0.05: the paper's threshold 5280 at 1.5M steps / 8,604 episodes
+# (seed 2) and 1.75M / 11,500 (seed 0; the paper's linear policy: 79,800), best 7043 at 6M (seed 2, the shipped RFF
+# policy) and 6796 at 4M (seed 0), above the paper's 6440 / 6849.
 Humanoid-v5:
   <<: *rff-defaults
   n_timesteps: !!float 1e8
   n_steps: 1250
   gamma: 0.99
   gae_lambda: 0.95
+  delta: 0.1
   policy_kwargs: "dict(n_features=500, log_std_init=-1.9)"
 
 # Ant-v5 starts with a small std: at log-std 0 the expected control cost of the exploration noise (0.5 E|a|^2, about
