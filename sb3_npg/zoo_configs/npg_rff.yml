@@ -72,7 +72,8 @@ Walker2d-v5:
 # 834, 710, 1173, with 10k 855, 596, 764, with 20k 727, 680, 582; 625 samples 856 (seed 1); the linear policy 573
 # (npg_linear.yml, seed 0). Trained on with delta 0.05: the paper's threshold 5280 at 1.5M steps / 8,604 episodes
 # (seed 2) and 1.75M / 11,500 (seed 0; the paper's linear policy: 79,800), best 7043 at 6M (seed 2, the shipped RFF
-# policy) and 6796 at 4M (seed 0), above the paper's 6440 / 6849.
+# policy) and 6796 at 4M (seed 0), above the paper's 6440 / 6849. With delta 0.1: 5280 at 2M / 11,009 episodes and
+# 5637 at 3M (seed 0).
 Humanoid-v5:
   <<: *rff-defaults
   n_timesteps: !!float 1e8
