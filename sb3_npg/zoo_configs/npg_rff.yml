@@ -60,7 +60,8 @@ HalfCheetah-v5:
 
 # Walker2d-v5 with 4096-sample iterations: the mean action reached the paper's threshold 4390 on 2 of 3 seeds (650k
 # and 800k steps; the third evaluated at 1394 after 1M), evaluated every 50k steps. See the race in docs/results.
-# Neither log-std -1 (1 of 3 seeds) nor delta 0.1 (0 of 3; best 4277, 4157, 3252) did better at 1M steps.
+# Neither log-std -1 (1 of 3 seeds) nor delta 0.1 (0 of 3; best 4277, 4157, 3252) did better at 1M steps. On a CPU
+# with AVX-512 (mujoco 4.2.0) the same seeds reached best 3689, 4119, 4197 in 1M steps, none the threshold.
 Walker2d-v5:
   <<: *rff-defaults
   n_timesteps: !!float 2.6e7
