@@ -66,6 +66,10 @@ MEASURED_BATCHES = {("npg_rff.yml", "Humanoid-v5"): 1250}
 #: 1903 with delta 0.1 (seeds 0-4, the same machine; see its comment).
 MEASURED_DELTAS = {("npg_rff.yml", "Humanoid-v5"): 0.1}
 
+#: The one entry that fits its value function longer than NPG's 5 epochs per iteration: the RFF Walker2d's worst seed
+#: at 1M steps rose from 3032 to 3902 with 20 (seeds 0-4, the same machine; see its comment).
+MEASURED_CRITIC_EPOCHS = {("npg_rff.yml", "Walker2d-v5"): 20}
+
 
 @pytest.mark.parametrize("name", ["npg_linear.yml", "npg_rff.yml"])
 def test_npg_entries_use_the_papers_settings(name: str) -> None:
@@ -75,6 +79,7 @@ def test_npg_entries_use_the_papers_settings(name: str) -> None:
         papers = (0.9999 if "Swimmer" in env_id else 0.995, 0.97)
         assert (entry["gamma"], entry["gae_lambda"]) == MEASURED_HORIZONS.get((name, env_id), papers), env_id
         assert entry["cg_max_steps"] == 10, env_id
+        assert entry.get("n_critic_updates", 5) == MEASURED_CRITIC_EPOCHS.get((name, env_id), 5), env_id
         assert ast.literal_eval(entry["normalize"]) == {"norm_obs": True, "norm_reward": False}, env_id
         samples = entry["n_envs"] * entry["n_steps"]
         if (name, env_id) in MEASURED_BATCHES:
@@ -120,6 +125,7 @@ def test_every_entry_builds_and_trains(name: str, env_id: str, tmp_path: Path) -
     if algo == "npg":
         assert isinstance(model.policy, RFFPolicy if entry["policy"] == "RFFPolicy" else LinearPolicy)
         assert model.delta == entry["delta"]
+        assert model.n_critic_updates == entry.get("n_critic_updates", 5)
     model.env.close()
     # The same entry with a tiny batch, trained for two iterations.
     manager = make_manager(algo, env_id, name, tmp_path, n_envs=1, n_steps=16, batch_size=16)

@@ -6,7 +6,7 @@
 # - delta 0.05, gae_lambda 0.97, 500 features ("up to 500" in the paper; the bandwidth nu is estimated from the
 #   first batch of observations, as the paper's "mean pairwise distance" rule): the paper. gamma 0.995, 10 CG steps,
 #   damping 1e-4, log_std_init 0: the authors' public follow-up code (mjrl, github.com/aravindr93/mjrl). Ant-v5
-#   uses 1000 features and Humanoid-v5 delta 0.1 (measured, below).
+#   uses 1000 features, Humanoid-v5 delta 0.1 and Walker2d-v5 20 value-fit epochs (measured, below).
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), so that one bandwidth fits every
 #   observation dimension.
 # - n_envs * n_steps = 4096 samples per iteration (measured on Swimmer, HalfCheetah and Walker2d, below), 6144 for
@@ -58,13 +58,16 @@ HalfCheetah-v5:
   n_timesteps: !!float 6e6
   policy_kwargs: "dict(n_features=500, log_std_init=-1.0)"
 
-# Walker2d-v5 with 4096-sample iterations: the mean action reached the paper's threshold 4390 on 2 of 3 seeds (650k
-# and 800k steps; the third evaluated at 1394 after 1M), evaluated every 50k steps. See the race in docs/results.
-# Neither log-std -1 (1 of 3 seeds) nor delta 0.1 (0 of 3; best 4277, 4157, 3252) did better at 1M steps. On a CPU
-# with AVX-512 (mujoco 4.2.0) the same seeds reached best 3689, 4119, 4197 in 1M steps, none the threshold.
+# Walker2d-v5 fits its value function 20 epochs per iteration (TRPO's n_critic_updates in rl-zoo; NPG's default 5):
+# best 4792, 4214, 4801, 4932, 3902 in 1M steps (seeds 0-4, mean action every 50k steps, the runner's race, one
+# machine), against 5078, 3987, 3032, 3564, 3890 with 5 epochs: the worst seed 3032 -> 3902, the median 3890 -> 4792,
+# the paper's threshold 4390 on 3 of 5 seeds against 1. With 5 epochs on a CPU with AVX-512 (mujoco 4.2.0) seeds
+# 0-2 reached 3689, 4119, 4197. Neither log-std -1, delta 0.1, 2048, 6144 or 8192 samples per iteration, 6144 with
+# log-std -0.5 nor 1000 features lifted the slow seeds as far. See docs/results.
 Walker2d-v5:
   <<: *rff-defaults
   n_timesteps: !!float 2.6e7
+  n_critic_updates: 20
 
 # Humanoid-v5 with TRPO's gamma 0.99 / GAE lambda 0.95 (as the Ant), log-std -1.9 (std 0.15, 0.37 of the +-0.4
 # action half-range), 1250-sample iterations and delta 0.1: best 1903, 5514, 4427, 1915, 5517 in 1M steps (seeds 0-4,
