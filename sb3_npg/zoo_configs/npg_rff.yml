@@ -72,7 +72,7 @@ Walker2d-v5:
 # Humanoid-v5 with TRPO's gamma 0.99 / GAE lambda 0.95 (as the Ant), log-std -1.9 (std 0.15, 0.37 of the +-0.4 action
 # half-range), 1250-sample iterations and delta 0.1: best 1903, 5514, 4427, 1915, 5517 in 1M steps (seeds 0-4, mean
 # action, the runner's race, a CPU with AVX-512); with delta 0.05 on the same machine 4415, 808, 5544, 952, 1413, and on
-# another 992, 1372, 2533 (seeds 0-2; with delta 0.1 there 1879, 4839 on seeds 0, 1). With delta 0.05 and 2500 samples
+# another 992, 1372, 2533 (seeds 0-2; with delta 0.1 there 1879, 4839, 1232). With delta 0.05 and 2500 samples
 # 2354, 1006, 804, with 5000 834, 710, 1173, with 10k 855, 596, 764, with 20k 727, 680, 582; 625 samples 856 (seed 1);
 # the linear policy 573 (npg_linear.yml, seed 0). Trained on with delta 0.05: the paper's threshold 5280 at 1.5M steps /
 # 8,604 episodes (seed 2) and 1.75M / 11,500 (seed 0; the paper's linear policy: 79,800), best 7043 at 6M (seed 2, the
