@@ -2,6 +2,7 @@
 
 import argparse
 import ast
+import inspect
 from pathlib import Path
 from typing import Any
 
@@ -66,8 +67,11 @@ MEASURED_BATCHES = {("npg_rff.yml", "Humanoid-v5"): 1250}
 #: 1903 with delta 0.1 (seeds 0-4, the same machine; see its comment).
 MEASURED_DELTAS = {("npg_rff.yml", "Humanoid-v5"): 0.1}
 
-#: The one entry that fits its value function longer than NPG's 5 epochs per iteration: the RFF Walker2d's worst seed
-#: at 1M steps rose from 3032 to 3902 with 20 (seeds 0-4, the same machine; see its comment).
+#: NPG's value-fit epochs per iteration, which an entry without ``n_critic_updates`` trains with.
+DEFAULT_CRITIC_EPOCHS = inspect.signature(NPG).parameters["n_critic_updates"].default
+
+#: The one entry that fits its value function longer than NPG's default (5 epochs per iteration): the RFF Walker2d's
+#: worst seed at 1M steps rose from 3032 to 3902 with 20 (seeds 0-4, the same machine; see its comment).
 MEASURED_CRITIC_EPOCHS = {("npg_rff.yml", "Walker2d-v5"): 20}
 
 
@@ -79,7 +83,8 @@ def test_npg_entries_use_the_papers_settings(name: str) -> None:
         papers = (0.9999 if "Swimmer" in env_id else 0.995, 0.97)
         assert (entry["gamma"], entry["gae_lambda"]) == MEASURED_HORIZONS.get((name, env_id), papers), env_id
         assert entry["cg_max_steps"] == 10, env_id
-        assert entry.get("n_critic_updates", 5) == MEASURED_CRITIC_EPOCHS.get((name, env_id), 5), env_id
+        critic_epochs = MEASURED_CRITIC_EPOCHS.get((name, env_id), DEFAULT_CRITIC_EPOCHS)
+        assert entry.get("n_critic_updates", DEFAULT_CRITIC_EPOCHS) == critic_epochs, env_id
         assert ast.literal_eval(entry["normalize"]) == {"norm_obs": True, "norm_reward": False}, env_id
         samples = entry["n_envs"] * entry["n_steps"]
         if (name, env_id) in MEASURED_BATCHES:
@@ -125,7 +130,7 @@ def test_every_entry_builds_and_trains(name: str, env_id: str, tmp_path: Path) -
     if algo == "npg":
         assert isinstance(model.policy, RFFPolicy if entry["policy"] == "RFFPolicy" else LinearPolicy)
         assert model.delta == entry["delta"]
-        assert model.n_critic_updates == entry.get("n_critic_updates", 5)
+        assert model.n_critic_updates == entry.get("n_critic_updates", DEFAULT_CRITIC_EPOCHS)
     model.env.close()
     # The same entry with a tiny batch, trained for two iterations.
     manager = make_manager(algo, env_id, name, tmp_path, n_envs=1, n_steps=16, batch_size=16)
