@@ -39,17 +39,13 @@ from sb3_npg import NPG
 from sb3_npg.configs import config_file, read_config
 from sb3_npg.experiments import EXPERIMENTS, Experiment, Variant, build_grid, paper, results, tables
 from sb3_npg.experiments.__main__ import main
-from sb3_npg.experiments.execution import checkpoint_freq, model_damage, newest_checkpoint, run_state
-from sb3_npg.experiments.grid import (
-    algorithm_class,
-    hyperparameters,
-    parse_params,
-    parse_policy_kwargs,
-    robustness_env,
-)
-from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, model_path, write_json
+from sb3_npg.experiments.evaluations import robustness_env
+from sb3_npg.experiments.grid import parse_params, parse_policy_kwargs
+from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, model_damage, model_path, write_json
 from sb3_npg.experiments.markdown import diagnostics_markdown
 from sb3_npg.experiments.report import REPORTS, get_report, write_report
+from sb3_npg.experiments.resume import checkpoint_freq, newest_checkpoint, run_state
+from sb3_npg.experiments.spec import algorithm_class, hyperparameters
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 ROBUSTNESS_ARGS = ["robustness", *FAST, "--robustness-episodes", "1", "--only", "linear__SimpleSwimmer*"]

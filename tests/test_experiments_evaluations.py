@@ -17,16 +17,15 @@ import pandas as pd
 import pytest
 from runner_helpers import FAST, RACE_ARGS, RACE_RUNS, TABLE1_RUNS
 
-from sb3_npg.experiments import EXPERIMENTS, RunSpec, build_grid, paper, results, tables
+from sb3_npg.experiments import EXPERIMENTS, RunSpec, build_grid, paper, results
 from sb3_npg.experiments.__main__ import main
-from sb3_npg.experiments.evaluation import evaluate_run
-from sb3_npg.experiments.evaluations import EVALUATIONS, GETUP_STARTS, Context, Evaluation, Section, get_evaluation
-from sb3_npg.experiments.execution import pending_evaluations, run_damage, run_state
-from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, write_json
-from sb3_npg.experiments.markdown import race_markdown
-from sb3_npg.experiments.plots import plot_race
-from sb3_npg.experiments.race import NoCheckpoints, race_figures
+from sb3_npg.experiments.context import EVAL_SEED, Context, frozen_env
+from sb3_npg.experiments.evaluations import EVALUATIONS, GETUP_STARTS, Evaluation, Section, get_evaluation
+from sb3_npg.experiments.evaluator import evaluate_run
+from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, monitor_episodes, write_json
+from sb3_npg.experiments.race import NoCheckpoints, plot_race, race_figures, race_markdown, race_table
 from sb3_npg.experiments.report import write_report
+from sb3_npg.experiments.resume import pending_evaluations, run_damage, run_state
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -236,7 +235,7 @@ def test_the_race_table_names_the_worst_seed_first_and_the_seeds_reaching_of_the
         runs.append(results.Run(spec, tmp_path / spec.run_id, {}))
     old = dataclasses.replace(runs[0].spec, seed=7, evaluations=("returns",))  # trained before the race: no file
     runs.append(results.Run(old, tmp_path / "old", {}))
-    rows, summary = tables.race(runs)
+    rows, summary = race_table(runs)
     assert len(rows) == 6 * 4 and list(rows.columns[:3]) == ["env", "variant", "seed"]
     assert (rows["threshold"] == 300.0).all() and set(rows["seed"]) == {0, 1, 2}
     linear, rff = (row._asdict() for row in summary.itertuples(index=False))
@@ -302,7 +301,7 @@ def test_the_race_has_a_row_per_checkpoint_and_one_for_the_final_model_in_step_o
         assert evaluation["num_timesteps"] == checkpoints[-1] and evaluation["evaluated"] == ["returns", "race"]
         # The final model on the starts of the returns' mean-action episodes, with the same statistics: its return.
         assert curve["return_mean"].iloc[-1] == pytest.approx(evaluation["mean"]["return_mean"])
-        counted = results.monitor_episodes(run_dir, spec, curve["steps"].to_numpy())
+        counted = monitor_episodes(run_dir, spec, curve["steps"].to_numpy())
         assert curve["episodes"].tolist() == counted.tolist() and curve["episodes"].is_monotonic_increasing
         assert evaluation["race"] == {"threshold": 3120.0, **race_figures(curve, 3120.0)}
         assert evaluation["race"]["steps_to_threshold"] is None and evaluation["race"]["checkpoints"] == len(curve)
@@ -321,7 +320,6 @@ def test_each_checkpoint_is_evaluated_with_its_own_vecnormalize_statistics(race_
     from stable_baselines3.common.evaluation import evaluate_policy
 
     from sb3_npg import NPG
-    from sb3_npg.experiments.evaluations import EVAL_SEED, frozen_env
 
     run_dir = race_out / "table1" / RACE_RUNS[0]
     zoo = run_dir / "npg" / "Hopper-v5_1"

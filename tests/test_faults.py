@@ -32,9 +32,9 @@ from torch.nn.utils import parameters_to_vector
 import simplepol_envs
 from sb3_npg import NPG
 from sb3_npg.experiments.__main__ import main
-from sb3_npg.experiments.execution import run_state
 from sb3_npg.experiments.grid import build_grid
 from sb3_npg.experiments.layout import MARKER_FILE, model_path
+from sb3_npg.experiments.resume import run_state
 from simplepol_envs import play
 
 PENDULUM = "Pendulum-v1"

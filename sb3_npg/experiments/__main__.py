@@ -14,20 +14,11 @@ from pathlib import Path
 
 from sb3_npg.experiments import lifeline
 from sb3_npg.experiments.evaluations import EVALUATIONS
-from sb3_npg.experiments.execution import (
-    SAVE_FREQ,
-    RayUnreachable,
-    RunnerBusy,
-    Stopped,
-    lock_runs,
-    move_aside,
-    run_damage,
-    run_local,
-    run_ray,
-    run_state,
-    stop_on_signals,
-)
-from sb3_npg.experiments.grid import EXPERIMENTS, RunSpec, build_grid, get_experiment, parse_params
+from sb3_npg.experiments.evaluator import add_evaluations, evaluate_run, load_spec
+from sb3_npg.experiments.execution import SAVE_FREQ, RayUnreachable, Stopped, run_local, run_ray, stop_on_signals
+from sb3_npg.experiments.grid import EXPERIMENTS, build_grid, get_experiment, parse_params
+from sb3_npg.experiments.resume import RunnerBusy, lock_runs, move_aside, run_damage, run_state, training_differences
+from sb3_npg.experiments.spec import RunSpec
 
 #: The console script (setup.cfg); ``python -m sb3_npg.experiments`` is the same program.
 SCRIPT = "sb3-npg-experiments"
@@ -169,8 +160,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("\n".join(f"  {name:<11} {experiment.description}" for name, experiment in EXPERIMENTS.items()))
         return 0
     if args.command == "evaluate":
-        from sb3_npg.experiments.evaluation import add_evaluations, evaluate_run, load_spec
-
         if args.evaluations:
             try:
                 add_evaluations(load_spec(Path(args.run_dir)), args.evaluations)
@@ -190,7 +179,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         return 0
     if args.command == "report":
-        from sb3_npg.experiments.report import write_report
+        from sb3_npg.experiments.report import write_report  # pandas and matplotlib: the plots extra
 
         try:
             written = write_report(args.name, args.out)  # a LeftOut warning for each damaged run folder
@@ -244,11 +233,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run(args: argparse.Namespace, specs: list[RunSpec]) -> int:
     """The ``run`` command, under the runs folder's lock."""
     states = {spec.run_id: run_state(spec, args.out) for spec in specs}
-    different = [spec.folder(args.out) for spec in specs if states[spec.run_id] == "different"]
+    different = [spec for spec in specs if states[spec.run_id] == "different"]
     if different:
         print(
-            "These run folders hold finished runs made with other settings (budget, params, ...); use another "
-            "--out or delete them:\n  " + "\n  ".join(map(str, different)),
+            "These run folders hold runs, finished or interrupted, made with other settings; they are kept. Run "
+            "them with the settings they were made with (an interrupted one then continues from its newest "
+            "checkpoint), use another --out, or delete them to start them again:\n  "
+            + "\n  ".join(
+                f"{spec.folder(args.out)}: {training_differences(spec, spec.folder(args.out))}" for spec in different
+            ),
             file=sys.stderr,
         )
         return 2

@@ -1,90 +1,45 @@
 """
 The evaluations of a trained run, a registry in the shape of rl_zoo3's ``ALGOS``: :data:`EVALUATIONS` maps a name
 to an :class:`Evaluation`, and an experiment names the ones its runs get (``Experiment.evaluations``). The runner
-(:func:`sb3_npg.experiments.evaluation.evaluate_run`), the resume logic (the files a finished run must hold) and
-the report loop over a run's entries.
+(:func:`sb3_npg.experiments.evaluator.evaluate_run`), the resume logic (the files a finished run must hold,
+:mod:`~sb3_npg.experiments.resume`) and the report loop over a run's entries.
 
 - ``"returns"``: the final return with sampled and with mean actions, on fresh seeded episodes with the run's
   frozen VecNormalize statistics, in ``evaluation.json`` and as ``final/*`` TensorBoard scalars (the report's main
   tables read them: ``Experiment.report``);
-- ``"robustness"``: the distance travelled under pushes or turns (:mod:`simplepol_envs.robustness`) on the task's
-  Peaked configuration, ``robustness.csv``, Figure 5;
+- ``"robustness"``: on the tasks of :mod:`simplepol_envs` with a Peaked configuration, the distance travelled under
+  pushes or turns (:func:`simplepol_envs.robustness.evaluate_robustness`) on that configuration, ``robustness.csv``,
+  Figure 5;
 - ``"getup"``: on the Diverse Hopper and Walker runs, the share of lying starts the policy gets up from, how fast,
-  and its speed then against from standing starts (:mod:`simplepol_envs.getup`), ``getup.csv``;
+  and its speed then against from standing starts (:func:`simplepol_envs.getup.evaluate_getup`), ``getup.csv``;
 - ``"race"``: on the six stock tasks (those with a threshold in :data:`sb3_npg.experiments.paper.THRESHOLDS`), the
   mean-action return of every checkpoint of the training and of the final model, each with its own frozen
   VecNormalize statistics, and the steps and episodes to the threshold (:mod:`sb3_npg.experiments.race`),
   ``race.csv``.
 
 Adding one: write what it runs on the model (an :class:`Evaluation`'s ``run``, writing its files into the run
-folder) and, for the report, how its rows become a table (a :class:`Section`), then add it to :data:`EVALUATIONS`
-and name it in the experiments that want it.
+folder) and, for the report, how its rows become a table (a :class:`Section`) here (a long one in a module of its
+own, as :mod:`~sb3_npg.experiments.race`), add it to :data:`EVALUATIONS` and name it in the experiments that want
+it (:mod:`~sb3_npg.experiments.grid`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from sb3_npg.experiments import paper
-from sb3_npg.experiments.layout import RACE_FILE, ROBUSTNESS_FILE
+import numpy as np
+
+import simplepol_envs
+from sb3_npg.experiments.context import EVAL_SEED, Context, Run
+from sb3_npg.experiments.formats import markdown_table, number
+from sb3_npg.experiments.layout import RACE_FILE, ROBUSTNESS_FILE, TENSORBOARD_FOLDER, event_folder
+from sb3_npg.experiments.race import evaluate_race, plot_race, race_applies, race_markdown, race_marker, race_table
 
 if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
-    from stable_baselines3.common.base_class import BaseAlgorithm
-    from stable_baselines3.common.vec_env import VecEnv
-
-    from sb3_npg.experiments.grid import RunSpec
-    from sb3_npg.experiments.results import Run
-
-#: Seed of the first evaluation episode is ``EVAL_SEED + run seed`` (training episodes use other seeds).
-EVAL_SEED = 10_000
-
-
-@dataclass(frozen=True)
-class Context:
-    """
-    What an evaluation runs on: a trained run's model and how to make its env.
-
-    :param spec: the run
-    :param run_dir: the run's folder (an evaluation writes its files there)
-    :param model: the trained model
-    :param make_env: env id -> one copy of that env, a ``VecEnv``, wrapped in the run's VecNormalize statistics
-        (frozen) when it has some
-    :param normalized: whether the run has VecNormalize statistics
-    :param env_kwargs: the ``gym.make`` arguments the run was trained with (rl-zoo's ``env_kwargs``), which
-        ``make_env`` passes on
-    """
-
-    spec: RunSpec
-    run_dir: Path
-    model: BaseAlgorithm
-    make_env: Callable[[str], VecEnv]
-    normalized: bool
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-
-
-def frozen_env(env_id: str, statistics: str | Path | None, env_kwargs: dict[str, Any] | None = None) -> VecEnv:
-    """
-    :param env_id: the env id
-    :param statistics: VecNormalize statistics (a ``.pkl``), or ``None``
-    :param env_kwargs: ``gym.make`` arguments (rl-zoo's ``env_kwargs``)
-    :return: one copy of the env (in a ``Monitor``) as a ``VecEnv``, wrapped in the statistics, frozen (no updates,
-        rewards not normalized), when given
-    """
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    import simplepol_envs
-    from simplepol_envs.loading import load_vecnormalize
-
-    def make() -> Monitor:
-        return Monitor(simplepol_envs.make(env_id, **(env_kwargs or {})))
-
-    return DummyVecEnv([make]) if statistics is None else load_vecnormalize(str(statistics), make)
 
 
 @dataclass(frozen=True)
@@ -143,11 +98,8 @@ def evaluate_returns(context: Context) -> dict[str, Any]:
     :param context: the trained run
     :return: ``{"stoc": ..., "mean": ...}``, each with the episodes' ``returns``, ``lengths`` and their means
     """
-    import numpy as np
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.logger import configure
-
-    from sb3_npg.experiments.layout import TENSORBOARD_FOLDER, event_folder
 
     spec, model = context.spec, context.model
     folder = event_folder(context.run_dir)
@@ -182,20 +134,43 @@ def _returns_marker(entries: dict[str, Any]) -> dict[str, Any]:
     return {f"return_{mode}": entries[mode]["return_mean"] for mode in ("stoc", "mean")}
 
 
-def evaluate_robustness(context: Context) -> dict[str, Any]:
+#: Figure 5's x axis labels by perturbation kind.
+ROBUSTNESS_XLABELS = {"turn": "heading change (rad)", "push": "push force (N) for 0.5 s"}
+
+
+def robustness_env(env_id: str) -> str:
+    """
+    :param env_id: a ``Simple<Task><Configuration>-v0`` id
+    :return: the env every configuration of the task is evaluated on: its Peaked configuration (stock starting
+        states, no termination), so that all policies start from the same states
+    """
+    task, _ = simplepol_envs.split_env_id(env_id)
+    return simplepol_envs.env_id(task, "Peaked")
+
+
+def robustness_applies(env_id: str) -> bool:
+    """:return: whether runs on ``env_id`` get the robustness evaluation: a task of ours with a Peaked configuration"""
+    try:
+        task, _ = simplepol_envs.split_env_id(env_id)
+    except ValueError:  # a stock task: no Peaked configuration to perturb it on
+        return False
+    return "Peaked" in simplepol_envs.TASKS[task][1]
+
+
+def run_robustness(context: Context) -> dict[str, Any]:
     """
     The distance travelled under each perturbation magnitude, ``spec.robustness_episodes`` episodes each, on the
-    task's Peaked configuration (:func:`sb3_npg.experiments.grid.robustness_env`), into ``robustness.csv``.
+    task's Peaked configuration (:func:`robustness_env`), into ``robustness.csv``: runs
+    :func:`simplepol_envs.robustness.evaluate_robustness`.
 
     :param context: the trained run
     :return: ``{"robustness_env": the env id}``
     """
-    from sb3_npg.experiments.grid import robustness_env
-    from simplepol_envs.robustness import evaluate_robustness as run_perturbed
+    from simplepol_envs.robustness import evaluate_robustness  # pandas and MuJoCo: for an evaluation only
 
     spec = context.spec
     env_id = spec.robustness_env or robustness_env(spec.env_id)
-    episodes = run_perturbed(
+    episodes = evaluate_robustness(
         context.model,
         env_id,
         n_episodes=spec.robustness_episodes,
@@ -207,25 +182,83 @@ def evaluate_robustness(context: Context) -> dict[str, Any]:
     return {"robustness_env": env_id}
 
 
-def _robustness_table(runs: Sequence[Run]) -> tuple[pd.DataFrame, pd.DataFrame]:
-    from sb3_npg.experiments.tables import robustness
+def robustness_table(runs: Sequence[Run]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    :param runs: finished runs of ``robustness``
+    :return: ``(episodes, summary)``: every perturbed episode with ``task``, ``policy``, ``configuration``, ``seed``
+        columns, and :func:`simplepol_envs.robustness.summarize` per task, policy and training configuration (the
+        ``model`` column), over seeds and episodes
+    """
+    import pandas as pd
 
-    return robustness(runs)
+    from simplepol_envs.robustness import summarize
+
+    tables = []
+    for run in runs:
+        if run.spec.robustness_env is None:
+            continue
+        task, configuration = simplepol_envs.split_env_id(run.spec.env_id)
+        episodes = pd.read_csv(run.folder / ROBUSTNESS_FILE)
+        episodes.insert(0, "model", configuration)
+        tables.append(episodes.assign(task=task, policy=run.spec.variant, run_seed=run.spec.seed))
+    if not tables:
+        return pd.DataFrame(), pd.DataFrame()
+    episodes = pd.concat(tables, ignore_index=True)
+    summaries = [
+        summarize(group.drop(columns=["task", "policy"])).assign(task=task, policy=policy)
+        for (task, policy), group in episodes.groupby(["task", "policy"], sort=False)
+    ]
+    summary = pd.concat(summaries, ignore_index=True)
+    summary = summary.rename(columns={"model": "configuration"})
+    seeds = episodes.groupby(["task", "policy", "model"])["run_seed"].nunique().rename("seeds")
+    summary = summary.join(seeds, on=["task", "policy", "configuration"])
+    first = ["task", "policy", "configuration"]
+    return episodes, summary[first + [column for column in summary.columns if column not in first]]
 
 
-def _robustness_markdown(summary: pd.DataFrame) -> str:
-    from sb3_npg.experiments.markdown import robustness_markdown
+def robustness_markdown(summary: pd.DataFrame) -> str:
+    """
+    :param summary: the summary of :func:`robustness_table`
+    :return: one table per perturbation kind: a row per task, policy and training configuration, a column per
+        magnitude
+    """
+    cells = summary.assign(
+        cell=[
+            f"{mean:.2f} ± {std:.2f}"
+            for mean, std in zip(summary["distance_mean"], summary["distance_std"], strict=True)
+        ],
+        column=[f"{magnitude:g}" for magnitude in summary["magnitude"].round(3)],
+    )
+    keys = ["task", "policy", "configuration", "perturbation", "seeds"]
+    tables = []
+    for _, group in cells.groupby("perturbation", sort=False):
+        table = group.pivot_table(index=keys, columns="column", values="cell", aggfunc="first", sort=False)
+        tables.append(markdown_table(table[sorted(table.columns, key=float)].fillna("").reset_index()))
+    return "\n\n".join(tables)
 
-    return robustness_markdown(summary)
+
+def plot_robustness(summary: pd.DataFrame) -> Figure:
+    """
+    Figure 5: distance travelled against the perturbation, one panel per task and policy, one line per training
+    configuration (mean over seeds and episodes, +-1 std band); drawn by
+    :func:`simplepol_envs.robustness.plot_robustness`.
+
+    :param summary: the summary of :func:`robustness_table`
+    :return: the figure
+    """
+    from simplepol_envs.robustness import plot_robustness as plot_distance
+
+    return plot_distance(
+        summary,
+        xlabel=ROBUSTNESS_XLABELS,
+        panels=("task", "policy"),
+        lines="configuration",
+        panel_size=(4.5, 3.4),
+        legend_fontsize=7,
+    )
 
 
-def _robustness_plot(episodes: pd.DataFrame, summary: pd.DataFrame) -> Figure:
-    from sb3_npg.experiments.plots import plot_robustness
-
-    return plot_robustness(summary)
-
-
-#: The file :func:`evaluate_getup` writes into the run folder: one row per episode.
+#: The file :func:`run_getup` writes into the run folder: one row per episode.
 GETUP_FILE = "getup.csv"
 #: The tasks the get-up evaluation applies to (their Diverse configuration): the planar ones that fall.
 GETUP_TASKS = ("Hopper", "Walker")
@@ -233,13 +266,12 @@ GETUP_TASKS = ("Hopper", "Walker")
 GETUP_STARTS = 20
 
 
-def _getup_applies(env_id: str) -> bool:
-    import simplepol_envs
-
+def getup_applies(env_id: str) -> bool:
+    """:return: whether runs on ``env_id`` get the get-up evaluation: the Diverse ones of :data:`GETUP_TASKS`"""
     return env_id in {simplepol_envs.env_id(task, "Diverse") for task in GETUP_TASKS}
 
 
-def evaluate_getup(context: Context) -> dict[str, Any]:
+def run_getup(context: Context) -> dict[str, Any]:
     """
     :data:`GETUP_STARTS` lying and as many standing starts on the run's env (episode ``i`` of each reset with seed
     ``EVAL_SEED + i``), every episode into ``getup.csv`` (see :func:`simplepol_envs.getup.evaluate_getup`).
@@ -247,11 +279,10 @@ def evaluate_getup(context: Context) -> dict[str, Any]:
     :param context: the trained run
     :return: :func:`simplepol_envs.getup.summarize` of its episodes, as ``{"getup": ...}``
     """
-    from simplepol_envs.getup import evaluate_getup as run_starts
-    from simplepol_envs.getup import summarize
+    from simplepol_envs.getup import evaluate_getup, summarize  # pandas and MuJoCo: for an evaluation only
 
     env_id = context.spec.env_id
-    episodes = run_starts(
+    episodes = evaluate_getup(
         context.model,
         env_id,
         n_episodes=GETUP_STARTS,
@@ -295,54 +326,10 @@ def getup_markdown(summary: pd.DataFrame) -> str:
     :param summary: the summary of :func:`getup_table`
     :return: a row per env and variant: lying starts per seed, the share up in time, the time to get up, the speeds
     """
-    from sb3_npg.experiments.markdown import markdown_table
-
-    def number(value: float, digits: int) -> str:
-        return "" if value != value else f"{value:.{digits}f}"  # NaN: blank
-
     columns = ("up_share", "time_to_up", "speed_after_up", "speed_standing", "ratio")
     return markdown_table(
         summary.assign(**{column: [number(value, 2) for value in summary[column]] for column in columns})
     )
-
-
-def _race_applies(env_id: str) -> bool:
-    return env_id in paper.THRESHOLDS
-
-
-def evaluate_race(context: Context) -> dict[str, Any]:
-    """
-    The race to the threshold of the run's env: see :func:`sb3_npg.experiments.race.evaluate_race`.
-
-    :param context: the trained run
-    :return: ``{"race": {"threshold", "steps_to_threshold", "episodes_to_threshold", "best_return",
-        "final_return", "worst_after", "checkpoints"}}``
-    """
-    from sb3_npg.experiments.race import evaluate_race as run_race
-
-    return run_race(context)
-
-
-def _race_marker(entries: dict[str, Any]) -> dict[str, Any]:
-    return {key: entries["race"][key] for key in ("steps_to_threshold", "best_return")}
-
-
-def _race_table(runs: Sequence[Run]) -> tuple[pd.DataFrame, pd.DataFrame]:
-    from sb3_npg.experiments.tables import race
-
-    return race(runs)
-
-
-def _race_markdown(summary: pd.DataFrame) -> str:
-    from sb3_npg.experiments.markdown import race_markdown
-
-    return race_markdown(summary)
-
-
-def _race_plot(rows: pd.DataFrame, summary: pd.DataFrame) -> Figure:
-    from sb3_npg.experiments.plots import plot_race
-
-    return plot_race(rows, summary)
 
 
 EVALUATIONS: dict[str, Evaluation] = {
@@ -351,24 +338,25 @@ EVALUATIONS: dict[str, Evaluation] = {
         Evaluation("returns", evaluate_returns, marker=_returns_marker),
         Evaluation(
             "robustness",
-            evaluate_robustness,
+            run_robustness,
             files=(ROBUSTNESS_FILE,),
+            applies=robustness_applies,
             section=Section(
                 "distance",
                 "## Distance travelled (m) under perturbations, mean ± std over seeds and episodes\n\n"
                 "Every policy is evaluated on its task's Peaked configuration (same starting states); columns: push "
                 "force (N, for 0.5 s) or heading change (rad).",
-                _robustness_table,
-                _robustness_markdown,
-                _robustness_plot,
+                robustness_table,
+                robustness_markdown,
+                plot_robustness,
                 caption="distance travelled",
             ),
         ),
         Evaluation(
             "getup",
-            evaluate_getup,
+            run_getup,
             files=(GETUP_FILE,),
-            applies=_getup_applies,
+            applies=getup_applies,
             section=Section(
                 "getup",
                 "## Getting up from lying starts (Diverse Hopper and Walker)\n\n"
@@ -383,8 +371,8 @@ EVALUATIONS: dict[str, Evaluation] = {
             "race",
             evaluate_race,
             files=(RACE_FILE,),
-            applies=_race_applies,
-            marker=_race_marker,
+            applies=race_applies,
+            marker=race_marker,
             section=Section(
                 "race",
                 "## Race to the threshold: the mean-action return at each checkpoint\n\n"
@@ -395,9 +383,9 @@ EVALUATIONS: dict[str, Evaluation] = {
                 "`steps`, `episodes` (training episodes by then): medians over the seeds that reached it; `best "
                 "return`: the highest checkpoint's (Tianshou's benchmark metric), worst seed / median; `worst "
                 "later`: the lowest return after first reaching it, over the seeds, as % of the threshold.",
-                _race_table,
-                _race_markdown,
-                _race_plot,
+                race_table,
+                race_markdown,
+                plot_race,
                 caption="mean-action return at each checkpoint",
             ),
         ),
@@ -414,11 +402,3 @@ def get_evaluation(name: str) -> Evaluation:
     if name not in EVALUATIONS:
         raise ValueError(f"Unknown evaluation {name!r}: expected one of {', '.join(EVALUATIONS)}")
     return EVALUATIONS[name]
-
-
-def legacy_evaluations(robustness_env: str | None) -> tuple[str, ...]:
-    """
-    :param robustness_env: the ``robustness_env`` of a spec written before specs named their evaluations
-    :return: the evaluations that spec's run got
-    """
-    return ("returns", "robustness") if robustness_env else ("returns",)

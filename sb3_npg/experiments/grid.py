@@ -1,33 +1,21 @@
 """
 The paper's experiments as grids of zoo runs: which env, algorithm, config file and hyperparameter overrides each
-run has, and its step budget.
-
-Every run is one ``python -m sb3_npg.zoo train ...`` command (see :meth:`RunSpec.command`), with the shipped
-``zoo_configs/`` file and ``-params`` overrides only where the experiment varies a hyperparameter.
+run has (:data:`EXPERIMENTS`), and their runs' specs (:func:`build_grid`, a :class:`~sb3_npg.experiments.spec.RunSpec`
+each) with the command line's overrides (:func:`parse_params`).
 """
 
 from __future__ import annotations
 
 import ast
-import dataclasses
 import fnmatch
 import math
-import os
-import shlex
-import sys
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
-from functools import cache
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass, field
+from typing import Any
 
 import simplepol_envs
-from sb3_npg.configs import ConfigError, config_file, read_config, worker_layout
-from sb3_npg.experiments.evaluations import get_evaluation, legacy_evaluations
-from sb3_npg.experiments.layout import TENSORBOARD_FOLDER, run_folder
-
-if TYPE_CHECKING:
-    from stable_baselines3.common.base_class import BaseAlgorithm
+from sb3_npg.experiments.evaluations import get_evaluation, robustness_env
+from sb3_npg.experiments.spec import RunSpec, hyperparameters
 
 STOCK_ENVS = ("Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5")
 #: The training configurations of Figure 5 (:data:`simplepol_envs.TASKS`), in the order of its legends.
@@ -90,193 +78,6 @@ class Experiment:
     def runs_folder(self) -> str:
         """:return: the folder of its runs under ``--out``"""
         return self.folder or self.name
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """
-    One training run: everything that determines its result (two runs with equal specs give equal results).
-
-    :param experiment: the runs folder of the experiment
-    :param variant: the variant's name
-    :param env_id: the env id
-    :param seed: the random seed
-    :param algo: the zoo's ``--algo`` (see :func:`algorithm_class`)
-    :param config: file name in ``zoo_configs/``
-    :param n_timesteps: the step budget (``-n``)
-    :param params: ``-params`` overrides, ``(key, Python expression)`` pairs
-    :param eval_episodes: episodes of the final evaluation, per action mode (sampled and mean)
-    :param robustness_env: evaluate robustness on this env id after training (``None``: no robustness)
-    :param robustness_episodes: episodes per perturbation magnitude
-    :param evaluations: the evaluations it gets after training, keys of
-        :data:`sb3_npg.experiments.evaluations.EVALUATIONS`
-    """
-
-    experiment: str
-    variant: str
-    env_id: str
-    seed: int
-    algo: str
-    config: str
-    n_timesteps: int
-    params: tuple[tuple[str, str], ...] = ()
-    eval_episodes: int = 10
-    robustness_env: str | None = None
-    robustness_episodes: int = 5
-    evaluations: tuple[str, ...] = ("returns",)
-
-    @property
-    def run_id(self) -> str:
-        """:return: the run's folder name, ``<variant>__<env>__seed<seed>``"""
-        return f"{self.variant}__{self.env_id}__seed{self.seed}"
-
-    def folder(self, out: str | Path) -> Path:
-        """
-        :param out: the results folder
-        :return: the run's folder, ``<out>/<experiment>/<run id>``
-        """
-        return run_folder(out, self.experiment, self.run_id)
-
-    def command(
-        self,
-        out: str | Path,
-        python: str = sys.executable,
-        config_folder: str | Path | None = None,
-        save_freq: int = -1,
-        continue_from: tuple[str | Path, int] | None = None,
-    ) -> list[str]:
-        """
-        The zoo command that trains this run.
-
-        :param out: the results folder (absolute for a subprocess in another working directory)
-        :param python: the Python interpreter
-        :param config_folder: the folder of the config files (``None``: the shipped ones, :mod:`sb3_npg.configs`)
-        :param save_freq: the zoo's ``--save-freq``: a checkpoint every this many steps (not positive: none)
-        :param continue_from: ``(model.zip, its step count)``: continue that model (``-i``) for the steps left
-        :return: the argument list
-        """
-        folder = self.folder(out)
-        command = [python, "-m", "sb3_npg.zoo", "train", "--algo", self.algo, "--env", self.env_id]
-        config = config_file(self.config) if config_folder is None else Path(config_folder) / self.config
-        command += ["-conf", str(config), "--seed", str(self.seed)]
-        if continue_from is None:
-            command += ["-n", str(self.n_timesteps)]
-        else:
-            path, steps = continue_from
-            if not 0 < steps < self.n_timesteps:
-                raise ValueError(f"Cannot continue from step {steps} of a {self.n_timesteps}-step run")
-            command += ["-i", str(path), "-n", str(self.n_timesteps - steps)]
-        command += ["-f", str(folder), "-tb", str(folder / TENSORBOARD_FOLDER)]
-        command += ["--num-threads", "1", "--eval-freq", "-1"]
-        if save_freq > 0:
-            command += ["--save-freq", str(save_freq)]
-        if self.params:
-            command += ["-params", *(f"{key}:{value}" for key, value in self.params)]
-        return command
-
-    def hyperparameter(self, key: str, default: Any = None) -> Any:
-        """
-        :param key: a hyperparameter name
-        :param default: the value when neither the config nor ``params`` sets it
-        :return: its value in this run: the ``params`` override (a Python literal) or the config's entry
-        """
-        overrides = dict(self.params)
-        if key in overrides:
-            try:
-                return ast.literal_eval(overrides[key])
-            except (ValueError, SyntaxError):
-                return overrides[key]
-        return hyperparameters(self.config, self.env_id).get(key, default)
-
-    def rollout_steps(self) -> int | None:
-        """:return: the steps of one training iteration, ``n_steps * n_envs`` (``None`` when not set)"""
-        n_steps = self.hyperparameter("n_steps")
-        return int(n_steps) * int(self.hyperparameter("n_envs", 1)) if n_steps else None
-
-    def normalized(self) -> bool:
-        """:return: whether the run's env is wrapped in VecNormalize (the zoo's ``normalize``)"""
-        value = self.hyperparameter("normalize", False)
-        return value not in (False, None, "False", "false")
-
-    def shell_command(self, out: str | Path) -> str:
-        """
-        :param out: the results folder
-        :return: :meth:`command` as one shell line (``python``, the installed config file's path, so that it runs
-            from any folder, a wheel install's too)
-        """
-        return shlex.join(self.command(out, python="python"))
-
-    def check_workers(self) -> None:
-        """
-        :raise ConfigError: when NPG's ``n_workers`` cannot get whole env copies each without changing the batch
-            (see :func:`sb3_npg.configs.worker_layout`)
-        """
-        defaults = {"n_workers": 1, "n_envs": 1, "n_steps": 0}
-        values = [self.hyperparameter(key, default) for key, default in defaults.items()]
-        if self.algo == "npg" and all(isinstance(value, int) and not isinstance(value, bool) for value in values):
-            try:
-                worker_layout(*values)
-            except ConfigError as error:
-                raise ConfigError(f"{self.run_id}: {error}") from None
-
-    def training(self) -> RunSpec:
-        """
-        :return: this spec without its evaluation settings (``eval_episodes``, ``robustness_env``,
-            ``robustness_episodes``, ``evaluations``): two runs with equal ones train the same model
-        """
-        return dataclasses.replace(self, eval_episodes=0, robustness_env=None, robustness_episodes=0, evaluations=())
-
-    def check_algo(self) -> None:
-        """:raise ValueError: when the zoo knows no algorithm ``algo`` (see :func:`algorithm_class`)"""
-        try:
-            algorithm_class(self.algo)
-        except ValueError as error:
-            raise ValueError(f"{self.run_id}: {error}") from None
-
-    def to_dict(self) -> dict[str, Any]:
-        """:return: a JSON-compatible dict"""
-        data = asdict(self)
-        data["params"] = [list(pair) for pair in self.params]
-        data["evaluations"] = list(self.evaluations)
-        return data
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> RunSpec:
-        """
-        :param data: output of :meth:`to_dict` (one written before specs named their evaluations gets those its run
-            got: the returns, and the robustness where it has a ``robustness_env``)
-        :return: the spec
-        """
-        data = dict(data)
-        data["params"] = tuple((str(key), str(value)) for key, value in data.get("params", ()))
-        if "evaluations" in data:
-            data["evaluations"] = tuple(str(name) for name in data["evaluations"])
-        else:
-            data["evaluations"] = legacy_evaluations(data.get("robustness_env"))
-        return cls(**data)
-
-
-@cache
-def algorithms() -> dict[str, type[BaseAlgorithm]]:
-    """:return: the algorithms the runs may train, as the zoo resolves ``--algo``: rl_zoo3's ``ALGOS`` and ``npg``"""
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")  # as sb3_npg.zoo: before huggingface_hub is imported by rl_zoo3
-    from rl_zoo3.utils import ALGOS
-
-    from sb3_npg import NPG
-
-    return {**ALGOS, "npg": NPG}
-
-
-def algorithm_class(algo: str) -> type[BaseAlgorithm]:
-    """
-    :param algo: the zoo's ``--algo`` (``"npg"``, ``"trpo"``, ``"ppo"``, ...)
-    :return: the class that trains it, and that loads its saved models
-    :raise ValueError: when the zoo does not know it
-    """
-    known = algorithms()
-    if algo not in known:
-        raise ValueError(f"unknown algorithm {algo!r}: the zoo trains one of {', '.join(sorted(known))}")
-    return known[algo]
 
 
 def _npg(name: str, config: str = "npg_linear.yml", label: str = "", **params: Any) -> Variant:
@@ -378,18 +179,6 @@ EXPERIMENTS: dict[str, Experiment] = {
 }
 
 
-def hyperparameters(config: str, env_id: str) -> dict[str, Any]:
-    """
-    :param config: a shipped config's file name (see :mod:`sb3_npg.configs`)
-    :param env_id: the env id
-    :return: the config's entry for ``env_id``
-    """
-    entries = read_config(config)
-    if env_id not in entries:
-        raise ValueError(f"zoo_configs/{config} has no entry for {env_id}")
-    return entries[env_id]
-
-
 def parse_policy_kwargs(value: str | dict[str, Any] | None) -> dict[str, Any]:
     """
     Read a config's ``policy_kwargs`` (``"dict(a=1, b=2.0)"`` or a dict literal) without ``eval``.
@@ -426,16 +215,6 @@ def parse_params(items: Sequence[str]) -> dict[str, str]:
             raise ValueError(f"Expected key:value, got {item!r}")
         params[key] = value
     return params
-
-
-def robustness_env(env_id: str) -> str:
-    """
-    :param env_id: a ``Simple<Task><Configuration>-v0`` id
-    :return: the env every configuration of the task is evaluated on: its Peaked configuration (stock starting
-        states, no termination), so that all policies start from the same states
-    """
-    task, _ = simplepol_envs.split_env_id(env_id)
-    return simplepol_envs.env_id(task, "Peaked")
 
 
 def make_spec(

@@ -22,11 +22,11 @@ from __future__ import annotations
 import json
 import os
 import re
+import zipfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-if TYPE_CHECKING:
-    from sb3_npg.experiments.grid import RunSpec
+import numpy as np
 
 SPEC_FILE = "spec.json"
 EVALUATION_FILE = "evaluation.json"
@@ -48,6 +48,20 @@ PREVIOUS_EVALUATIONS_FOLDER = "previous_evaluations"
 REPORT_FOLDER = "report"
 #: The zoo's ``--save-freq`` checkpoints (``CheckpointCallback``'s names).
 CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip")
+
+
+class ZooRun(Protocol):
+    """What the layout reads of a run's spec (:class:`~sb3_npg.experiments.spec.RunSpec`): the zoo's folder names."""
+
+    @property
+    def algo(self) -> str:
+        """:return: the zoo's ``--algo``"""
+        ...
+
+    @property
+    def env_id(self) -> str:
+        """:return: the env id"""
+        ...
 
 
 def run_folder(out: str | Path, runs_folder: str, run_id: str) -> Path:
@@ -83,7 +97,7 @@ def read_continuations(run_dir: Path) -> list[dict[str, Any]]:
     return entries if isinstance(entries, list) else []
 
 
-def training_parts(run_dir: Path, spec: RunSpec) -> list[tuple[Path, int]]:
+def training_parts(run_dir: Path, spec: ZooRun) -> list[tuple[Path, int]]:
     """
     The zoo folders of a run's training: ``<run>/<algo>/<env>_1`` and, for a run continued from checkpoints, one
     more folder per continuation (``<env>_2``, ...; listed in ``continuations.json`` by the runner).
@@ -98,7 +112,7 @@ def training_parts(run_dir: Path, spec: RunSpec) -> list[tuple[Path, int]]:
     return parts
 
 
-def next_zoo_folder(run_dir: Path, spec: RunSpec) -> str:
+def next_zoo_folder(run_dir: Path, spec: ZooRun) -> str:
     """
     :param run_dir: the run's folder
     :param spec: the run
@@ -112,7 +126,7 @@ def next_zoo_folder(run_dir: Path, spec: RunSpec) -> str:
     return f"{spec.env_id}_{max(numbers) + 1}"
 
 
-def model_path(run_dir: Path, spec: RunSpec) -> Path:
+def model_path(run_dir: Path, spec: ZooRun) -> Path:
     """
     :param run_dir: the run's folder
     :param spec: the run
@@ -122,7 +136,7 @@ def model_path(run_dir: Path, spec: RunSpec) -> Path:
     return training_parts(run_dir, spec)[-1][0] / f"{spec.env_id}.zip"
 
 
-def vecnormalize_path(run_dir: Path, spec: RunSpec) -> Path | None:
+def vecnormalize_path(run_dir: Path, spec: ZooRun) -> Path | None:
     """
     :param run_dir: the run's folder
     :param spec: the run
@@ -135,7 +149,7 @@ def vecnormalize_path(run_dir: Path, spec: RunSpec) -> Path | None:
     return None if path is None else Path(path)
 
 
-def checkpoints(run_dir: Path, spec: RunSpec) -> list[tuple[int, Path, Path]]:
+def checkpoints(run_dir: Path, spec: ZooRun) -> list[tuple[int, Path, Path]]:
     """
     :param run_dir: the run's folder
     :param spec: the run
@@ -151,7 +165,7 @@ def checkpoints(run_dir: Path, spec: RunSpec) -> list[tuple[int, Path, Path]]:
     return sorted(found, key=lambda item: item[0], reverse=True)
 
 
-def training_checkpoints(run_dir: Path, spec: RunSpec) -> list[tuple[int, Path, Path]]:
+def training_checkpoints(run_dir: Path, spec: ZooRun) -> list[tuple[int, Path, Path]]:
     """
     The checkpoints of the training that made the run's model: in each zoo folder of :func:`training_parts`, those
     after the step it started from and up to the step the next part started from (a continuation threw away what
@@ -224,3 +238,66 @@ def write_json(path: Path, data: Any) -> None:
         file.flush()
         os.fsync(file.fileno())
     os.replace(temporary, path)
+
+
+def model_damage(path: Path) -> str | None:
+    """
+    Check an SB3 model file: its zip opens, every member passes its CRC check and its ``data`` member (the model's
+    attributes) is readable JSON. The last check matters: SB3 stores ``policy.pth`` and the other torch files
+    uncompressed, and they are zip archives too, so a model cut short often still opens, as the archive it was cut in.
+
+    :param path: the model's ``.zip``
+    :return: what is wrong with it, or ``None`` when it is intact
+    """
+    if not path.is_file():
+        return "missing"
+    try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+            if bad is not None:
+                return f"damaged (its member {bad} fails its CRC check)"
+            if "data" not in archive.namelist():
+                return "damaged (no 'data' member: cut short, or not an SB3 model)"
+            data = json.loads(archive.read("data"))
+    except Exception as error:  # a damaged zip raises many kinds of errors (BadZipFile, EOFError, zlib.error, ...)
+        return f"damaged ({type(error).__name__}: {error})"
+    if not isinstance(data, dict):
+        return "damaged (its 'data' member is not an SB3 model's attributes)"
+    return None
+
+
+def saved_num_timesteps(path: Path) -> int | None:
+    """:return: the step count saved in an SB3 model file, or ``None`` when the file is missing or damaged"""
+    if model_damage(path) is not None:
+        return None
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return int(json.loads(archive.read("data"))["num_timesteps"])
+    except (KeyError, ValueError, TypeError):
+        return None
+
+
+def monitor_episodes(run_dir: Path, spec: ZooRun, steps: np.ndarray) -> np.ndarray | None:
+    """
+    Training episodes finished by each global step, from the run's Monitor files (envs step in lockstep). A run
+    continued from a checkpoint has one zoo folder per part: a part's episodes count from the step it started from
+    up to the step the next part started from (what a part did after that checkpoint was thrown away).
+
+    :param run_dir: the run's folder
+    :param spec: the run
+    :param steps: global steps
+    :return: the episode count at each step, or ``None`` when the run has no Monitor file
+    """
+    import pandas as pd  # the plots extra: only the race and the reports count episodes
+
+    parts = training_parts(run_dir, spec)
+    ends = []
+    for index, (folder, start) in enumerate(parts):
+        stop = parts[index + 1][1] if index + 1 < len(parts) else np.inf
+        files = monitor_files(folder)
+        for path in files:
+            part_ends = start + np.cumsum(pd.read_csv(path, skiprows=1)["l"].to_numpy()) * len(files)
+            ends.append(part_ends[part_ends <= stop])
+    if not ends:
+        return None
+    return np.searchsorted(np.sort(np.concatenate(ends)), steps, side="right").astype(float)

@@ -7,31 +7,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from sb3_npg.experiments import paper
-from sb3_npg.experiments.grid import Experiment, hyperparameters
+from sb3_npg.experiments.context import Run
+from sb3_npg.experiments.formats import markdown_table, number
+from sb3_npg.experiments.grid import Experiment
 from sb3_npg.experiments.layout import read_marker
-from sb3_npg.experiments.results import Run
+from sb3_npg.experiments.pandas_extra import pd
+from sb3_npg.experiments.spec import hyperparameters
 from sb3_npg.experiments.tables import QUARTERS
-from simplepol_envs.extras import missing_extra
-
-try:
-    import pandas as pd
-except ImportError as error:
-    raise missing_extra("pandas", "plots", "the experiments' reports") from error
-
-
-def _number(value: float, digits: int = 0) -> str:
-    return "" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
-
-
-def markdown_table(table: pd.DataFrame) -> str:
-    """
-    :param table: any table (cells are formatted with ``str``)
-    :return: a GitHub markdown table
-    """
-    header = "| " + " | ".join(str(column) for column in table.columns) + " |"
-    rule = "|" + "|".join("---" for _ in table.columns) + "|"
-    lines = ["| " + " | ".join(str(value) for value in row) + " |" for row in table.itertuples(index=False)]
-    return "\n".join([header, rule, *lines])
 
 
 def _with_spread(mean: float, std: float, count: int) -> str:
@@ -56,7 +38,7 @@ def table1_markdown(table: pd.DataFrame, experiment: Experiment) -> str:
                 key = "trpo" if variant.name == "trpo" else f"{variant.name}_{metric}"
                 row[f"{variant.name} {metric}"] = ours
                 if variant.name != "trpo" or metric == "stoc":
-                    row[f"{variant.name} {metric} (paper)"] = _number(paper.TABLE1.get(env, {}).get(key, math.nan))
+                    row[f"{variant.name} {metric} (paper)"] = number(paper.TABLE1.get(env, {}).get(key, math.nan))
         rows.append(row)
     return markdown_table(pd.DataFrame(rows))
 
@@ -70,7 +52,7 @@ def table2_markdown(table: pd.DataFrame, experiment: Experiment) -> str:
     """
     rows = []
     for env in experiment.envs:
-        row = {"task": env, "threshold": _number(paper.THRESHOLDS.get(env, math.nan))}
+        row = {"task": env, "threshold": number(paper.THRESHOLDS.get(env, math.nan))}
         for variant in experiment.variants:
             cell = table[(table["env"] == env) & (table["variant"] == variant.name)]
             if cell.empty:
@@ -82,7 +64,7 @@ def table2_markdown(table: pd.DataFrame, experiment: Experiment) -> str:
                 ours = budget if cell["reached"] == 0 else f"{spread} ({int(cell['reached'])}/{int(cell['seeds'])})"
             reported = paper.TABLE2.get(env, {}).get(variant.name)
             row[variant.name] = ours
-            row[f"{variant.name} (paper)"] = "n/a" if reported is None else _number(float(reported))
+            row[f"{variant.name} (paper)"] = "n/a" if reported is None else number(float(reported))
         rows.append(row)
     return markdown_table(pd.DataFrame(rows))
 
@@ -108,57 +90,6 @@ def finals_markdown(table: pd.DataFrame, experiment: Experiment) -> str:
     return markdown_table(pd.DataFrame(rows, columns=["env", "variant", "seeds", "stoc", "mean", "train"]))
 
 
-def robustness_markdown(summary: pd.DataFrame) -> str:
-    """
-    :param summary: the summary of :func:`sb3_npg.experiments.tables.robustness`
-    :return: one table per perturbation kind: a row per task, policy and training configuration, a column per
-        magnitude
-    """
-    cells = summary.assign(
-        cell=[
-            f"{mean:.2f} ± {std:.2f}"
-            for mean, std in zip(summary["distance_mean"], summary["distance_std"], strict=True)
-        ],
-        column=[f"{magnitude:g}" for magnitude in summary["magnitude"].round(3)],
-    )
-    keys = ["task", "policy", "configuration", "perturbation", "seeds"]
-    tables = []
-    for _, group in cells.groupby("perturbation", sort=False):
-        table = group.pivot_table(index=keys, columns="column", values="cell", aggfunc="first", sort=False)
-        tables.append(markdown_table(table[sorted(table.columns, key=float)].fillna("").reset_index()))
-    return "\n\n".join(tables)
-
-
-def race_markdown(summary: pd.DataFrame) -> str:
-    """
-    :param summary: the summary of :func:`sb3_npg.experiments.tables.race`
-    :return: a row per env and variant: the threshold, seeds reaching it / seeds run, the worst seed's steps to it
-        (``not reached (final X)``), the medians over the seeds that reached it, the best return (worst seed /
-        median) and the worst later return as % of the threshold
-    """
-    rows = []
-    for row in summary.itertuples(index=False):
-        if math.isnan(row.worst_steps):
-            worst = f"seed {row.worst_seed}: not reached (final {row.worst_final:.0f})"
-        else:
-            worst = f"seed {row.worst_seed}: {row.worst_steps:.0f}"
-        rows.append(
-            {
-                "env": row.env,
-                "variant": row.variant,
-                "threshold": _number(row.threshold),
-                "reached": f"{row.reached}/{row.seeds}",
-                "worst seed: steps": worst,
-                "steps (median)": _number(row.steps) or "n/a",
-                "episodes (median)": _number(row.episodes) or "n/a",
-                "best return (worst / median)": f"{row.best_worst:.0f} / {row.best_median:.0f}",
-                "worst later": "n/a" if math.isnan(row.worst_after) else f"{row.worst_after:.0%}",
-            }
-        )
-    columns = ["env", "variant", "threshold", "reached", "worst seed: steps", "steps (median)", "episodes (median)"]
-    return markdown_table(pd.DataFrame(rows, columns=[*columns, "best return (worst / median)", "worst later"]))
-
-
 def diagnostics_markdown(table: pd.DataFrame) -> str:
     """
     :param table: output of :func:`sb3_npg.experiments.tables.training_diagnostics`
@@ -167,9 +98,9 @@ def diagnostics_markdown(table: pd.DataFrame) -> str:
     quarters = [f"q{quarter}" for quarter in range(1, QUARTERS + 1)]
     rows = [
         {"env": row["env"], "variant": row["variant"], "seed": int(row["seed"]), "iterations": int(row["iterations"])}
-        | {f"agreement {q}": _number(row[f"agreement_{q}"], 2) for q in quarters}
-        | {f"std {q}": _number(row[f"std_{q}"], 2) for q in quarters}
-        | {"last return": _number(row["return_last"])}
+        | {f"agreement {q}": number(row[f"agreement_{q}"], 2) for q in quarters}
+        | {f"std {q}": number(row[f"std_{q}"], 2) for q in quarters}
+        | {"last return": number(row["return_last"])}
         for _, row in table.iterrows()
     ]
     return markdown_table(pd.DataFrame(rows))

@@ -16,17 +16,28 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sb3_npg.experiments import paper
-from sb3_npg.experiments.evaluations import EVAL_SEED, Context, frozen_env
-from sb3_npg.experiments.layout import RACE_FILE, model_path, training_checkpoints, vecnormalize_path
+from sb3_npg.experiments.context import EVAL_SEED, Context, Run, frozen_env
+from sb3_npg.experiments.formats import finish_figure, label_panel, markdown_table, number
+from sb3_npg.experiments.layout import (
+    RACE_FILE,
+    model_damage,
+    model_path,
+    monitor_episodes,
+    training_checkpoints,
+    vecnormalize_path,
+)
+from sb3_npg.experiments.spec import algorithm_class
 
 if TYPE_CHECKING:
     import pandas as pd
+    from matplotlib.figure import Figure
 
 #: ``race.csv``'s columns: ``model`` is the evaluated file, relative to the run folder.
 RACE_COLUMNS = ("steps", "episodes", "return_mean", "return_std", "model")
@@ -38,8 +49,6 @@ class NoCheckpoints(UserWarning):
 
 def _points(context: Context) -> list[tuple[int, Path, Path | None]]:
     """The checkpoints that can be evaluated (each with its statistics), then the final model."""
-    from sb3_npg.experiments.execution import model_damage
-
     spec, run_dir = context.spec, context.run_dir
     points: list[tuple[int, Path, Path | None]] = []
     found = training_checkpoints(run_dir, spec)
@@ -76,9 +85,6 @@ def race_curve(context: Context) -> pd.DataFrame:
     """
     import pandas as pd
     from stable_baselines3.common.evaluation import evaluate_policy
-
-    from sb3_npg.experiments.grid import algorithm_class
-    from sb3_npg.experiments.results import monitor_episodes
 
     spec = context.spec
     algorithm = algorithm_class(spec.algo)
@@ -143,3 +149,165 @@ def evaluate_race(context: Context) -> dict[str, Any]:
     curve = race_curve(context)
     curve.to_csv(context.run_dir / RACE_FILE, index=False)
     return {"race": {"threshold": threshold, **race_figures(curve, threshold)}}
+
+
+def race_applies(env_id: str) -> bool:
+    """:return: whether runs on ``env_id`` get the race: the six stock tasks, those with a paper's threshold"""
+    return env_id in paper.THRESHOLDS
+
+
+def race_marker(entries: dict[str, Any]) -> dict[str, Any]:
+    """:return: the entries of the run's marker ``run.json``: the steps to the threshold and the best return"""
+    return {key: entries["race"][key] for key in ("steps_to_threshold", "best_return")}
+
+
+#: The columns of :func:`race_table`'s summary.
+RACE_SUMMARY = (
+    "env",
+    "variant",
+    "threshold",
+    "seeds",
+    "reached",
+    "worst_seed",
+    "worst_steps",
+    "worst_final",
+    "steps",
+    "episodes",
+    "best_worst",
+    "best_median",
+    "worst_after",
+)
+
+
+def _median(values: Sequence[float | None]) -> float:
+    finite = [value for value in values if value is not None and not math.isnan(value)]
+    return float(np.median(finite)) if finite else math.nan
+
+
+def race_table(runs: Sequence[Run]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """
+    :param runs: finished runs
+    :return: ``(rows, summary)``: every row of the runs' ``race.csv`` (``env``, ``variant``, ``seed`` and
+        ``threshold`` columns added), and per env and variant (:data:`RACE_SUMMARY`): ``seeds``, ``reached`` (the
+        seeds that reached the threshold), the worst seed (``worst_seed``: the slowest to it, one that never reached
+        it slower still, the lower final return first; its ``worst_steps``, NaN when it did not reach it, and
+        ``worst_final``, its final return), the medians over the seeds that reached it of the ``steps`` and
+        ``episodes`` to it, ``best_worst`` and ``best_median`` over the seeds' best returns and ``worst_after``,
+        the lowest return after reaching it over the seeds, a fraction of the threshold (NaN: none)
+    """
+    import pandas as pd
+
+    tables = []
+    for run in runs:
+        if "race" not in run.spec.evaluations:
+            continue
+        threshold = float(paper.THRESHOLDS[run.spec.env_id])
+        rows = pd.read_csv(run.folder / RACE_FILE)
+        tables.append(
+            rows.assign(env=run.spec.env_id, variant=run.spec.variant, seed=run.spec.seed, threshold=threshold)
+        )
+    if not tables:
+        return pd.DataFrame(), pd.DataFrame(columns=list(RACE_SUMMARY))
+    rows = pd.concat(tables, ignore_index=True)
+    rows = rows[
+        ["env", "variant", "seed", *(column for column in rows.columns if column not in ("env", "variant", "seed"))]
+    ]
+    summary = []
+    for (env, variant), group in rows.groupby(["env", "variant"], sort=False):
+        threshold = float(group["threshold"].iloc[0])
+        seeds = {seed: race_figures(curve, threshold) for seed, curve in group.groupby("seed", sort=True)}
+        worst_seed, worst = max(
+            seeds.items(),
+            key=lambda item: (
+                math.inf if item[1]["steps_to_threshold"] is None else item[1]["steps_to_threshold"],
+                -item[1]["final_return"],
+            ),
+        )
+        reached = [figures for figures in seeds.values() if figures["steps_to_threshold"] is not None]
+        drops = [figures["worst_after"] for figures in seeds.values() if figures["worst_after"] is not None]
+        best = [figures["best_return"] for figures in seeds.values()]
+        summary.append(
+            {
+                "env": env,
+                "variant": variant,
+                "threshold": threshold,
+                "seeds": len(seeds),
+                "reached": len(reached),
+                "worst_seed": int(worst_seed),
+                "worst_steps": math.nan if worst["steps_to_threshold"] is None else worst["steps_to_threshold"],
+                "worst_final": worst["final_return"],
+                "steps": _median([figures["steps_to_threshold"] for figures in reached]),
+                "episodes": _median([figures["episodes_to_threshold"] for figures in reached]),
+                "best_worst": min(best),
+                "best_median": float(np.median(best)),
+                "worst_after": min(drops) if drops else math.nan,
+            }
+        )
+    return rows, pd.DataFrame(summary, columns=list(RACE_SUMMARY))
+
+
+def race_markdown(summary: pd.DataFrame) -> str:
+    """
+    :param summary: the summary of :func:`race_table`
+    :return: a row per env and variant: the threshold, seeds reaching it / seeds run, the worst seed's steps to it
+        (``not reached (final X)``), the medians over the seeds that reached it, the best return (worst seed /
+        median) and the worst later return as % of the threshold
+    """
+    import pandas as pd
+
+    rows = []
+    for row in summary.itertuples(index=False):
+        if math.isnan(row.worst_steps):
+            worst = f"seed {row.worst_seed}: not reached (final {row.worst_final:.0f})"
+        else:
+            worst = f"seed {row.worst_seed}: {row.worst_steps:.0f}"
+        rows.append(
+            {
+                "env": row.env,
+                "variant": row.variant,
+                "threshold": number(row.threshold),
+                "reached": f"{row.reached}/{row.seeds}",
+                "worst seed: steps": worst,
+                "steps (median)": number(row.steps) or "n/a",
+                "episodes (median)": number(row.episodes) or "n/a",
+                "best return (worst / median)": f"{row.best_worst:.0f} / {row.best_median:.0f}",
+                "worst later": "n/a" if math.isnan(row.worst_after) else f"{row.worst_after:.0%}",
+            }
+        )
+    columns = ["env", "variant", "threshold", "reached", "worst seed: steps", "steps (median)", "episodes (median)"]
+    return markdown_table(pd.DataFrame(rows, columns=[*columns, "best return (worst / median)", "worst later"]))
+
+
+def plot_race(rows: pd.DataFrame, summary: pd.DataFrame) -> Figure:
+    """
+    The race: the mean-action return at each checkpoint against the steps, one panel per env, one line per seed
+    (a color per variant), the threshold as a dashed line.
+
+    :param rows: the rows of :func:`race_table` (``race.csv`` of every run)
+    :param summary: its summary (the thresholds)
+    :return: the figure
+    """
+    from matplotlib.figure import Figure
+
+    envs = list(dict.fromkeys(rows["env"])) if len(rows) else []
+    columns = max(1, min(3, len(envs)))
+    panels = max(1, math.ceil(len(envs) / columns))
+    figure = Figure(figsize=(4.5 * columns, 3.4 * panels))
+    axes = figure.subplots(panels, columns, squeeze=False)
+    variants = list(dict.fromkeys(rows["variant"])) if len(rows) else []
+    for axis, env in zip(axes.flat, envs, strict=False):
+        labelled = set()
+        for (variant, _), curve in rows[rows["env"] == env].groupby(["variant", "seed"], sort=False):
+            label = None if variant in labelled else variant  # one legend entry per variant, not per seed
+            labelled.add(variant)
+            color = f"C{variants.index(variant)}"
+            axis.plot(curve["steps"], curve["return_mean"], color=color, marker="o", markersize=3, label=label)
+        threshold = summary.loc[summary["env"] == env, "threshold"]
+        label_panel(
+            axis,
+            env,
+            "timesteps",
+            "mean-action return at a checkpoint",
+            float(threshold.iloc[0]) if len(threshold) else None,
+        )
+    return finish_figure(figure, axes, len(envs))

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from sb3_npg.experiments import paper
+from sb3_npg.experiments.context import Run
 from sb3_npg.experiments.evaluations import get_evaluation
 from sb3_npg.experiments.grid import Experiment, get_experiment
 from sb3_npg.experiments.layout import REPORT_FOLDER
@@ -29,7 +30,7 @@ from sb3_npg.experiments.markdown import (
     table2_markdown,
 )
 from sb3_npg.experiments.plots import plot_curves
-from sb3_npg.experiments.results import LeftOut, Run, curves, find_runs
+from sb3_npg.experiments.results import LeftOut, curves, find_runs
 from sb3_npg.experiments.tables import AGREEMENT_TAG, final_returns, table1, table2, training_diagnostics
 
 if TYPE_CHECKING:

@@ -13,49 +13,22 @@ import math
 import os
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from sb3_npg.experiments.execution import pending_evaluations, run_damage, run_state
-from sb3_npg.experiments.grid import Experiment, RunSpec, Variant, get_experiment
-from sb3_npg.experiments.layout import MARKER_FILE, event_folder, monitor_files, read_marker, training_parts
-from simplepol_envs.extras import missing_extra
-
-try:
-    import pandas as pd
-except ImportError as error:
-    raise missing_extra("pandas", "plots", "the experiments' reports") from error
+from sb3_npg.experiments.context import Run
+from sb3_npg.experiments.grid import Experiment, Variant, get_experiment
+from sb3_npg.experiments.layout import MARKER_FILE, event_folder, monitor_episodes, read_marker
+from sb3_npg.experiments.pandas_extra import pd
+from sb3_npg.experiments.resume import pending_evaluations, run_damage, run_state
+from sb3_npg.experiments.spec import RunSpec
 
 #: The environment variable that names the notebooks' results folder (see :func:`results_folder`).
 RESULTS_ENV = "SB3_NPG_RESULTS"
 RETURN_TAG = "rollout/ep_rew_mean"
 EPISODES_TAG = "time/episodes"
 FINAL_TAGS = ("final/return_stoc", "final/return_mean", "final/return_stoc_std", "final/return_mean_std")
-
-
-@dataclass
-class Run:
-    """
-    A finished run and its TensorBoard scalars.
-
-    :param spec: the run
-    :param folder: its folder
-    :param scalars: tag -> table with columns ``step``, ``value``
-    """
-
-    spec: RunSpec
-    folder: Path
-    scalars: dict[str, pd.DataFrame]
-
-    def final(self, tag: str) -> float:
-        """
-        :param tag: a scalar tag
-        :return: its last value (NaN when not logged)
-        """
-        table = self.scalars.get(tag)
-        return float(table["value"].iloc[-1]) if table is not None and len(table) else math.nan
 
 
 def results_folder(default: str | Path = "../results") -> Path:
@@ -112,7 +85,7 @@ class LeftOut(UserWarning):
 def find_runs(out: str | Path, name: str) -> tuple[list[Run], list[str]]:
     """
     The finished runs of an experiment, and what was left out: folders with a marker (``run.json``) that are
-    damaged (see :func:`~sb3_npg.experiments.execution.run_damage`: a model cut short, no events, ...), that lack
+    damaged (see :func:`~sb3_npg.experiments.resume.run_damage`: a model cut short, no events, ...), that lack
     files of their evaluations, or that are not runs of this folder.
 
     :param out: the results folder
@@ -162,32 +135,8 @@ def load_runs(out: str | Path, name: str) -> list[Run]:
     return runs
 
 
-def monitor_episodes(run_dir: Path, spec: RunSpec, steps: np.ndarray) -> np.ndarray | None:
-    """
-    Training episodes finished by each global step, from the run's Monitor files (envs step in lockstep). A run
-    continued from a checkpoint has one zoo folder per part: a part's episodes count from the step it started from
-    up to the step the next part started from (what a part did after that checkpoint was thrown away).
-
-    :param run_dir: the run's folder
-    :param spec: the run
-    :param steps: global steps
-    :return: the episode count at each step, or ``None`` when the run has no Monitor file
-    """
-    parts = training_parts(run_dir, spec)
-    ends = []
-    for index, (folder, start) in enumerate(parts):
-        stop = parts[index + 1][1] if index + 1 < len(parts) else np.inf
-        files = monitor_files(folder)
-        for path in files:
-            part_ends = start + np.cumsum(pd.read_csv(path, skiprows=1)["l"].to_numpy()) * len(files)
-            ends.append(part_ends[part_ends <= stop])
-    if not ends:
-        return None
-    return np.searchsorted(np.sort(np.concatenate(ends)), steps, side="right").astype(float)
-
-
 def _monitor_episodes(run: Run, steps: np.ndarray) -> np.ndarray:
-    """:func:`monitor_episodes` of a finished run, 0 where it has no Monitor file."""
+    """:func:`~sb3_npg.experiments.layout.monitor_episodes` of a finished run, 0 where it has no Monitor file."""
     episodes = monitor_episodes(run.folder, run.spec, steps)
     return np.zeros(len(steps)) if episodes is None else episodes
 

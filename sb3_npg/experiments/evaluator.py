@@ -1,5 +1,5 @@
 """
-Evaluation of a trained run, after its zoo training: each evaluation its spec names
+The evaluator of a trained run (``evaluate RUN``), after its zoo training: each evaluation its spec names
 (:mod:`~sb3_npg.experiments.evaluations`: the final return with sampled and with mean actions; for the
 robustness experiment the distance travelled under perturbations, :mod:`simplepol_envs.robustness`; for Table 1's
 tasks the race, the mean-action return of every checkpoint, :mod:`~sb3_npg.experiments.race`), or only some of them
@@ -21,8 +21,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sb3_npg.experiments.evaluations import EVAL_SEED, Context, frozen_env, get_evaluation
-from sb3_npg.experiments.grid import RunSpec, algorithm_class
+from sb3_npg.experiments.context import EVAL_SEED, Context, frozen_env
+from sb3_npg.experiments.evaluations import get_evaluation
 from sb3_npg.experiments.layout import (
     EVALUATION_FILE,
     SPEC_FILE,
@@ -32,6 +32,7 @@ from sb3_npg.experiments.layout import (
     vecnormalize_path,
     write_json,
 )
+from sb3_npg.experiments.spec import RunSpec, algorithm_class
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
@@ -80,8 +81,8 @@ def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dic
 
     :param run_dir: the run's folder (with ``spec.json`` and the zoo's outputs)
     :param names: evaluate only these (``None``: all of the spec's, ``evaluation.json`` written anew); one the spec
-        does not name is added to ``spec.json``; the entries of the others already in ``evaluation.json``, and
-        their files, are kept
+        does not name is added to ``spec.json`` once every evaluation succeeded (a failed one leaves ``spec.json``
+        as it was); the entries of the others already in ``evaluation.json``, and their files, are kept
     :return: the evaluation: ``num_timesteps``, ``vecnormalize``, ``evaluated`` and the entries of each evaluation
     :raise ValueError: for an unknown evaluation or one that does not apply to the run's env
     """
@@ -122,8 +123,6 @@ def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dic
     statistics = vecnormalize_path(run_dir, spec)
     zoo = zoo_run(str(path))
     env_kwargs = {} if zoo is None else zoo.env_kwargs()
-    if spec != load_spec(run_dir):
-        write_json(run_dir / SPEC_FILE, spec.to_dict())
 
     def make_env(env_id: str) -> VecEnv:
         return frozen_env(env_id, statistics, env_kwargs)
@@ -136,5 +135,7 @@ def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dic
     for entry in evaluations:
         evaluation.update(entry.run(context))
     evaluation["evaluated"] = [name for name in spec.evaluations if name in done or name in names]
+    if spec != load_spec(run_dir):  # evaluations added: named in spec.json only now that they succeeded
+        write_json(run_dir / SPEC_FILE, spec.to_dict())
     write_json(run_dir / EVALUATION_FILE, evaluation)
     return evaluation
