@@ -19,6 +19,7 @@ from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from sb3_npg import NPG
 from sb3_npg.configs import ConfigError, config_file, read_config, worker_layout
 from sb3_npg.experiments.layout import TENSORBOARD_FOLDER, run_folder
 
@@ -194,9 +195,7 @@ class RunSpec:
 def algorithms() -> dict[str, type[BaseAlgorithm]]:
     """:return: the algorithms the runs may train, as the zoo resolves ``--algo``: rl_zoo3's ``ALGOS`` and ``npg``"""
     os.environ.setdefault("HF_HUB_OFFLINE", "1")  # as sb3_npg.zoo: before huggingface_hub is imported by rl_zoo3
-    from rl_zoo3.utils import ALGOS
-
-    from sb3_npg import NPG
+    from rl_zoo3.utils import ALGOS  # heavy (huggingface_hub, optuna ...): only where a run's algorithm is resolved
 
     return {**ALGOS, "npg": NPG}
 
