@@ -15,6 +15,7 @@ import shutil
 import signal
 import socket
 import subprocess
+import zipfile
 from importlib import metadata
 from pathlib import Path
 
@@ -40,6 +41,7 @@ from sb3_npg.configs import config_file, read_config
 from sb3_npg.experiments import EXPERIMENTS, Experiment, Variant, build_grid, paper, results, tables
 from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.evaluations import robustness_env
+from sb3_npg.experiments.execution import execute_run
 from sb3_npg.experiments.grid import parse_params, parse_policy_kwargs
 from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, model_damage, model_path, write_json
 from sb3_npg.experiments.markdown import diagnostics_markdown
@@ -518,6 +520,60 @@ def test_params_give_each_run_sampling_workers() -> None:
     # The zoo spreads the env copies to the workers and keeps the batch: the config entry's n_steps x n_envs.
     entry = read_config("npg_rff.yml")["Humanoid-v5"]
     assert spec.rollout_steps() == entry["n_steps"] * entry["n_envs"]
+
+
+def _interrupted_run(out: Path, args: list[str]) -> Path:
+    """The files an interrupted ``run ARGS`` leaves after a few checkpoints (no model, no evaluation, no marker)."""
+    (spec,) = build_grid(
+        "table1", seeds=1, steps=200_000, only=["linear__Swimmer-v5__seed0"], extra_params=parse_params(args)
+    )
+    spec = dataclasses.replace(spec, eval_episodes=1)
+    run_dir = spec.folder(out)
+    zoo = run_dir / "npg" / "Swimmer-v5_1"
+    zoo.mkdir(parents=True)
+    write_json(run_dir / SPEC_FILE, spec.to_dict())
+    (run_dir / "train.log").write_text("$ python -m sb3_npg.zoo train ...\n")
+    for steps in (2048, 4096, 6144):
+        with zipfile.ZipFile(zoo / f"rl_model_{steps}_steps.zip", "w") as archive:
+            archive.writestr("data", json.dumps({"num_timesteps": steps}))
+    (zoo / "0.monitor.csv").write_text('#{"t_start": 0}\nr,l,t\n1.0,1000,1.0\n')
+    events = run_dir / "tb" / "Swimmer-v5" / "NPG_1"
+    events.mkdir(parents=True)
+    (events / "events.out.tfevents.0").write_bytes(b"")
+    return run_dir
+
+
+@pytest.mark.parametrize(
+    ("settings", "differs"),
+    [
+        (["--steps", "300000", "--params", "n_steps:512"], "n_timesteps 200000 in the folder, 300000 here"),
+        (["--steps", "200000", "--params", "n_steps:1024"], "params n_steps:512 in the folder, n_steps:1024 here"),
+    ],
+)
+def test_an_interrupted_run_is_refused_never_overwritten_when_rerun_with_other_settings(
+    settings: list[str], differs: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run_dir = _interrupted_run(tmp_path, ["n_steps:512"])
+    before = _digests(run_dir)
+    grid = ["table1", "--seeds", "1", "--only", "linear__Swimmer-v5__seed0", *settings, "--eval-episodes", "1"]
+    assert main(["list", *grid, "--out", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.startswith("different  linear__Swimmer-v5__seed0:")
+    assert main(["run", *grid, "--save-freq", "2048", "--workers", "1", "--out", str(tmp_path)]) == 2
+    error = capsys.readouterr().err
+    assert "made with other settings; they are kept" in error and f"{run_dir}: {differs}" in error
+    assert "use another --out, or delete them" in error
+    assert _digests(run_dir) == before
+    # The unit of work of both executors refuses it too (a Ray task, a runner of an older command line).
+    (spec,) = build_grid(
+        "table1",
+        seeds=1,
+        steps=int(settings[1]),
+        only=["linear__Swimmer-v5__seed0"],
+        extra_params=parse_params(settings[3:]),
+    )
+    result = execute_run(dataclasses.replace(spec, eval_episodes=1).to_dict(), str(tmp_path), save_freq=2048)
+    assert result["status"] == "failed" and differs in result["message"] and "it is kept" in result["message"]
+    assert _digests(run_dir) == before
 
 
 @pytest.mark.slow

@@ -129,6 +129,63 @@ def test_a_registered_evaluation_runs_is_checked_on_resume_and_is_reported(
     )
 
 
+@pytest.mark.slow
+def test_an_evaluation_added_by_registration_runs_with_evaluate_on_a_trained_run(
+    table1_out: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # CONTRIBUTING's "add an evaluation": an Evaluation in EVALUATIONS (evaluations.py), named by the experiments that
+    # want it (grid.py); `evaluate RUN --evaluations NAME` gives it to one trained run.
+    monkeypatch.setitem(EVALUATIONS, "steps", Evaluation("steps", _steps, files=("steps.csv",)))
+    run_dir = tmp_path / TABLE1_RUNS[0]
+    shutil.copytree(table1_out / "table1" / TABLE1_RUNS[0], run_dir)
+    before = json.loads((run_dir / "evaluation.json").read_text())
+    assert main(["evaluate", str(run_dir), "--evaluations", "steps"]) == 0
+    evaluation = json.loads((run_dir / "evaluation.json").read_text())
+    assert evaluation["steps_evaluated"] == 3 and len(pd.read_csv(run_dir / "steps.csv")) == 3
+    assert evaluation["stoc"] == before["stoc"] and evaluation["race"] == before["race"]  # the others' entries kept
+    assert evaluation["evaluated"] == [*before["evaluated"], "steps"]
+    assert _spec(run_dir).evaluations == (*before["evaluated"], "steps")
+    assert "error" not in capsys.readouterr().err
+
+
+def _fails(context: Context) -> dict[str, int]:
+    raise RuntimeError("this evaluation fails")
+
+
+@pytest.mark.slow
+def test_a_failed_evaluation_leaves_the_runs_spec_as_it_was(
+    table1_out: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(EVALUATIONS, "fails", Evaluation("fails", _fails))
+    run_dir = tmp_path / TABLE1_RUNS[0]
+    shutil.copytree(table1_out / "table1" / TABLE1_RUNS[0], run_dir)
+    before = {name: (run_dir / name).read_bytes() for name in (SPEC_FILE, "evaluation.json", MARKER_FILE)}
+    with pytest.raises(RuntimeError, match="this evaluation fails"):
+        evaluate_run(run_dir, ["fails"])
+    assert {name: (run_dir / name).read_bytes() for name in before} == before
+    # So the run's other evaluations still run: the next `evaluate RUN` does not meet the failed one.
+    assert "fails" not in _spec(run_dir).evaluations
+
+
+def test_robustness_on_a_task_it_does_not_apply_to_is_refused_and_leaves_the_spec_as_it_was(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    applies = EVALUATIONS["robustness"].applies
+    assert all(applies(spec.env_id) for spec in build_grid("robustness", seeds=1))
+    assert not any(applies(env) for env in ("Swimmer-v5", "Hopper-v5", "Pendulum-v1"))
+    (spec,) = build_grid("table1", seeds=1, only=["linear__Swimmer-v5__seed0"])
+    run_dir = spec.folder(tmp_path)
+    run_dir.mkdir(parents=True)
+    write_json(run_dir / SPEC_FILE, spec.to_dict())
+    before = (run_dir / SPEC_FILE).read_bytes()
+    for name in ("robustness", "getup"):
+        assert main(["evaluate", str(run_dir), "--evaluations", name]) == 2
+        assert f"error: The evaluation {name!r} does not apply to Swimmer-v5" in capsys.readouterr().err
+        with pytest.raises(ValueError, match=f"The evaluation {name!r} does not apply to Swimmer-v5"):
+            evaluate_run(run_dir, [name])
+    assert (run_dir / SPEC_FILE).read_bytes() == before
+
+
 def test_getup_applies_to_the_diverse_hopper_and_walker_only() -> None:
     applies = EVALUATIONS["getup"].applies
     assert applies("SimpleHopperDiverse-v0") and applies("SimpleWalkerDiverse-v0")
