@@ -28,10 +28,10 @@ from sb3_npg.experiments.layout import (
     SPEC_FILE,
     model_path,
     read_json_object,
-    read_marker,
     vecnormalize_path,
     write_json,
 )
+from sb3_npg.experiments.resume import finished_spec
 from sb3_npg.experiments.spec import RunSpec, algorithm_class
 
 if TYPE_CHECKING:
@@ -100,10 +100,8 @@ def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dic
         previous = read_evaluation(run_dir) or {}
         # An evaluation.json written before it listed its evaluations holds those of the run it finished (the
         # marker's spec; the runner may have rewritten spec.json since).
-        try:
-            made_with = RunSpec.from_dict(read_marker(run_dir)["spec"]).evaluations  # type: ignore[index]
-        except (TypeError, ValueError, KeyError, AttributeError):  # no marker, or not a readable one
-            made_with = before.evaluations
+        finished = finished_spec(run_dir)
+        made_with = before.evaluations if finished is None else finished.evaluations
         done = set(previous.get("evaluated", made_with if previous else ()))
         names = [name for name in spec.evaluations if name in names]
     else:

@@ -19,10 +19,9 @@ import numpy as np
 
 from sb3_npg.experiments.context import Run
 from sb3_npg.experiments.grid import Experiment, Variant, get_experiment
-from sb3_npg.experiments.layout import MARKER_FILE, event_folder, monitor_episodes, read_marker
+from sb3_npg.experiments.layout import MARKER_FILE, event_folder, monitor_episodes
 from sb3_npg.experiments.pandas_extra import pd
-from sb3_npg.experiments.resume import pending_evaluations, run_damage, run_state
-from sb3_npg.experiments.spec import RunSpec
+from sb3_npg.experiments.resume import finished_spec, pending_evaluations, run_damage, run_state
 
 #: The environment variable that names the notebooks' results folder (see :func:`results_folder`).
 RESULTS_ENV = "SB3_NPG_RESULTS"
@@ -104,7 +103,8 @@ def find_runs(out: str | Path, name: str) -> tuple[list[Run], list[str]]:
         if damage is not None:
             left_out.append(f"{run_dir} is damaged: {damage}; it is left out ({redo})")
             continue
-        spec = RunSpec.from_dict(read_marker(run_dir)["spec"])  # type: ignore[index]  (readable: not damaged)
+        spec = finished_spec(run_dir)
+        assert spec is not None  # readable: not damaged
         state = run_state(spec, out) if run_dir.name == spec.run_id else "foreign"
         if state == "unevaluated":  # its own spec, so only evaluation files are missing
             left_out.append(

@@ -38,7 +38,6 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
 
 from filelock import FileLock, Timeout
 
@@ -190,7 +189,7 @@ def training_differences(spec: RunSpec, run_dir: Path) -> str:
     :param run_dir: its folder, holding a run (finished or not) made with another training
     :return: the training settings that differ, e.g. ``"n_timesteps 200000 in the folder, 300000 here"``
     """
-    made = _marker_spec(read_marker(run_dir)) or started_spec(run_dir)
+    made = finished_spec(run_dir) or started_spec(run_dir)
     if made is None:
         return "its spec is unreadable"
     theirs, ours = made.training(), spec.training()
@@ -200,9 +199,14 @@ def training_differences(spec: RunSpec, run_dir: Path) -> str:
     return "; ".join(f"{name} {_setting(theirs, name)} in the folder, {_setting(ours, name)} here" for name in names)
 
 
-def _marker_spec(marker: dict[str, Any] | None) -> RunSpec | None:
+def finished_spec(run_dir: Path) -> RunSpec | None:
+    """
+    :param run_dir: a run's folder
+    :return: the spec of the finished run its marker ``run.json`` names, or ``None`` when the marker is missing or
+        unreadable
+    """
     try:
-        return RunSpec.from_dict(marker["spec"])  # type: ignore[index]
+        return RunSpec.from_dict(read_marker(run_dir)["spec"])  # type: ignore[index]
     except (TypeError, ValueError, KeyError, AttributeError):
         return None
 
@@ -223,7 +227,7 @@ def pending_evaluations(spec: RunSpec, run_dir: Path) -> tuple[str, ...]:
         ``evaluation.json`` does not list as ``evaluated`` (one written before it listed them: those of the marker's
         spec) or whose files are missing
     """
-    finished = _marker_spec(read_marker(run_dir))
+    finished = finished_spec(run_dir)
     if finished is None or _evaluation_settings(finished) != _evaluation_settings(spec):
         return spec.evaluations
     try:
@@ -248,7 +252,7 @@ def run_damage(run_dir: Path) -> str | None:
     :return: what is wrong (``"its model ... is damaged (...)"``, ...), or ``None`` when the run is intact or did
         not get that far (no ``run.json`` nor ``evaluation.json``)
     """
-    finished = _marker_spec(read_marker(run_dir))
+    finished = finished_spec(run_dir)
     if finished is None:
         if (run_dir / MARKER_FILE).exists():
             return f"its marker {run_dir / MARKER_FILE} is damaged (not a readable run marker)"
@@ -287,7 +291,7 @@ def run_state(spec: RunSpec, out: str | Path) -> str:
         return "missing"
     if run_damage(run_dir) is not None:
         return "damaged"
-    finished = _marker_spec(read_marker(run_dir))
+    finished = finished_spec(run_dir)
     if finished is None:  # interrupted or failed: to continue, unless another training started there
         started = started_spec(run_dir)
         return "different" if started is not None and started.training() != spec.training() else "incomplete"
