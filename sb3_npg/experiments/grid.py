@@ -28,7 +28,8 @@ class Variant:
     One line of an experiment's plots: an algorithm, a config file and overrides.
 
     :param name: short name, used in run folder names (no ``__``)
-    :param algo: the zoo's ``--algo``: a key of rl_zoo3's ``ALGOS`` or ``"npg"`` (see :func:`algorithm_class`)
+    :param algo: the zoo's ``--algo``: a key of rl_zoo3's ``ALGOS`` or ``"npg"`` (see
+        :func:`~sb3_npg.experiments.spec.algorithm_class`)
     :param config: file name in ``zoo_configs/``
     :param label: legend label (default: ``name``)
     :param params: hyperparameter overrides, as ``-params key:value`` (value: a Python literal)
@@ -295,8 +296,8 @@ def build_grid(
     :param steps: env steps per run for every task, instead of ``budget`` times each config's ``n_timesteps``
     :return: the runs, env by env, variant by variant, seed by seed
     :raise ValueError: for an unknown experiment, a bad number, a pattern matching no run, an unknown evaluation,
-        an algorithm the zoo does not know (see :func:`algorithm_class`), or ``n_workers`` that do not divide a
-        run's batch
+        an algorithm the zoo does not know (see :func:`~sb3_npg.experiments.spec.algorithm_class`), or ``n_workers``
+        that do not divide a run's batch
     """
     experiment = get_experiment(name)
     for argument, value in (
