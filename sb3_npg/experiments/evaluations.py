@@ -258,6 +258,11 @@ def plot_robustness(summary: pd.DataFrame) -> Figure:
     )
 
 
+def _plot_robustness_section(episodes: pd.DataFrame, summary: pd.DataFrame) -> Figure:
+    """:func:`plot_robustness` as a :class:`Section`'s plot, of ``(rows, table)``."""
+    return plot_robustness(summary)
+
+
 #: The file :func:`run_getup` writes into the run folder: one row per episode.
 GETUP_FILE = "getup.csv"
 #: The tasks the get-up evaluation applies to (their Diverse configuration): the planar ones that fall.
@@ -348,7 +353,7 @@ EVALUATIONS: dict[str, Evaluation] = {
                 "force (N, for 0.5 s) or heading change (rad).",
                 robustness_table,
                 robustness_markdown,
-                plot_robustness,
+                _plot_robustness_section,
                 caption="distance travelled",
             ),
         ),
