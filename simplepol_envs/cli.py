@@ -22,7 +22,8 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from simplepol_envs.loading import PRETRAINED_KINDS, add_model_arguments, pretrained_model, zoo_run
+from simplepol_envs.pretrained import pretrained_kinds, pretrained_model
+from simplepol_envs.zoo_runs import zoo_run
 
 
 def deprecated(old: str, new: str) -> None:
@@ -185,6 +186,27 @@ class DeprecatedAlias(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
+def add_model_arguments(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup, vecnormalize: bool = True, many: bool = False
+) -> None:
+    """
+    Add the options that say how to load a model: ``--algo``, ``--vecnormalize`` and ``--no-vecnormalize``.
+
+    :param parser: a command line's parser, or one of its argument groups
+    :param vecnormalize: add ``--vecnormalize``
+    :param many: for a command of several models: ``--algo`` and ``--vecnormalize`` take one value or one per model
+    """
+    nargs, each = ("+", " (one, or one per model)") if many else (None, "")
+    parser.add_argument(
+        "--algo", nargs=nargs, help=f"ppo, sac, ... or module:Class such as sb3_npg:NPG{each} (default: detected)"
+    )
+    if vecnormalize:
+        parser.add_argument(
+            "--vecnormalize", nargs=nargs, help=f"VecNormalize .pkl{each} (default: found beside the model)"
+        )
+    parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
+
+
 def common_parser(
     many_models: bool = False,
     vecnormalize: bool = True,
@@ -218,7 +240,7 @@ def common_parser(
     group.add_argument(
         "--pretrained",
         nargs="+" if many_models else None,
-        choices=PRETRAINED_KINDS,
+        choices=pretrained_kinds() or None,  # none: pretrained_model says that no package ships any
         help="instead of --model, the policy of this kind shipped for the env"
         + (" (several: one each)" if many_models else "")
         + " (default: the best kind shipped)",
@@ -250,12 +272,12 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | No
     Parse a tool's command line (a parser built on :func:`common_parser`) and settle what the shared options leave
     open, with a usage error for what does not fit: the env id, given first or as ``--env``; and the model,
     ``--model`` or else the policy an installed package ships for the env (``--pretrained KIND``, or its best kind;
-    see :func:`~simplepol_envs.loading.pretrained_model`), whose file becomes ``args.model`` and whose algorithm
+    see :func:`~simplepol_envs.pretrained.pretrained_model`), whose file becomes ``args.model`` and whose algorithm
     ``args.algo`` (unless given). A shipped policy normalizes its observations itself: ``--vecnormalize`` with it is
     a usage error, and no statistics are looked for.
 
     A model from an rl-zoo run is played on the env its run was trained on, as rl-zoo's ``enjoy`` does: the run's
-    ``env_kwargs`` (see :meth:`~simplepol_envs.loading.ZooRun.env_kwargs`) updated by ``--env-kwargs``; models
+    ``env_kwargs`` (see :meth:`~simplepol_envs.zoo_runs.ZooRun.env_kwargs`) updated by ``--env-kwargs``; models
     whose runs made their envs differently are a usage error.
 
     :param parser: the tool's parser

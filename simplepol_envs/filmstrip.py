@@ -33,14 +33,9 @@ from simplepol_envs.cli import (
     positive_int,
 )
 from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import (
-    check_spaces,
-    load_model,
-    model_file,
-    policy_fn,
-    resolve_vecnormalize,
-)
+from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
+from simplepol_envs.vecnormalize import resolve_vecnormalize
 
 #: ``--start`` -> constructor arguments of the planar tasks (Hopper, Walker2d): a lying start of the Diverse
 #: distribution, a standing one, or the env's own distribution.

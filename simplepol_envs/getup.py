@@ -31,13 +31,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 import simplepol_envs
 from simplepol_envs.cli import common_parser, output_file, parse_command_line, per_model, positive_float, positive_int
 from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import (
-    check_spaces,
-    load_model,
-    model_file,
-    policy_fn,
-    resolve_vecnormalize,
-)
+from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn
+from simplepol_envs.vecnormalize import resolve_vecnormalize
 
 try:
     import pandas as pd

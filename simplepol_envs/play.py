@@ -40,15 +40,10 @@ from simplepol_envs.cli import (
     positive_float,
     positive_int,
 )
-from simplepol_envs.loading import (
-    check_spaces,
-    load_model,
-    model_file,
-    policy_fn,
-    resolve_vecnormalize,
-)
+from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn, checked_turn_angle
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
+from simplepol_envs.vecnormalize import resolve_vecnormalize
 
 #: A ``MAGNITUDE@TIME`` with a negative magnitude (``-150@5``, ``-1.57@3``), which argparse would take for an option.
 NEGATIVE_EVENT = re.compile(r"-(\d+\.?\d*|\.\d+)(e[+-]?\d+)?@\S*", re.IGNORECASE)

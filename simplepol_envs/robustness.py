@@ -37,8 +37,10 @@ from simplepol_envs.cli import (
     positive_int,
 )
 from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn, resolve_vecnormalize, zoo_run
+from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
+from simplepol_envs.vecnormalize import resolve_vecnormalize
+from simplepol_envs.zoo_runs import zoo_run
 
 try:
     import pandas as pd

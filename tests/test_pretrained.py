@@ -26,7 +26,8 @@ from sb3_npg.pretrained import catalog, measure
 from sb3_npg.pretrained.__main__ import PACKAGE_FOLDER, SIZE_LIMIT, main, package_data_size
 from sb3_npg.pretrained.folding import fold_vecnormalize
 from sb3_npg.pretrained.gallery import BEGIN, END, filmstrip_start
-from simplepol_envs.loading import PRETRAINED_KINDS, normalizes_inside
+from simplepol_envs.pretrained import pretrained_kinds
+from simplepol_envs.vecnormalize import normalizes_inside
 
 SHIPPED = [(entry.env_id, entry.policy) for entry in pretrained.available()]
 # What was shipped first: the README's literal call on the Diverse Hopper, seed 0, both policies.
@@ -256,7 +257,7 @@ def test_the_gallery_and_the_table_show_the_turn_back_only_once_a_policy_has_one
 
 
 def test_the_kinds_are_the_ones_the_simplepol_commands_offer():
-    assert tuple(catalog.KINDS) == PRETRAINED_KINDS
+    assert tuple(catalog.KINDS) == pretrained_kinds()
 
 
 # -- the catalog file ----------------------------------------------------------------------------------------------

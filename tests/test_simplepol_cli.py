@@ -272,14 +272,14 @@ def test_cli_an_env_without_a_shipped_policy_is_a_usage_error_naming_the_shipped
 
 
 def test_cli_without_a_package_that_ships_policies_says_to_pass_model(capsys, monkeypatch):
-    from simplepol_envs import loading
+    from simplepol_envs import pretrained
 
     entry_points = importlib.metadata.entry_points
     monkeypatch.setattr(
         importlib.metadata,
         "entry_points",
         lambda **selection: (
-            [] if selection.get("group") == loading.PRETRAINED_ENTRY_POINT_GROUP else entry_points(**selection)
+            [] if selection.get("group") == pretrained.PRETRAINED_ENTRY_POINT_GROUP else entry_points(**selection)
         ),
     )
     message = usage_error_of(["SimpleHopperDiverse-v0"], capsys)

@@ -14,22 +14,17 @@ from sb3_contrib import TRPO
 from stable_baselines3 import A2C, PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from simplepol_envs import loading
-from simplepol_envs.loading import (
-    ENTRY_POINT_GROUP,
-    check_algo,
-    detect_algo,
+from simplepol_envs import cli, zoo_runs
+from simplepol_envs.algorithms import ENTRY_POINT_GROUP, resolve_algo
+from simplepol_envs.detection import check_algo, detect_algo
+from simplepol_envs.loading import load_model, model_file
+from simplepol_envs.vecnormalize import (
     find_vecnormalize,
-    load_model,
-    model_file,
     normalizes_inside,
-    normalizes_observations,
-    read_zoo_file,
-    resolve_algo,
     resolve_vecnormalize,
     vecnormalize_candidates,
-    zoo_run,
 )
+from simplepol_envs.zoo_runs import normalizes_observations, read_zoo_file, zoo_run
 
 ENV_ID = "Pendulum-v1"
 TOY = "toy_algorithms"  # a package outside SB3 with its own algorithm, as sb3_npg is
@@ -181,11 +176,11 @@ def test_zoo_run_reads_the_layout(models, tmp_path):
         tmp_path, "ppo", models["ppo"], args="!!python/object/apply:collections.OrderedDict\n- - - algo\n    - a2c\n"
     )
     for path in (run, run / f"{ENV_ID}.zip"):
-        assert zoo_run(str(path)) == loading.ZooRun(folder=str(run), algo="a2c", env_id=ENV_ID)  # args.yml says
+        assert zoo_run(str(path)) == zoo_runs.ZooRun(folder=str(run), algo="a2c", env_id=ENV_ID)  # args.yml says
     assert zoo_run(str(tmp_path / "ppo")) is None and zoo_run(models["ppo"]) is None
     uuid = tmp_path / "sac" / f"{ENV_ID}_3_0f8fad5b-d9cb-469f-a165-70867728950e"
     (uuid / ENV_ID).mkdir(parents=True)
-    assert zoo_run(str(uuid)) == loading.ZooRun(folder=str(uuid), algo="sac", env_id=ENV_ID)  # train --uuid
+    assert zoo_run(str(uuid)) == zoo_runs.ZooRun(folder=str(uuid), algo="sac", env_id=ENV_ID)  # train --uuid
 
 
 def test_a_zoo_runs_env_kwargs_are_args_yml_s_else_config_yml_s_as_rl_zoo_enjoy_reads_them(models, tmp_path):
@@ -315,12 +310,12 @@ def test_a_bare_zip_whose_policy_normalizes_itself_gets_no_warning(tmp_path, cap
 
 def test_add_model_arguments_takes_one_value_or_one_per_model():
     single, many = argparse.ArgumentParser(), argparse.ArgumentParser()
-    loading.add_model_arguments(single)
-    loading.add_model_arguments(many, many=True)
+    cli.add_model_arguments(single)
+    cli.add_model_arguments(many, many=True)
     argv = ["--algo", "ppo", "--vecnormalize", "a.pkl"]
     assert vars(single.parse_args(argv)) == {"algo": "ppo", "vecnormalize": "a.pkl", "no_vecnormalize": False}
     parsed = many.parse_args([*argv, "b.pkl", "--no-vecnormalize"])
     assert vars(parsed) == {"algo": ["ppo"], "vecnormalize": ["a.pkl", "b.pkl"], "no_vecnormalize": True}
     without = argparse.ArgumentParser()
-    loading.add_model_arguments(without, vecnormalize=False)
+    cli.add_model_arguments(without, vecnormalize=False)
     assert vars(without.parse_args([])) == {"algo": None, "no_vecnormalize": False}

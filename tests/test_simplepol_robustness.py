@@ -18,14 +18,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import simplepol_envs
 from simplepol_envs import robustness
-from simplepol_envs.loading import (
-    check_spaces,
-    detect_algo,
-    find_vecnormalize,
-    load_model,
-    load_vecnormalize,
-    resolve_algo,
-)
+from simplepol_envs.algorithms import resolve_algo
+from simplepol_envs.detection import detect_algo
+from simplepol_envs.loading import check_spaces, load_model
+from simplepol_envs.vecnormalize import find_vecnormalize, load_vecnormalize
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -87,7 +87,8 @@ def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dic
     """
     import torch as th
 
-    from simplepol_envs.loading import check_algo, zoo_run
+    from simplepol_envs.detection import check_algo
+    from simplepol_envs.zoo_runs import zoo_run
 
     th.set_num_threads(1)
     run_dir = Path(run_dir)

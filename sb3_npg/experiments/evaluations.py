@@ -79,7 +79,7 @@ def frozen_env(env_id: str, statistics: str | Path | None, env_kwargs: dict[str,
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     import simplepol_envs
-    from simplepol_envs.loading import load_vecnormalize
+    from simplepol_envs.vecnormalize import load_vecnormalize
 
     def make() -> Monitor:
         return Monitor(simplepol_envs.make(env_id, **(env_kwargs or {})))

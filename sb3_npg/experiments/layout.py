@@ -127,9 +127,9 @@ def vecnormalize_path(run_dir: Path, spec: RunSpec) -> Path | None:
     :param run_dir: the run's folder
     :param spec: the run
     :return: the VecNormalize statistics saved with the model (see
-        :func:`simplepol_envs.loading.find_vecnormalize`), or ``None`` when the run has none
+        :func:`simplepol_envs.vecnormalize.find_vecnormalize`), or ``None`` when the run has none
     """
-    from simplepol_envs.loading import find_vecnormalize  # imports SB3: not for every reader of the layout
+    from simplepol_envs.vecnormalize import find_vecnormalize  # imports SB3: not for every reader of the layout
 
     path = find_vecnormalize(str(model_path(run_dir, spec)), spec.env_id)
     return None if path is None else Path(path)

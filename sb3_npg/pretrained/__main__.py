@@ -54,17 +54,9 @@ from sb3_npg.pretrained.measure import (
     run_check,
 )
 from simplepol_envs.cli import non_negative_int, positive_int
-from simplepol_envs.loading import (
-    check_spaces,
-    find_vecnormalize,
-    load_model,
-    load_vecnormalize,
-    model_file,
-    normalizes_inside,
-    normalizes_observations,
-    vecnormalize_candidates,
-    zoo_run,
-)
+from simplepol_envs.loading import check_spaces, load_model, model_file
+from simplepol_envs.vecnormalize import find_vecnormalize, load_vecnormalize, normalizes_inside, vecnormalize_candidates
+from simplepol_envs.zoo_runs import normalizes_observations, zoo_run
 
 if TYPE_CHECKING:
     from sb3_npg.npg import NPG
