@@ -133,7 +133,7 @@ def run_one(entry: str, env_id: str, seed: int, options: dict[str, Any]) -> dict
     :return: the run's row: figures at the threshold (None when not reached) and the evaluation history
     """
     th.set_num_threads(1)
-    from sb3_npg.zoo import ExperimentManager  # registers npg and the Simple*-v0 tasks in this process
+    from sb3_npg.zoo_patches import ExperimentManager  # registers npg and the Simple*-v0 tasks in this process
 
     algo, config, overrides = parse_entry(entry)
     with TemporaryDirectory() as log_folder:

@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 import simplepol_envs
-from sb3_npg import NPG, zoo
+from sb3_npg import NPG, zoo, zoo_patches
 from sb3_npg.configs import ConfigError, config_file, read_config
 
 STEPS = 3000
@@ -176,14 +176,14 @@ def test_optimize_into_sqlite_and_resume(tmp_path: Path, monkeypatch: pytest.Mon
     storage = f"sqlite:///{tmp_path / 'npg.db'}"
     # (VecNormalize?, normalized reward?) of every env the experiment manager creates
     envs: list[tuple[bool, bool]] = []
-    create_envs = zoo.ExperimentManager.create_envs
+    create_envs = zoo_patches.ExperimentManager.create_envs
 
-    def recording_create_envs(self: zoo.ExperimentManager, *args: Any, **kwargs: Any) -> Any:
+    def recording_create_envs(self: zoo_patches.ExperimentManager, *args: Any, **kwargs: Any) -> Any:
         env = create_envs(self, *args, **kwargs)
         envs.append((isinstance(env, VecNormalize), isinstance(env, VecNormalize) and env.norm_reward))
         return env
 
-    monkeypatch.setattr(zoo.ExperimentManager, "create_envs", recording_create_envs)
+    monkeypatch.setattr(zoo_patches.ExperimentManager, "create_envs", recording_create_envs)
 
     def optimize(n_trials: int, seed: int) -> None:
         search = ["-optimize", "--n-trials", str(n_trials), "--n-evaluations", "1", "--eval-episodes", "1"]
@@ -267,11 +267,11 @@ def test_a_task_variant_added_to_tasks_trains_with_its_tasks_entry(
 
 def test_spread_env_copies_keeps_the_batch_or_leaves_it() -> None:
     hyperparams = {"n_workers": 4, "n_envs": 1, "n_steps": 20000}
-    assert zoo.spread_env_copies(hyperparams) and hyperparams == {"n_workers": 4, "n_envs": 4, "n_steps": 5000}
+    assert zoo_patches.spread_env_copies(hyperparams) and hyperparams == {"n_workers": 4, "n_envs": 4, "n_steps": 5000}
     for unchanged in ({"n_workers": 2, "n_envs": 2, "n_steps": 100}, {"n_workers": 1, "n_steps": 1000}, {}):
-        assert not zoo.spread_env_copies(dict(unchanged))
+        assert not zoo_patches.spread_env_copies(dict(unchanged))
     with pytest.raises(ConfigError, match="n_workers=3 with n_envs=1 and n_steps=1000: "):
-        zoo.spread_env_copies({"n_workers": 3, "n_steps": 1000})
+        zoo_patches.spread_env_copies({"n_workers": 3, "n_steps": 1000})
 
 
 def test_n_workers_that_do_not_divide_the_batch_is_a_usage_error(
@@ -290,10 +290,14 @@ def test_n_workers_that_do_not_divide_the_batch_is_a_usage_error(
 
 
 def test_a_lin_delta_decays_to_zero_as_the_zoos_lin_learning_rates() -> None:
-    hyperparams = zoo.ExperimentManager._preprocess_schedules({"delta": "lin_0.05", "learning_rate": "lin_0.001"})
+    hyperparams = zoo_patches.ExperimentManager._preprocess_schedules(
+        {"delta": "lin_0.05", "learning_rate": "lin_0.001"}
+    )
     assert hyperparams["delta"](1.0) == pytest.approx(0.05) and hyperparams["delta"](0.0) == 0.0
     assert hyperparams["delta"](0.4) == pytest.approx(hyperparams["learning_rate"](0.4) * 50)
-    assert zoo.ExperimentManager._preprocess_schedules({"delta": 0.1})["delta"] == 0.1  # a number stays a number
+    assert (
+        zoo_patches.ExperimentManager._preprocess_schedules({"delta": 0.1})["delta"] == 0.1
+    )  # a number stays a number
 
 
 def test_train_with_a_lin_delta_saves_the_schedule_in_the_model(tmp_path: Path) -> None:
@@ -308,7 +312,7 @@ def test_train_with_a_lin_delta_saves_the_schedule_in_the_model(tmp_path: Path) 
 @pytest.mark.parametrize("value", ["exp_0.05", "lin_x", "lin_-0.1", "lin_nan"])
 def test_a_bad_delta_schedule_string_names_delta(value: str) -> None:
     with pytest.raises(ValueError, match=f"delta: '{value}' is neither a number nor 'lin_X'"):
-        zoo.ExperimentManager._preprocess_schedules({"delta": value})
+        zoo_patches.ExperimentManager._preprocess_schedules({"delta": value})
 
 
 def test_a_params_value_that_does_not_evaluate_is_a_usage_error(
@@ -384,11 +388,11 @@ def test_continuing_a_normalized_model_needs_its_vecnormalize_statistics(
 def test_iterations_note_says_what_an_uneven_budget_trains() -> None:
     # The README's quick start: -n 50000 with 16384-step iterations.
     model = NPG("LinearPolicy", make_vec_env("Hopper-v5", n_envs=1), n_steps=16384, device="cpu")
-    assert zoo.iterations_note(model, 50000) == (
+    assert zoo_patches.iterations_note(model, 50000) == (
         "n_timesteps 50000 is not a multiple of n_steps * n_envs = 16384 * 1 = 16384: NPG trains whole iterations, "
         "65536 steps (4 iterations)"
     )
-    assert zoo.iterations_note(model, 4 * 16384) is None
+    assert zoo_patches.iterations_note(model, 4 * 16384) is None
 
 
 def _monitor_folder(folder: Path, episodes: int) -> None:
