@@ -23,9 +23,10 @@ import sb3_npg.pretrained as pretrained
 import simplepol_envs
 from sb3_npg import NPG
 from sb3_npg.pretrained import catalog, measure
-from sb3_npg.pretrained.__main__ import PACKAGE_FOLDER, SIZE_LIMIT, main, package_data_size
+from sb3_npg.pretrained.__main__ import PACKAGE_FOLDER, main
 from sb3_npg.pretrained.folding import fold_vecnormalize
 from sb3_npg.pretrained.gallery import BEGIN, END, filmstrip_start
+from sb3_npg.pretrained.shipping import SIZE_LIMIT, package_data_size
 from simplepol_envs.pretrained import pretrained_kinds
 from simplepol_envs.vecnormalize import normalizes_inside
 
@@ -233,7 +234,7 @@ def test_the_turn_back_is_the_one_of_the_ant_results():
 
 
 def test_the_gallery_and_the_table_show_the_turn_back_only_once_a_policy_has_one(monkeypatch):
-    from sb3_npg.pretrained.__main__ import describe
+    from sb3_npg.pretrained.commands import describe
     from sb3_npg.pretrained.gallery import markdown
 
     hopper = pretrained.find("SimpleHopperDiverse-v0", "rff")
@@ -589,11 +590,11 @@ def test_add_bad_values_are_usage_errors(change, message, capsys, tmp_path):
 
 
 def test_add_keeps_the_package_data_under_its_limit(tmp_path, zoo_models, capsys, monkeypatch):
-    import sb3_npg.pretrained.__main__ as command
+    import sb3_npg.pretrained.shipping as shipping
 
     bare = tmp_path / "bare.zip"
     zoo_models["LinearPolicy"][0].save(bare)
-    monkeypatch.setattr(command, "SIZE_LIMIT", 1000)
+    monkeypatch.setattr(shipping, "SIZE_LIMIT", 1000)
     argv = ["add", "--dir", str(tmp_path / "c"), "--model", str(bare), "--no-vecnormalize", "--env", STOCK_ENV]
     assert "over the limit of 1,000 that keeps the wheel small" in usage_error([*argv, *TRAINING], capsys)
 

@@ -14,8 +14,9 @@ Trained policies shipped with sb3-npg as package data. One call loads one, ready
 its mean-action return, its get-up figures, its :class:`TurnBack`, its :class:`Check`), :func:`path` gives a zip's
 path and :func:`measure_check` repeats an entry's check. ``simplepol-play SimpleHopperDiverse-v0`` plays the shipped
 policy (:func:`shipped_model` is what the simplepol commands find through the entry point group
-``simplepol_envs.pretrained``). ``python -m sb3_npg.pretrained add ...`` adds one and ``... gallery`` re-measures
-them all and rebuilds the README's table (see :mod:`sb3_npg.pretrained.__main__`).
+``simplepol_envs.pretrained``, and :data:`KINDS` the kinds that their ``--pretrained`` chooses between).
+``python -m sb3_npg.pretrained add ...`` adds one and ``... gallery`` re-measures them all and rebuilds the README's
+table (see :mod:`sb3_npg.pretrained.__main__`).
 """
 
 from __future__ import annotations
