@@ -22,7 +22,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import simplepol_envs
 from simplepol_envs._utils import video_writer
 from simplepol_envs.cli import (
     common_parser,
@@ -33,9 +32,8 @@ from simplepol_envs.cli import (
     positive_int,
 )
 from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn
+from simplepol_envs.loading import load_for_evaluation
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
-from simplepol_envs.vecnormalize import resolve_vecnormalize
 
 #: ``--start`` -> constructor arguments of the planar tasks (Hopper, Walker2d): a lying start of the Diverse
 #: distribution, a standing one, or the env's own distribution.
@@ -233,29 +231,33 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    path = model_file(args.model, args.env)
-    model = load_model(path, args.algo)
-    start = STARTS[args.start]
-    try:
-        env = make_render_env(args.env, args.width, args.height, args.camera, **args.env_kwargs, **start)
-    except TypeError as error:
-        raise ValueError(f"{args.env} has no lying or standing starts; use --start any ({error})") from error
-    check_spaces(model, env, model_name=path, env_name=args.env)
-    statistics, vec_normalize = resolve_vecnormalize(
-        path,
+
+    def make_env() -> gym.Env:
+        try:
+            return make_render_env(
+                args.env, args.width, args.height, args.camera, **args.env_kwargs, **STARTS[args.start]
+            )
+        except TypeError as error:
+            raise ValueError(f"{args.env} has no lying or standing starts; use --start any ({error})") from error
+
+    loaded = load_for_evaluation(
+        args.model,
         args.env,
-        lambda: simplepol_envs.make(args.env, **args.env_kwargs),
+        args.algo,
         args.vecnormalize,
         search=not args.no_vecnormalize,
+        env_kwargs=args.env_kwargs,
+        make_env=make_env,
     )
-    act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
+    env = loaded.env
+    act = loaded.policy(deterministic=not args.stochastic)
     strip = record_episode(
         env, act, args.frames, args.every, args.seed, args.mp4, args.video_steps, target_fps=args.fps
     )
     save_filmstrip(strip, args.png, title=args.title)
     healthy_z = getattr(env.unwrapped, "_healthy_z_range", None)
     message = f"wrote {args.png} ({len(strip.frames)} frames, every {args.every * strip.dt:.3f} s"
-    message += f"; VecNormalize {statistics})" if statistics else "; no VecNormalize)"
+    message += f"; VecNormalize {loaded.statistics})" if loaded.statistics else "; no VecNormalize)"
     if healthy_z is not None:
         when = up_time(strip, healthy_z[0])
         message += f"; torso above {healthy_z[0]} m " + (f"at {when:.2f} s" if when is not None else "never")

@@ -31,8 +31,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 import simplepol_envs
 from simplepol_envs.cli import common_parser, output_file, parse_command_line, per_model, positive_float, positive_int
 from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn
-from simplepol_envs.vecnormalize import resolve_vecnormalize
+from simplepol_envs.loading import check_spaces, load_for_evaluation, policy_fn
 
 try:
     import pandas as pd
@@ -261,23 +260,17 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
     env.close()
     rows = []
     for given, algo, vecnormalize_path in zip(args.model, algos, vecnormalize_paths, strict=True):
-        path = model_file(given, args.env)
-        model = load_model(path, algo)
-        statistics, vec_normalize = resolve_vecnormalize(
-            path,
-            args.env,
-            lambda: simplepol_envs.make(args.env, **args.env_kwargs),
-            vecnormalize_path,
-            search=not args.no_vecnormalize,
+        loaded = load_for_evaluation(
+            given, args.env, algo, vecnormalize_path, search=not args.no_vecnormalize, env_kwargs=args.env_kwargs
         )
-        print(f"{given}: {path} ({type(model).__name__}), VecNormalize: {statistics}")
+        print(f"{given}: {loaded}")
         episodes = evaluate_getup(
-            model,
+            loaded.model,
             args.env,
             n_episodes=args.episodes,
             within=args.within,
             seed=args.seed,
-            vec_normalize=vec_normalize,
+            vec_normalize=loaded.vec_normalize,
             deterministic=not args.stochastic,
             env_kwargs=args.env_kwargs,
             max_episode_steps=args.max_episode_steps,

@@ -2,22 +2,26 @@
 Loading trained models for evaluation: any Stable-Baselines3 or sb3-contrib algorithm, or any other class given as
 ``module:Class`` (see :mod:`simplepol_envs.algorithms`), from a model ``.zip`` or an rl-zoo run folder
 (``<log-folder>/<algo>/<env>_<n>/``), its algorithm detected when not given (see :mod:`simplepol_envs.detection`);
-and the policy function that evaluations run. Its VecNormalize statistics: :mod:`simplepol_envs.vecnormalize`.
+and the policy function that evaluations run; :func:`load_for_evaluation` loads a model with the VecNormalize
+statistics it is evaluated with (see :mod:`simplepol_envs.vecnormalize`).
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
+import simplepol_envs
 from simplepol_envs.algorithms import ALGOS, ENTRY_POINT_GROUP, resolve_algo
 from simplepol_envs.detection import check_algo, detect_algo
 from simplepol_envs.model_zip import check_intact
+from simplepol_envs.vecnormalize import resolve_vecnormalize
 from simplepol_envs.zoo_runs import zoo_run
 
 
@@ -113,3 +117,69 @@ def policy_fn(model: BaseAlgorithm, vec_normalize: VecNormalize | None, determin
         return action
 
     return act
+
+
+@dataclass(frozen=True)
+class EvaluatedModel:
+    """
+    A model loaded for evaluation, with the VecNormalize statistics it is evaluated with.
+
+    :param path: its model file
+    :param model: the model
+    :param statistics: the file of its statistics, or ``None``
+    :param vec_normalize: the statistics, or ``None``
+    :param env: the env it acts in, checked to fit it, when one was asked for
+    """
+
+    path: str
+    model: BaseAlgorithm
+    statistics: str | None
+    vec_normalize: VecNormalize | None
+    env: gym.Env | None = None
+
+    def __str__(self) -> str:
+        return f"{self.path} ({type(self.model).__name__}), VecNormalize: {self.statistics}"
+
+    def policy(self, deterministic: bool) -> Callable[[Any], Any]:
+        """
+        :param deterministic: use the mean action
+        :return: ``obs -> action`` on raw observations (see :func:`policy_fn`)
+        """
+        return policy_fn(self.model, self.vec_normalize, deterministic)
+
+
+def load_for_evaluation(
+    model: str,
+    env_id: str,
+    algo: str | None = None,
+    vecnormalize: str | None = None,
+    search: bool = True,
+    env_kwargs: Mapping[str, Any] | None = None,
+    make_env: Callable[[], gym.Env] | None = None,
+) -> EvaluatedModel:
+    """
+    Load a model as the simplepol commands evaluate it: the file ``--model`` means (:func:`model_file`), loaded with
+    ``--algo`` (:func:`load_model`), the env it is to act in made and checked to fit it (:func:`check_spaces`), then
+    its VecNormalize statistics (:func:`resolve_vecnormalize`).
+
+    :param model: a model ``.zip`` or an rl-zoo run folder
+    :param env_id: the env id it is evaluated on
+    :param algo: short name or ``module:Class``; ``None`` detects it
+    :param vecnormalize: a ``.pkl`` file named on the command line, or ``None``
+    :param search: look for statistics beside the model when ``vecnormalize`` is ``None`` (``--no-vecnormalize``
+        turns it off)
+    :param env_kwargs: the ``gym.make`` arguments of the env, whose spaces the statistics must fit
+    :param make_env: builds the env the model is to act in (``None``: none is made here)
+    :return: the model, its statistics and the env
+    """
+    path = model_file(model, env_id)
+    loaded = load_model(path, algo)
+    env = None
+    if make_env is not None:
+        env = make_env()
+        check_spaces(loaded, env, model_name=path, env_name=env_id)
+    kwargs = dict(env_kwargs or {})
+    statistics, vec_normalize = resolve_vecnormalize(
+        path, env_id, lambda: simplepol_envs.make(env_id, **kwargs), vecnormalize, search=search
+    )
+    return EvaluatedModel(path, loaded, statistics, vec_normalize, env)

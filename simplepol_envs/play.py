@@ -40,10 +40,9 @@ from simplepol_envs.cli import (
     positive_float,
     positive_int,
 )
-from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn
+from simplepol_envs.loading import load_for_evaluation
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn, checked_turn_angle
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
-from simplepol_envs.vecnormalize import resolve_vecnormalize
 
 #: A ``MAGNITUDE@TIME`` with a negative magnitude (``-150@5``, ``-1.57@3``), which argparse would take for an option.
 NEGATIVE_EVENT = re.compile(r"-(\d+\.?\d*|\.\d+)(e[+-]?\d+)?@\S*", re.IGNORECASE)
@@ -248,21 +247,23 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    path = model_file(args.model, args.env)
-    model = load_model(path, args.algo)
-    if args.mp4:
-        env = make_render_env(args.env, args.width, args.height, args.camera, **args.env_kwargs)
-    else:
-        env = simplepol_envs.make(args.env, **args.env_kwargs)
-    check_spaces(model, env, model_name=path, env_name=args.env)
-    _, vec_normalize = resolve_vecnormalize(
-        path,
+
+    def make_env() -> gym.Env:
+        if args.mp4:
+            return make_render_env(args.env, args.width, args.height, args.camera, **args.env_kwargs)
+        return simplepol_envs.make(args.env, **args.env_kwargs)
+
+    loaded = load_for_evaluation(
+        args.model,
         args.env,
-        lambda: simplepol_envs.make(args.env, **args.env_kwargs),
+        args.algo,
         args.vecnormalize,
         search=not args.no_vecnormalize,
+        env_kwargs=args.env_kwargs,
+        make_env=make_env,
     )
-    act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
+    env = loaded.env
+    act = loaded.policy(deterministic=not args.stochastic)
 
     pushes, turns = args.push, args.turn
     if args.mp4 and not (pushes or turns or args.no_perturbation):

@@ -37,9 +37,8 @@ from simplepol_envs.cli import (
     positive_int,
 )
 from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn
+from simplepol_envs.loading import check_spaces, load_for_evaluation, policy_fn
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
-from simplepol_envs.vecnormalize import resolve_vecnormalize
 from simplepol_envs.zoo_runs import zoo_run
 
 try:
@@ -305,18 +304,12 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
 
     tables = []
     for given, label, algo, vecnormalize_path in zip(args.model, labels, algos, vecnormalize_paths, strict=True):
-        path = model_file(given, args.env)
-        model = load_model(path, algo)
-        vecnormalize_path, vec_normalize = resolve_vecnormalize(
-            path,
-            args.env,
-            lambda: simplepol_envs.make(args.env, **args.env_kwargs),
-            vecnormalize_path,
-            search=not args.no_vecnormalize,
+        loaded = load_for_evaluation(
+            given, args.env, algo, vecnormalize_path, search=not args.no_vecnormalize, env_kwargs=args.env_kwargs
         )
-        print(f"{label}: {path} ({type(model).__name__}), VecNormalize: {vecnormalize_path}")
+        print(f"{label}: {loaded}")
         episodes = evaluate_robustness(
-            model,
+            loaded.model,
             args.env,
             magnitudes=args.magnitudes,
             perturbation=args.perturbation,
@@ -324,7 +317,7 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
             perturb_time=args.time,
             duration=args.duration,
             seed=args.seed,
-            vec_normalize=vec_normalize,
+            vec_normalize=loaded.vec_normalize,
             deterministic=not args.stochastic,
             env_kwargs=args.env_kwargs,
             max_steps=args.max_steps,
