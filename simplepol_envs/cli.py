@@ -19,9 +19,12 @@ import json
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
+import gymnasium as gym
+
+from simplepol_envs.loading import EvaluatedModel, load_for_evaluation
 from simplepol_envs.pretrained import pretrained_kinds, pretrained_model
 from simplepol_envs.zoo_runs import zoo_run
 
@@ -285,13 +288,11 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | No
     :return: the parsed arguments; ``args.env`` is the env id
     """
     args = parser.parse_args(argv)
-    models = [args.model] if isinstance(args.model, str) else list(args.model or [])
+    models = _listed(args.model)
     if args.env_id is not None and args.env is not None and args.env_id != args.env:
         parser.error(f"the env id is given twice, {args.env_id!r} and --env {args.env!r}: give it once")
     args.env = args.env or args.env_id
     if args.env is None:
-        import gymnasium as gym
-
         misread = [model for model in models if model in gym.registry]
         hint = f" ({misread[0]!r} after --model is read as a model: give the env id first)" if misread else ""
         parser.error(f"the env id is required: give it first (e.g. SimpleHopperDiverse-v0) or as --env{hint}")
@@ -371,3 +372,31 @@ def per_model(values: Sequence[Any] | None, n_models: int, flag: str) -> list[An
     if len(values) != n_models:
         raise ValueError(f"{flag} takes one value or one per model ({n_models}), got {len(values)}")
     return list(values)
+
+
+def _listed(values: str | Sequence[Any] | None) -> list[Any]:
+    """:return: the values of an option that takes one value or several, as a list (empty when not given)"""
+    return [values] if isinstance(values, str) else list(values or [])
+
+
+def load_models(
+    args: argparse.Namespace, make_env: Callable[[], gym.Env] | None = None
+) -> Iterator[tuple[str, EvaluatedModel]]:
+    """
+    The models of a command line parsed by :func:`parse_command_line`: each ``--model`` with its ``--algo`` and
+    ``--vecnormalize`` (one, or one per model; see :func:`per_model`), loaded one at a time as they are iterated
+    (see :func:`~simplepol_envs.loading.load_for_evaluation`).
+
+    :param args: the parsed command line
+    :param make_env: builds the env each model is to act in (``None``: none is made)
+    :return: each ``--model`` as given and the model loaded with its statistics
+    :raise ValueError: at once, when ``--algo`` or ``--vecnormalize`` has neither one value nor one per model
+    """
+    models = _listed(args.model)
+    algos = per_model(_listed(args.algo), len(models), "--algo")
+    statistics = per_model(_listed(getattr(args, "vecnormalize", None)), len(models), "--vecnormalize")
+    search, env_kwargs = not args.no_vecnormalize, args.env_kwargs
+    return (
+        (model, load_for_evaluation(model, args.env, algo, path, search, env_kwargs, make_env))
+        for model, algo, path in zip(models, algos, statistics, strict=True)
+    )

@@ -26,13 +26,13 @@ from simplepol_envs._utils import video_writer
 from simplepol_envs.cli import (
     common_parser,
     deprecated,
+    load_models,
     output_file,
     parse_command_line,
     positive_float,
     positive_int,
 )
 from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import load_for_evaluation
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
 
 #: ``--start`` -> constructor arguments of the planar tasks (Hopper, Walker2d): a lying start of the Diverse
@@ -240,15 +240,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         except TypeError as error:
             raise ValueError(f"{args.env} has no lying or standing starts; use --start any ({error})") from error
 
-    loaded = load_for_evaluation(
-        args.model,
-        args.env,
-        args.algo,
-        args.vecnormalize,
-        search=not args.no_vecnormalize,
-        env_kwargs=args.env_kwargs,
-        make_env=make_env,
-    )
+    ((_, loaded),) = load_models(args, make_env)
     env = loaded.env
     act = loaded.policy(deterministic=not args.stochastic)
     strip = record_episode(

@@ -29,9 +29,9 @@ import gymnasium as gym
 from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
-from simplepol_envs.cli import common_parser, output_file, parse_command_line, per_model, positive_float, positive_int
+from simplepol_envs.cli import common_parser, load_models, output_file, parse_command_line, positive_float, positive_int
 from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import check_spaces, load_for_evaluation, policy_fn
+from simplepol_envs.loading import check_spaces, policy_fn
 
 try:
     import pandas as pd
@@ -252,17 +252,12 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    n_models = len(args.model)
-    algos = per_model(args.algo, n_models, "--algo")
-    vecnormalize_paths = per_model(args.vecnormalize, n_models, "--vecnormalize")
+    models = load_models(args)
     env = make_env(args.env, "lying", args.env_kwargs)  # a clear error before loading any model
     print(f"up: torso above {healthy_height(env):g} m within {args.within:g} s of a lying start")
     env.close()
     rows = []
-    for given, algo, vecnormalize_path in zip(args.model, algos, vecnormalize_paths, strict=True):
-        loaded = load_for_evaluation(
-            given, args.env, algo, vecnormalize_path, search=not args.no_vecnormalize, env_kwargs=args.env_kwargs
-        )
+    for given, loaded in models:
         print(f"{given}: {loaded}")
         episodes = evaluate_getup(
             loaded.model,

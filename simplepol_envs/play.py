@@ -34,13 +34,13 @@ from simplepol_envs._utils import video_writer
 from simplepol_envs.cli import (
     common_parser,
     deprecated,
+    load_models,
     non_negative_float,
     output_file,
     parse_command_line,
     positive_float,
     positive_int,
 )
-from simplepol_envs.loading import load_for_evaluation
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn, checked_turn_angle
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
 
@@ -253,15 +253,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             return make_render_env(args.env, args.width, args.height, args.camera, **args.env_kwargs)
         return simplepol_envs.make(args.env, **args.env_kwargs)
 
-    loaded = load_for_evaluation(
-        args.model,
-        args.env,
-        args.algo,
-        args.vecnormalize,
-        search=not args.no_vecnormalize,
-        env_kwargs=args.env_kwargs,
-        make_env=make_env,
-    )
+    ((_, loaded),) = load_models(args, make_env)
     env = loaded.env
     act = loaded.policy(deterministic=not args.stochastic)
 

@@ -32,12 +32,13 @@ from simplepol_envs.cli import (
     DeprecatedAlias,
     common_parser,
     finite_float,
+    load_models,
     parse_command_line,
     per_model,
     positive_int,
 )
 from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import check_spaces, load_for_evaluation, policy_fn
+from simplepol_envs.loading import check_spaces, policy_fn
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
 from simplepol_envs.zoo_runs import zoo_run
 
@@ -299,14 +300,10 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
     labels = [label or model_label(given) for label, given in zip(labels, args.model, strict=True)]
     if len(set(labels)) < n_models:
         raise ValueError(f"Two models have the same label ({', '.join(labels)}): name them with --label")
-    algos = per_model(args.algo, n_models, "--algo")
-    vecnormalize_paths = per_model(args.vecnormalize, n_models, "--vecnormalize")
+    models = load_models(args)
 
     tables = []
-    for given, label, algo, vecnormalize_path in zip(args.model, labels, algos, vecnormalize_paths, strict=True):
-        loaded = load_for_evaluation(
-            given, args.env, algo, vecnormalize_path, search=not args.no_vecnormalize, env_kwargs=args.env_kwargs
-        )
+    for label, (_, loaded) in zip(labels, models, strict=True):
         print(f"{label}: {loaded}")
         episodes = evaluate_robustness(
             loaded.model,
