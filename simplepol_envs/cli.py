@@ -39,12 +39,25 @@ def deprecated(old: str, new: str) -> None:
     print(f"warning: {old} is deprecated and will be removed in the next release; use {new}", file=sys.stderr)
 
 
-def _number(text: str, kind: type[int] | type[float]) -> int | float:
+def _number(text: str, kind: type[int] | type[float], holds: Callable[[float], bool], rule: str) -> int | float:
+    """
+    :param text: an argument
+    :param kind: ``int`` or ``float`` (a float must also be finite)
+    :param holds: what the number must satisfy
+    :param rule: what that is, for the message (``"an integer >= 1"``)
+    :return: the number
+    :raise argparse.ArgumentTypeError: for text that is not such a number, or a number outside the rule
+    """
     try:
-        return kind(text)
+        value = kind(text)
     except ValueError:
         article = "an integer" if kind is int else "a number"
         raise argparse.ArgumentTypeError(f"expected {article}, got {text!r}") from None
+    if kind is float and not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    if not holds(value):
+        raise argparse.ArgumentTypeError(f"must be {rule}, got {text!r}")
+    return value
 
 
 def positive_int(text: str) -> int:
@@ -54,10 +67,7 @@ def positive_int(text: str) -> int:
     :param text: the argument
     :return: the number
     """
-    value = int(_number(text, int))
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return value
+    return int(_number(text, int, lambda value: value >= 1, "an integer >= 1"))
 
 
 def non_negative_int(text: str) -> int:
@@ -67,10 +77,7 @@ def non_negative_int(text: str) -> int:
     :param text: the argument
     :return: the number
     """
-    value = int(_number(text, int))
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
+    return int(_number(text, int, lambda value: value >= 0, "an integer >= 0"))
 
 
 def finite_float(text: str) -> float:
@@ -80,10 +87,7 @@ def finite_float(text: str) -> float:
     :param text: the argument
     :return: the number
     """
-    value = float(_number(text, float))
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-    return value
+    return float(_number(text, float, lambda value: True, "a finite number"))
 
 
 def non_negative_float(text: str) -> float:
@@ -93,10 +97,7 @@ def non_negative_float(text: str) -> float:
     :param text: the argument
     :return: the number
     """
-    value = finite_float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
+    return float(_number(text, float, lambda value: value >= 0, "a finite number >= 0"))
 
 
 def positive_float(text: str) -> float:
@@ -106,10 +107,7 @@ def positive_float(text: str) -> float:
     :param text: the argument
     :return: the number
     """
-    value = finite_float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
+    return float(_number(text, float, lambda value: value > 0, "a finite number > 0"))
 
 
 def parse_pairs(values: Sequence[str]) -> dict[str, Any]:
