@@ -67,7 +67,7 @@ from sb3_npg.zoo_patches import (
     patched,
     usage_errors,
 )
-from simplepol_envs.extras import missing_extra
+from simplepol_envs.extras import import_extra
 
 #: Where ``enjoy``/``record_video``/``record_training`` look for agents unless ``-f/--folder`` says otherwise.
 DEFAULT_FOLDER = "logs"
@@ -148,10 +148,7 @@ def enjoy(args: Sequence[str]) -> None:
 
 def _require_moviepy(command: str) -> None:
     """Fail with the extra to install when moviepy (with which SB3's ``VecVideoRecorder`` writes) is missing."""
-    try:
-        import moviepy  # noqa: F401
-    except ImportError as error:
-        raise missing_extra("moviepy", "video", f"sb3-npg-zoo {command}") from error
+    import_extra("moviepy", "video", f"sb3-npg-zoo {command}")
 
 
 def record_video(args: Sequence[str]) -> None:

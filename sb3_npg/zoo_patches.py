@@ -71,7 +71,7 @@ import simplepol_envs  # noqa: F401  (registers the Simple*-v0 tasks)
 from sb3_npg.configs import ConfigError, check_config_file, entry_source, worker_layout
 from sb3_npg.hyperparams_opt import convert_npg_params, current_context, sample_npg_params, search_context
 from sb3_npg.npg import NPG
-from simplepol_envs.extras import missing_extra
+from simplepol_envs.extras import import_extra
 
 #: The zoo's name of the algorithm.
 ALGO = "npg"
@@ -342,10 +342,8 @@ def _ffmpeg_on_path() -> Iterator[None]:
     if shutil.which("ffmpeg") is not None:
         yield
         return
-    try:
-        import imageio_ffmpeg
-    except ImportError as error:
-        raise missing_extra("imageio-ffmpeg", "video", "sb3-npg-zoo record_training (without an ffmpeg)") from error
+    needed_by = "sb3-npg-zoo record_training (without an ffmpeg)"
+    imageio_ffmpeg = import_extra("imageio_ffmpeg", "video", needed_by, package="imageio-ffmpeg")
 
     path = os.environ.get("PATH")
     with tempfile.TemporaryDirectory() as folder:

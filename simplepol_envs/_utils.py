@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
-from simplepol_envs.extras import missing_extra
+from simplepol_envs.extras import import_extra
 
 if TYPE_CHECKING:
     from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
@@ -344,10 +344,7 @@ def video_writer(path: str, fps: float) -> Any:
     :return: the writer: ``append_data(frame)``, then ``close()`` (or use it as a context manager)
     :raise ImportError: naming the ``video`` extra when imageio or imageio-ffmpeg is missing
     """
-    try:
-        import imageio
-        import imageio_ffmpeg  # noqa: F401  (the plugin that writes mp4)
-    except ImportError as error:
-        raise missing_extra(error.name or "imageio", "video", "writing a video") from error
+    imageio = import_extra("imageio", "video", "writing a video")
+    import_extra("imageio_ffmpeg", "video", "writing a video")  # the plugin that writes mp4
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     return imageio.get_writer(path, fps=fps, macro_block_size=1)

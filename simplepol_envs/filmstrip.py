@@ -32,7 +32,7 @@ from simplepol_envs.cli import (
     positive_float,
     positive_int,
 )
-from simplepol_envs.extras import missing_extra
+from simplepol_envs.extras import import_extra
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
 
 #: ``--start`` -> constructor arguments of the planar tasks (Hopper, Walker2d): a lying start of the Diverse
@@ -143,10 +143,7 @@ def save_filmstrip(strip: Filmstrip, path: str, title: str | None = None, dpi: i
     :param title: a title above the row
     :param dpi: resolution (a frame is shown at its pixel size at this dpi)
     """
-    try:
-        import matplotlib
-    except ImportError as error:
-        raise missing_extra("matplotlib", "plots", "the filmstrip") from error
+    matplotlib = import_extra("matplotlib", "plots", "the filmstrip")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -30,13 +30,10 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
 from simplepol_envs.cli import common_parser, load_models, output_file, parse_command_line, positive_float, positive_int
-from simplepol_envs.extras import missing_extra
+from simplepol_envs.extras import import_extra
 from simplepol_envs.loading import check_spaces, policy_fn
 
-try:
-    import pandas as pd
-except ImportError as error:
-    raise missing_extra("pandas", "plots", "the get-up evaluation") from error
+pd = import_extra("pandas", "plots", "the get-up evaluation")
 
 #: start name -> constructor arguments of the planar tasks: lying starts of the Diverse distribution, standing ones.
 STARTS: dict[str, dict[str, Any]] = {"lying": {"prone_fraction": 1.0}, "standing": {"prone_fraction": 0.0}}

@@ -37,15 +37,12 @@ from simplepol_envs.cli import (
     per_model,
     positive_int,
 )
-from simplepol_envs.extras import missing_extra
+from simplepol_envs.extras import import_extra
 from simplepol_envs.loading import check_spaces, policy_fn
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
 from simplepol_envs.zoo_runs import zoo_run
 
-try:
-    import pandas as pd
-except ImportError as error:
-    raise missing_extra("pandas", "plots", "the robustness evaluation") from error
+pd = import_extra("pandas", "plots", "the robustness evaluation")
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -196,10 +193,7 @@ def plot_robustness(
     :param legend_fontsize: the legend's font size (``None``: matplotlib's)
     :return: the figure
     """
-    try:
-        from matplotlib.figure import Figure
-    except ImportError as error:
-        raise missing_extra("matplotlib", "plots", "the robustness plot") from error
+    figures = import_extra("matplotlib.figure", "plots", "the robustness plot")
 
     if panels:
         groups = list(summary.groupby(list(panels), sort=False)) if len(summary) else []
@@ -208,7 +202,7 @@ def plot_robustness(
     labels = XLABELS if xlabel is None else xlabel
     columns = max(1, min(3, len(groups)))
     rows = max(1, math.ceil(len(groups) / columns))
-    figure = Figure(figsize=(panel_size[0] * columns, panel_size[1] * rows))
+    figure = figures.Figure(figsize=(panel_size[0] * columns, panel_size[1] * rows))
     axes = figure.subplots(rows, columns, squeeze=False)
     for axis, (key, group) in zip(axes.flat, groups, strict=False):
         for name, line in group.groupby(lines, sort=False) if lines in group else [("", group)]:

@@ -40,6 +40,7 @@ from sb3_npg.pretrained.catalog import (
     TurnBack,
     read_catalog,
 )
+from simplepol_envs.extras import import_extra
 
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
@@ -73,12 +74,7 @@ def available(env_id: str | None = None) -> list[PretrainedPolicy]:
 
 def table() -> pd.DataFrame:
     """:return: :func:`available` as a table, one row per policy, its figures as columns (needs the ``plots`` extra)"""
-    try:
-        import pandas as pd
-    except ImportError as error:
-        from simplepol_envs.extras import missing_extra
-
-        raise missing_extra("pandas", "plots", "sb3_npg.pretrained.table") from error
+    pd = import_extra("pandas", "plots", "sb3_npg.pretrained.table")
     rows = []
     for entry in available():
         getup = dataclasses.asdict(entry.getup) if entry.getup is not None else {}
