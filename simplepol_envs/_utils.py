@@ -76,7 +76,7 @@ def check_body(model: mujoco.MjModel, name: str, body: object) -> None:
     if isinstance(body, str):
         found = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body) >= 1
     else:
-        found = isinstance(body, int | np.integer) and not isinstance(body, bool | np.bool_) and 1 <= body < model.nbody
+        found = is_integer(body) and 1 <= body < model.nbody
     if found:
         return
     raise ValueError(
@@ -293,6 +293,14 @@ def is_number(value: object) -> bool:
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
 
 
+def is_integer(value: object) -> bool:
+    """
+    :param value: anything
+    :return: whether it is an integer, Python's or NumPy's (a bool is not one)
+    """
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
 def check_arguments(
     finite: dict[str, float] | None = None,
     non_negative: dict[str, float] | None = None,
@@ -316,7 +324,7 @@ def check_arguments(
         if not isinstance(value, bool | np.bool_):
             raise ValueError(f"{name} must be True or False, got {value!r}")
     for name, value in (counts or {}).items():
-        if not (isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_) and value >= 1):
+        if not (is_integer(value) and value >= 1):
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     for name, value in (finite or {}).items():
         if not (is_number(value) and np.isfinite(value)):
