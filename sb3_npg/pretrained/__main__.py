@@ -25,6 +25,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import gymnasium as gym
+
+import simplepol_envs  # noqa: F401  (registers the tasks)
 from sb3_npg.pretrained import policy_kind
 from sb3_npg.pretrained.catalog import KINDS
 from sb3_npg.pretrained.commands import add, check, gallery, list_entries
@@ -64,10 +67,6 @@ def _kind(text: str) -> str:
 
 
 def _env_id(text: str) -> str:
-    import gymnasium as gym
-
-    import simplepol_envs  # noqa: F401  (registers the tasks)
-
     try:
         gym.spec(text)
     except gym.error.Error as error:

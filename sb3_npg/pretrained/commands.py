@@ -22,7 +22,17 @@ from sb3_npg.pretrained.catalog import (
     read_catalog,
     write_catalog,
 )
-from sb3_npg.pretrained.gallery import angle_text, turned
+from sb3_npg.pretrained.gallery import (
+    angle_text,
+    check_rendering,
+    filmstrip_start,
+    image_name,
+    markdown,
+    relative_image,
+    replace_between_markers,
+    turned,
+    write_filmstrip,
+)
 from sb3_npg.pretrained.measure import run_check
 from sb3_npg.pretrained.shipping import check_package_size, figures, load_npg, shippable_model
 
@@ -137,16 +147,6 @@ def gallery(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     :param parser: its parser, for usage errors
     :return: the exit status
     """
-    from sb3_npg.pretrained.gallery import (
-        check_rendering,
-        filmstrip_start,
-        image_name,
-        markdown,
-        relative_image,
-        replace_between_markers,
-        write_filmstrip,
-    )
-
     folder, readme, out = Path(args.dir), Path(args.readme), Path(args.out)
     try:
         entries = read_catalog(folder)
