@@ -19,10 +19,14 @@ import json
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from simplepol_envs.loading import PRETRAINED_KINDS, add_model_arguments, pretrained_model, zoo_run
+import gymnasium as gym
+
+from simplepol_envs.loading import EvaluatedModel, load_for_evaluation
+from simplepol_envs.pretrained import pretrained_kinds, pretrained_model
+from simplepol_envs.zoo_runs import zoo_run
 
 
 def deprecated(old: str, new: str) -> None:
@@ -35,12 +39,25 @@ def deprecated(old: str, new: str) -> None:
     print(f"warning: {old} is deprecated and will be removed in the next release; use {new}", file=sys.stderr)
 
 
-def _number(text: str, kind: type[int] | type[float]) -> int | float:
+def _number(text: str, kind: type[int] | type[float], holds: Callable[[float], bool], rule: str) -> int | float:
+    """
+    :param text: an argument
+    :param kind: ``int`` or ``float`` (a float must also be finite)
+    :param holds: what the number must satisfy
+    :param rule: what that is, for the message (``"an integer >= 1"``)
+    :return: the number
+    :raise argparse.ArgumentTypeError: for text that is not such a number, or a number outside the rule
+    """
     try:
-        return kind(text)
+        value = kind(text)
     except ValueError:
         article = "an integer" if kind is int else "a number"
         raise argparse.ArgumentTypeError(f"expected {article}, got {text!r}") from None
+    if kind is float and not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    if not holds(value):
+        raise argparse.ArgumentTypeError(f"must be {rule}, got {text!r}")
+    return value
 
 
 def positive_int(text: str) -> int:
@@ -50,10 +67,7 @@ def positive_int(text: str) -> int:
     :param text: the argument
     :return: the number
     """
-    value = int(_number(text, int))
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return value
+    return int(_number(text, int, lambda value: value >= 1, "an integer >= 1"))
 
 
 def non_negative_int(text: str) -> int:
@@ -63,10 +77,7 @@ def non_negative_int(text: str) -> int:
     :param text: the argument
     :return: the number
     """
-    value = int(_number(text, int))
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
+    return int(_number(text, int, lambda value: value >= 0, "an integer >= 0"))
 
 
 def finite_float(text: str) -> float:
@@ -76,10 +87,7 @@ def finite_float(text: str) -> float:
     :param text: the argument
     :return: the number
     """
-    value = float(_number(text, float))
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-    return value
+    return float(_number(text, float, lambda value: True, "a finite number"))
 
 
 def non_negative_float(text: str) -> float:
@@ -89,10 +97,7 @@ def non_negative_float(text: str) -> float:
     :param text: the argument
     :return: the number
     """
-    value = finite_float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
+    return float(_number(text, float, lambda value: value >= 0, "a finite number >= 0"))
 
 
 def positive_float(text: str) -> float:
@@ -102,10 +107,7 @@ def positive_float(text: str) -> float:
     :param text: the argument
     :return: the number
     """
-    value = finite_float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
+    return float(_number(text, float, lambda value: value > 0, "a finite number > 0"))
 
 
 def parse_pairs(values: Sequence[str]) -> dict[str, Any]:
@@ -185,6 +187,27 @@ class DeprecatedAlias(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
+def add_model_arguments(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup, vecnormalize: bool = True, many: bool = False
+) -> None:
+    """
+    Add the options that say how to load a model: ``--algo``, ``--vecnormalize`` and ``--no-vecnormalize``.
+
+    :param parser: a command line's parser, or one of its argument groups
+    :param vecnormalize: add ``--vecnormalize``
+    :param many: for a command of several models: ``--algo`` and ``--vecnormalize`` take one value or one per model
+    """
+    nargs, each = ("+", " (one, or one per model)") if many else (None, "")
+    parser.add_argument(
+        "--algo", nargs=nargs, help=f"ppo, sac, ... or module:Class such as sb3_npg:NPG{each} (default: detected)"
+    )
+    if vecnormalize:
+        parser.add_argument(
+            "--vecnormalize", nargs=nargs, help=f"VecNormalize .pkl{each} (default: found beside the model)"
+        )
+    parser.add_argument("--no-vecnormalize", action="store_true", help="do not look for VecNormalize files")
+
+
 def common_parser(
     many_models: bool = False,
     vecnormalize: bool = True,
@@ -218,7 +241,7 @@ def common_parser(
     group.add_argument(
         "--pretrained",
         nargs="+" if many_models else None,
-        choices=PRETRAINED_KINDS,
+        choices=pretrained_kinds() or None,  # none: pretrained_model says that no package ships any
         help="instead of --model, the policy of this kind shipped for the env"
         + (" (several: one each)" if many_models else "")
         + " (default: the best kind shipped)",
@@ -250,12 +273,12 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | No
     Parse a tool's command line (a parser built on :func:`common_parser`) and settle what the shared options leave
     open, with a usage error for what does not fit: the env id, given first or as ``--env``; and the model,
     ``--model`` or else the policy an installed package ships for the env (``--pretrained KIND``, or its best kind;
-    see :func:`~simplepol_envs.loading.pretrained_model`), whose file becomes ``args.model`` and whose algorithm
+    see :func:`~simplepol_envs.pretrained.pretrained_model`), whose file becomes ``args.model`` and whose algorithm
     ``args.algo`` (unless given). A shipped policy normalizes its observations itself: ``--vecnormalize`` with it is
     a usage error, and no statistics are looked for.
 
     A model from an rl-zoo run is played on the env its run was trained on, as rl-zoo's ``enjoy`` does: the run's
-    ``env_kwargs`` (see :meth:`~simplepol_envs.loading.ZooRun.env_kwargs`) updated by ``--env-kwargs``; models
+    ``env_kwargs`` (see :meth:`~simplepol_envs.zoo_runs.ZooRun.env_kwargs`) updated by ``--env-kwargs``; models
     whose runs made their envs differently are a usage error.
 
     :param parser: the tool's parser
@@ -263,13 +286,11 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | No
     :return: the parsed arguments; ``args.env`` is the env id
     """
     args = parser.parse_args(argv)
-    models = [args.model] if isinstance(args.model, str) else list(args.model or [])
+    models = _listed(args.model)
     if args.env_id is not None and args.env is not None and args.env_id != args.env:
         parser.error(f"the env id is given twice, {args.env_id!r} and --env {args.env!r}: give it once")
     args.env = args.env or args.env_id
     if args.env is None:
-        import gymnasium as gym
-
         misread = [model for model in models if model in gym.registry]
         hint = f" ({misread[0]!r} after --model is read as a model: give the env id first)" if misread else ""
         parser.error(f"the env id is required: give it first (e.g. SimpleHopperDiverse-v0) or as --env{hint}")
@@ -349,3 +370,31 @@ def per_model(values: Sequence[Any] | None, n_models: int, flag: str) -> list[An
     if len(values) != n_models:
         raise ValueError(f"{flag} takes one value or one per model ({n_models}), got {len(values)}")
     return list(values)
+
+
+def _listed(values: str | Sequence[Any] | None) -> list[Any]:
+    """:return: the values of an option that takes one value or several, as a list (empty when not given)"""
+    return [values] if isinstance(values, str) else list(values or [])
+
+
+def load_models(
+    args: argparse.Namespace, make_env: Callable[[], gym.Env] | None = None
+) -> Iterator[tuple[str, EvaluatedModel]]:
+    """
+    The models of a command line parsed by :func:`parse_command_line`: each ``--model`` with its ``--algo`` and
+    ``--vecnormalize`` (one, or one per model; see :func:`per_model`), loaded one at a time as they are iterated
+    (see :func:`~simplepol_envs.loading.load_for_evaluation`).
+
+    :param args: the parsed command line
+    :param make_env: builds the env each model is to act in (``None``: none is made)
+    :return: each ``--model`` as given and the model loaded with its statistics
+    :raise ValueError: at once, when ``--algo`` or ``--vecnormalize`` has neither one value nor one per model
+    """
+    models = _listed(args.model)
+    algos = per_model(_listed(args.algo), len(models), "--algo")
+    statistics = per_model(_listed(getattr(args, "vecnormalize", None)), len(models), "--vecnormalize")
+    search, env_kwargs = not args.no_vecnormalize, args.env_kwargs
+    return (
+        (model, load_for_evaluation(model, args.env, algo, path, search, env_kwargs, make_env))
+        for model, algo, path in zip(models, algos, statistics, strict=True)
+    )

@@ -22,24 +22,17 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import simplepol_envs
 from simplepol_envs._utils import video_writer
 from simplepol_envs.cli import (
     common_parser,
     deprecated,
+    load_models,
     output_file,
     parse_command_line,
     positive_float,
     positive_int,
 )
-from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import (
-    check_spaces,
-    load_model,
-    model_file,
-    policy_fn,
-    resolve_vecnormalize,
-)
+from simplepol_envs.extras import import_extra
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
 
 #: ``--start`` -> constructor arguments of the planar tasks (Hopper, Walker2d): a lying start of the Diverse
@@ -150,10 +143,7 @@ def save_filmstrip(strip: Filmstrip, path: str, title: str | None = None, dpi: i
     :param title: a title above the row
     :param dpi: resolution (a frame is shown at its pixel size at this dpi)
     """
-    try:
-        import matplotlib
-    except ImportError as error:
-        raise missing_extra("matplotlib", "plots", "the filmstrip") from error
+    matplotlib = import_extra("matplotlib", "plots", "the filmstrip")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -238,29 +228,25 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    path = model_file(args.model, args.env)
-    model = load_model(path, args.algo)
-    start = STARTS[args.start]
-    try:
-        env = make_render_env(args.env, args.width, args.height, args.camera, **args.env_kwargs, **start)
-    except TypeError as error:
-        raise ValueError(f"{args.env} has no lying or standing starts; use --start any ({error})") from error
-    check_spaces(model, env, model_name=path, env_name=args.env)
-    statistics, vec_normalize = resolve_vecnormalize(
-        path,
-        args.env,
-        lambda: simplepol_envs.make(args.env, **args.env_kwargs),
-        args.vecnormalize,
-        search=not args.no_vecnormalize,
-    )
-    act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
+
+    def make_env() -> gym.Env:
+        try:
+            return make_render_env(
+                args.env, args.width, args.height, args.camera, **args.env_kwargs, **STARTS[args.start]
+            )
+        except TypeError as error:
+            raise ValueError(f"{args.env} has no lying or standing starts; use --start any ({error})") from error
+
+    ((_, loaded),) = load_models(args, make_env)
+    env = loaded.env
+    act = loaded.policy(deterministic=not args.stochastic)
     strip = record_episode(
         env, act, args.frames, args.every, args.seed, args.mp4, args.video_steps, target_fps=args.fps
     )
     save_filmstrip(strip, args.png, title=args.title)
     healthy_z = getattr(env.unwrapped, "_healthy_z_range", None)
     message = f"wrote {args.png} ({len(strip.frames)} frames, every {args.every * strip.dt:.3f} s"
-    message += f"; VecNormalize {statistics})" if statistics else "; no VecNormalize)"
+    message += f"; VecNormalize {loaded.statistics})" if loaded.statistics else "; no VecNormalize)"
     if healthy_z is not None:
         when = up_time(strip, healthy_z[0])
         message += f"; torso above {healthy_z[0]} m " + (f"at {when:.2f} s" if when is not None else "never")

@@ -29,20 +29,11 @@ import gymnasium as gym
 from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
-from simplepol_envs.cli import common_parser, output_file, parse_command_line, per_model, positive_float, positive_int
-from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import (
-    check_spaces,
-    load_model,
-    model_file,
-    policy_fn,
-    resolve_vecnormalize,
-)
+from simplepol_envs.cli import common_parser, load_models, output_file, parse_command_line, positive_float, positive_int
+from simplepol_envs.extras import import_extra
+from simplepol_envs.loading import check_spaces, policy_fn
 
-try:
-    import pandas as pd
-except ImportError as error:
-    raise missing_extra("pandas", "plots", "the get-up evaluation") from error
+pd = import_extra("pandas", "plots", "the get-up evaluation")
 
 #: start name -> constructor arguments of the planar tasks: lying starts of the Diverse distribution, standing ones.
 STARTS: dict[str, dict[str, Any]] = {"lying": {"prone_fraction": 1.0}, "standing": {"prone_fraction": 0.0}}
@@ -258,31 +249,20 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    n_models = len(args.model)
-    algos = per_model(args.algo, n_models, "--algo")
-    vecnormalize_paths = per_model(args.vecnormalize, n_models, "--vecnormalize")
+    models = load_models(args)
     env = make_env(args.env, "lying", args.env_kwargs)  # a clear error before loading any model
     print(f"up: torso above {healthy_height(env):g} m within {args.within:g} s of a lying start")
     env.close()
     rows = []
-    for given, algo, vecnormalize_path in zip(args.model, algos, vecnormalize_paths, strict=True):
-        path = model_file(given, args.env)
-        model = load_model(path, algo)
-        statistics, vec_normalize = resolve_vecnormalize(
-            path,
-            args.env,
-            lambda: simplepol_envs.make(args.env, **args.env_kwargs),
-            vecnormalize_path,
-            search=not args.no_vecnormalize,
-        )
-        print(f"{given}: {path} ({type(model).__name__}), VecNormalize: {statistics}")
+    for given, loaded in models:
+        print(f"{given}: {loaded}")
         episodes = evaluate_getup(
-            model,
+            loaded.model,
             args.env,
             n_episodes=args.episodes,
             within=args.within,
             seed=args.seed,
-            vec_normalize=vec_normalize,
+            vec_normalize=loaded.vec_normalize,
             deterministic=not args.stochastic,
             env_kwargs=args.env_kwargs,
             max_episode_steps=args.max_episode_steps,

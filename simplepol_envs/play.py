@@ -34,18 +34,12 @@ from simplepol_envs._utils import video_writer
 from simplepol_envs.cli import (
     common_parser,
     deprecated,
+    load_models,
     non_negative_float,
     output_file,
     parse_command_line,
     positive_float,
     positive_int,
-)
-from simplepol_envs.loading import (
-    check_spaces,
-    load_model,
-    model_file,
-    policy_fn,
-    resolve_vecnormalize,
 )
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn, checked_turn_angle
 from simplepol_envs.rendering import TRACKING_CAMERA, make_render_env
@@ -253,21 +247,15 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     torch.set_num_threads(1)
     args = parse_args(argv)
-    path = model_file(args.model, args.env)
-    model = load_model(path, args.algo)
-    if args.mp4:
-        env = make_render_env(args.env, args.width, args.height, args.camera, **args.env_kwargs)
-    else:
-        env = simplepol_envs.make(args.env, **args.env_kwargs)
-    check_spaces(model, env, model_name=path, env_name=args.env)
-    _, vec_normalize = resolve_vecnormalize(
-        path,
-        args.env,
-        lambda: simplepol_envs.make(args.env, **args.env_kwargs),
-        args.vecnormalize,
-        search=not args.no_vecnormalize,
-    )
-    act = policy_fn(model, vec_normalize, deterministic=not args.stochastic)
+
+    def make_env() -> gym.Env:
+        if args.mp4:
+            return make_render_env(args.env, args.width, args.height, args.camera, **args.env_kwargs)
+        return simplepol_envs.make(args.env, **args.env_kwargs)
+
+    ((_, loaded),) = load_models(args, make_env)
+    env = loaded.env
+    act = loaded.policy(deterministic=not args.stochastic)
 
     pushes, turns = args.push, args.turn
     if args.mp4 and not (pushes or turns or args.no_perturbation):

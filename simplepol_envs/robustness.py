@@ -32,18 +32,17 @@ from simplepol_envs.cli import (
     DeprecatedAlias,
     common_parser,
     finite_float,
+    load_models,
     parse_command_line,
     per_model,
     positive_int,
 )
-from simplepol_envs.extras import missing_extra
-from simplepol_envs.loading import check_spaces, load_model, model_file, policy_fn, resolve_vecnormalize, zoo_run
+from simplepol_envs.extras import import_extra
+from simplepol_envs.loading import check_spaces, policy_fn
 from simplepol_envs.perturbations import PushPerturbation, TurnPerturbation, can_turn
+from simplepol_envs.zoo_runs import zoo_run
 
-try:
-    import pandas as pd
-except ImportError as error:
-    raise missing_extra("pandas", "plots", "the robustness evaluation") from error
+pd = import_extra("pandas", "plots", "the robustness evaluation")
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -194,10 +193,7 @@ def plot_robustness(
     :param legend_fontsize: the legend's font size (``None``: matplotlib's)
     :return: the figure
     """
-    try:
-        from matplotlib.figure import Figure
-    except ImportError as error:
-        raise missing_extra("matplotlib", "plots", "the robustness plot") from error
+    figures = import_extra("matplotlib.figure", "plots", "the robustness plot")
 
     if panels:
         groups = list(summary.groupby(list(panels), sort=False)) if len(summary) else []
@@ -206,7 +202,7 @@ def plot_robustness(
     labels = XLABELS if xlabel is None else xlabel
     columns = max(1, min(3, len(groups)))
     rows = max(1, math.ceil(len(groups) / columns))
-    figure = Figure(figsize=(panel_size[0] * columns, panel_size[1] * rows))
+    figure = figures.Figure(figsize=(panel_size[0] * columns, panel_size[1] * rows))
     axes = figure.subplots(rows, columns, squeeze=False)
     for axis, (key, group) in zip(axes.flat, groups, strict=False):
         for name, line in group.groupby(lines, sort=False) if lines in group else [("", group)]:
@@ -298,23 +294,13 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
     labels = [label or model_label(given) for label, given in zip(labels, args.model, strict=True)]
     if len(set(labels)) < n_models:
         raise ValueError(f"Two models have the same label ({', '.join(labels)}): name them with --label")
-    algos = per_model(args.algo, n_models, "--algo")
-    vecnormalize_paths = per_model(args.vecnormalize, n_models, "--vecnormalize")
+    models = load_models(args)
 
     tables = []
-    for given, label, algo, vecnormalize_path in zip(args.model, labels, algos, vecnormalize_paths, strict=True):
-        path = model_file(given, args.env)
-        model = load_model(path, algo)
-        vecnormalize_path, vec_normalize = resolve_vecnormalize(
-            path,
-            args.env,
-            lambda: simplepol_envs.make(args.env, **args.env_kwargs),
-            vecnormalize_path,
-            search=not args.no_vecnormalize,
-        )
-        print(f"{label}: {path} ({type(model).__name__}), VecNormalize: {vecnormalize_path}")
+    for label, (_, loaded) in zip(labels, models, strict=True):
+        print(f"{label}: {loaded}")
         episodes = evaluate_robustness(
-            model,
+            loaded.model,
             args.env,
             magnitudes=args.magnitudes,
             perturbation=args.perturbation,
@@ -322,7 +308,7 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
             perturb_time=args.time,
             duration=args.duration,
             seed=args.seed,
-            vec_normalize=vec_normalize,
+            vec_normalize=loaded.vec_normalize,
             deterministic=not args.stochastic,
             env_kwargs=args.env_kwargs,
             max_steps=args.max_steps,
