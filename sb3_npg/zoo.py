@@ -38,7 +38,7 @@ Differences from ``python -m rl_zoo3.<command>``:
 - ``plot_train`` names the run folders it leaves out (no Monitor files, fewer episodes than its ``-w`` window) and
   ``all_plots`` those without ``evaluations.npz`` (trained with ``--eval-freq -1``), an error when none has one;
 - started by the experiment runner, a command ends when the runner does, even by SIGKILL
-  (:mod:`sb3_npg.experiments.lifeline`).
+  (:mod:`sb3_npg.lifeline`).
 """
 
 import os
@@ -57,8 +57,8 @@ from typing import Any, NoReturn
 import rl_zoo3.enjoy
 import rl_zoo3.train
 
+from sb3_npg import lifeline
 from sb3_npg.configs import DEFAULT_CONFIG, ConfigError, check_config_file, config_file
-from sb3_npg.experiments import lifeline
 from sb3_npg.zoo_patches import (
     ALGO,
     no_download,

@@ -739,7 +739,7 @@ def test_a_model_cut_to_a_third_is_reported_as_damaged_and_never_used(table1_out
 HOLD_WATCHING_SITECUSTOMIZE = """
 import os, signal, sys
 if "sb3_npg.zoo" in sys.orig_argv:
-    from sb3_npg.experiments import lifeline
+    from sb3_npg import lifeline
 
     watch = lifeline.watch_parent
 

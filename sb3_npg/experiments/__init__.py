@@ -8,7 +8,7 @@ Ray execution and reports beside the paper's numbers::
 Modules, from the bottom layer up (each imports only from the layers below it):
 
 - :mod:`~sb3_npg.experiments.paper` (the paper's numbers), :mod:`~sb3_npg.experiments.layout` (the results
-  folder's files), :mod:`~sb3_npg.experiments.lifeline` (children that end with the runner),
+  folder's files), :mod:`~sb3_npg.lifeline` (children that end with the runner),
   :mod:`~sb3_npg.experiments.pandas_extra` (the reports' pandas);
 - :mod:`~sb3_npg.experiments.spec` (a run's :class:`RunSpec`, the algorithms, the configs' entries);
 - :mod:`~sb3_npg.experiments.context` (what an evaluation and a report section work on) and

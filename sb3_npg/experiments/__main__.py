@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from sb3_npg.experiments import lifeline
+from sb3_npg import lifeline
 from sb3_npg.experiments.evaluations import EVALUATIONS
 from sb3_npg.experiments.evaluator import add_evaluations, evaluate_run, load_spec
 from sb3_npg.experiments.execution import SAVE_FREQ, RayUnreachable, Stopped, run_local, run_ray, stop_on_signals

@@ -5,7 +5,7 @@ folder holds and how an interrupted run goes on: :mod:`~sb3_npg.experiments.resu
 
 SIGINT, SIGTERM and SIGHUP stop the runner and the trainings it started. A runner that ends otherwise (SIGKILL, a
 crash) takes its trainings and evaluations with it: each watches a pipe from the runner
-(:mod:`sb3_npg.experiments.lifeline`).
+(:mod:`sb3_npg.lifeline`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from sb3_npg.experiments import lifeline
+from sb3_npg import lifeline
 from sb3_npg.experiments.evaluations import get_evaluation
 from sb3_npg.experiments.layout import (
     EVALUATE_LOG,
@@ -162,7 +162,7 @@ def _run_logged(command: Sequence[str], log: Path, env: dict[str, str]) -> int:
     with open(log, "w") as file:
         file.write("$ " + " ".join(command) + "\n")
         file.flush()
-        # The child stops itself when this process ends, even by SIGKILL (see sb3_npg.experiments.lifeline).
+        # The child stops itself when this process ends, even by SIGKILL (see sb3_npg.lifeline).
         process, lifeline_end = lifeline.spawn(command, env, file)
         with _live_lock:
             _live.add(process)
