@@ -7,12 +7,11 @@ back into config values (``--storage ... --study-name ... --trial-id N``).
 
 Two things the zoo's sampler interface cannot express are handled with :class:`sb3_npg.zoo.ExperimentManager`:
 the sampled observation normalization (a property of the env, not of the model) and the config's policy, which
-decides whether ``n_features`` is searched and whose ``policy_kwargs`` the sampled ones extend. The manager opens
-a :func:`search_context` around each trial; the sampler reads the config from it and leaves the normalization in
-it, for the manager's ``create_envs``. Contexts are per thread, so ``--n-jobs > 1`` is safe.
+decides what of its own is searched (its ``search_space``) and whose ``policy_kwargs`` the sampled ones extend. The
+manager opens a :func:`search_context` around each trial; the sampler reads the config from it and leaves the
+normalization in it, for the manager's ``create_envs``. Contexts are per thread, so ``--n-jobs > 1`` is safe.
 """
 
-import inspect
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -20,6 +19,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import optuna
+
+from sb3_npg.policies import POLICY_ALIASES, NPGPolicy
 
 # Normalization choices, written as the zoo's own ``normalize`` config values: "policy" is NPG's own (no VecNormalize,
 # the policy keeps the statistics), "none" raw observations (the policy's normalization turned off too).
@@ -29,7 +30,16 @@ NORMALIZATION: dict[str, bool | str] = {
     "obs": "{'norm_obs': True, 'norm_reward': False}",
     "obs_and_reward": True,
 }
-N_FEATURES = [100, 250, 500, 1000]
+#: The searched parameters that are NPG's own or the env's; the others are the policy's (:func:`policy_search_space`).
+NPG_SEARCH_SPACE = (
+    "delta",
+    "cg_max_steps",
+    "one_minus_gamma",
+    "one_minus_gae_lambda",
+    "n_steps_pow",
+    "log_std_init",
+    "normalization",
+)
 
 
 @dataclass
@@ -70,21 +80,22 @@ def current_context() -> SearchContext | None:
     return getattr(_local, "context", None)
 
 
-def _searches_n_features(policy: Any) -> bool:
-    """:return: whether the config's policy (a name of ``NPG.policy_aliases`` or a class) takes ``n_features``"""
-    from sb3_npg.npg import NPG
-
-    policy_class = NPG.policy_aliases.get(policy) if isinstance(policy, str) else policy
-    if not isinstance(policy_class, type):
-        return False
-    return "n_features" in inspect.signature(policy_class.__init__).parameters
+def policy_search_space(policy: Any) -> dict[str, list[Any]]:
+    """
+    :param policy: the config's policy, a registered alias (``sb3_npg.policies.POLICY_ALIASES``) or a class
+    :return: the choices of the policy's own keyword arguments to search (``RFFPolicy``: ``n_features``)
+    """
+    policy_class = POLICY_ALIASES.get(policy) if isinstance(policy, str) else policy
+    if not (isinstance(policy_class, type) and issubclass(policy_class, NPGPolicy)):
+        return {}
+    return policy_class.search_space
 
 
 def sample_npg_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """
     Sample NPG hyperparameters: the normalized step ``delta``, CG steps, ``gamma``, GAE ``lambda``, ``n_steps``,
-    initial log-std, observation normalization and, for a policy that takes ``n_features`` (``RFFPolicy``), the
-    number of features.
+    initial log-std, observation normalization and the policy's own search space (:func:`policy_search_space`;
+    ``RFFPolicy``: the number of features).
 
     :param trial: the Optuna trial
     :param n_actions: action dimension (unused)
@@ -101,8 +112,8 @@ def sample_npg_params(trial: optuna.Trial, n_actions: int, n_envs: int, addition
     n_steps_pow = trial.suggest_int("n_steps_pow", 8, 14)
     trial.suggest_float("log_std_init", -2.0, 0.5)
     trial.suggest_categorical("normalization", list(NORMALIZATION))
-    if _searches_n_features(base.get("policy", "")):
-        trial.suggest_categorical("n_features", N_FEATURES)
+    for name, choices in policy_search_space(base.get("policy", "")).items():
+        trial.suggest_categorical(name, choices)
 
     trial.set_user_attr("gamma", 1 - one_minus_gamma)
     trial.set_user_attr("n_steps", 2**n_steps_pow)
@@ -127,8 +138,7 @@ def convert_npg_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     policy_kwargs: dict[str, Any] = {"log_std_init": sampled_params["log_std_init"]}
     if sampled_params["normalization"] == "none":
         policy_kwargs["normalize_observations"] = False
-    if "n_features" in sampled_params:
-        policy_kwargs["n_features"] = sampled_params["n_features"]
+    policy_kwargs.update({name: value for name, value in sampled_params.items() if name not in NPG_SEARCH_SPACE})
     return {
         "delta": sampled_params["delta"],
         "cg_max_steps": sampled_params["cg_max_steps"],

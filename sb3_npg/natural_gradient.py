@@ -10,6 +10,21 @@ from torch.func import jvp, vjp
 
 Params = dict[str, th.Tensor]
 
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:
+    """:return: per-sample log-density of a diagonal Gaussian, summed over action dimensions, shape (N,)."""
+    z = (actions - mean) * th.exp(-log_std)
+    return (-0.5 * z * z - log_std - 0.5 * LOG_2PI).sum(dim=-1)
+
+
+def gaussian_kl(mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Tensor, log_std_q: th.Tensor) -> th.Tensor:
+    """:return: per-sample ``KL(p || q)`` between diagonal Gaussians, shape (N,)."""
+    var_ratio = th.exp(2.0 * (log_std_p - log_std_q))
+    mean_term = ((mean_p - mean_q) * th.exp(-log_std_q)) ** 2
+    return 0.5 * (var_ratio + mean_term - 1.0 - 2.0 * (log_std_p - log_std_q)).sum(dim=-1)
+
 
 def flatten(tensors: Params) -> th.Tensor:
     """:return: the tensors of a parameter dict concatenated into one flat vector (dict order)."""
@@ -253,3 +268,61 @@ def backtracking_line_search(
             return fraction
         fraction *= LINE_SEARCH_SHRINK
     return None
+
+
+def surrogate_and_kl(
+    mean_and_log_std: Callable[[Params], tuple[th.Tensor, th.Tensor]],
+    params: Params,
+    update: th.Tensor,
+    actions: th.Tensor,
+    advantages: th.Tensor,
+    old_mean: th.Tensor,
+    old_log_std: th.Tensor,
+) -> Callable[[float], tuple[float, float]]:
+    """
+    The test :func:`backtracking_line_search` applies to a Gaussian policy's step.
+
+    :param mean_and_log_std: maps a parameter dict to the Gaussian's mean and log-std on the batch
+    :param params: the current parameters
+    :param update: the full step, a flat vector (:attr:`NaturalStep.update`)
+    :param actions: the batch's actions
+    :param advantages: their advantages
+    :param old_mean: the mean before the step
+    :param old_log_std: the log-std before the step
+    :return: a map from a fraction of the step to the importance-weighted surrogate's improvement
+        ``mean(A * pi_new / pi_old) - mean(A)`` and the mean KL after that fraction of the step
+    """
+    old_log_prob = gaussian_log_prob(actions, old_mean, old_log_std)
+    full_update = unflatten(update, params)
+
+    def improvement_and_kl(fraction: float) -> tuple[float, float]:
+        candidate = {name: value + fraction * full_update[name] for name, value in params.items()}
+        with th.no_grad():
+            new_mean, new_log_std = mean_and_log_std(candidate)
+            ratio = th.exp(gaussian_log_prob(actions, new_mean, new_log_std) - old_log_prob)
+            improvement = (ratio * advantages).mean() - advantages.mean()
+            kl = gaussian_kl(old_mean, old_log_std, new_mean, new_log_std).mean()
+        return float(improvement), float(kl)
+
+    return improvement_and_kl
+
+
+def gradient_agreement(fisher: FisherProducts, advantages: th.Tensor, gradient: th.Tensor) -> float | None:
+    """
+    The cosine between the policy gradients of the batch's first and second half, a measure of the gradient's
+    signal against its sampling noise (near 1: the batch agrees on the direction; near 0: the step follows noise).
+    One extra product: the halves' sums make ``N * gradient``.
+
+    :param fisher: the batch's Fisher products
+    :param advantages: the batch's advantages
+    :param gradient: the batch's policy gradient, ``J^T advantages / N``
+    :return: the cosine, or None for a batch of one sample
+    """
+    half = advantages.shape[0] // 2
+    if half == 0:
+        return None
+    first_half = advantages.clone()
+    first_half[half:] = 0.0
+    first_gradient = fisher.transpose_product(first_half)
+    second_gradient = gradient * fisher.n_samples - first_gradient
+    return th.nn.functional.cosine_similarity(first_gradient, second_gradient, dim=0).item()

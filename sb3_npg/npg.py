@@ -4,7 +4,6 @@ import copy
 import functools
 import inspect
 import math
-import zipfile
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -23,37 +22,24 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch.func import functional_call
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
-from sb3_npg import sampling
+from sb3_npg import rollout
+from sb3_npg.batch import evaluate_batch, fill_buffer
+from sb3_npg.hyperparameters import HYPERPARAMETER_RULES, check_hyperparameters, is_int, scheduled_delta
+from sb3_npg.model_files import check_model_file
 from sb3_npg.natural_gradient import (
-    AnalyticGaussianFisher,
-    EmpiricalFisher,
-    FisherProducts,
-    LinearGaussianAnalyticFisher,
-    LinearGaussianFisher,
-    NaturalStep,
     backtracking_line_search,
+    gaussian_kl,
+    gradient_agreement,
     natural_gradient_step,
-    unflatten,
+    surrogate_and_kl,
 )
-from sb3_npg.normalization import ObservationNormalizer
-from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
-from sb3_npg.sampling import (
-    Sampler,
-    SampleRequest,
-    Segment,
-    SegmentVecEnv,
-    check_sampler_kwargs,
-    concatenate,
-    env_recipes,
-    make_sampler,
-    merge_statistics,
-    record_episodes,
-)
+from sb3_npg.policies import POLICY_ALIASES, NPGPolicy
+from sb3_npg.rollout import Segment, SegmentVecEnv
+from sb3_npg.sampling import Sampler, WorkerCollector, check_worker_envs
 from sb3_npg.sanitize import NonFiniteGuard
 from sb3_npg.value_functions import epoch_permutations, fit_least_squares, fit_regression
 
 SelfNPG = TypeVar("SelfNPG", bound="NPG")
-FISHER_ESTIMATORS = ("empirical", "analytic")
 
 
 class NPG(OnPolicyAlgorithm):
@@ -151,11 +137,7 @@ class NPG(OnPolicyAlgorithm):
     with the next batch's rollout, in the same log line as before.
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
-        "LinearPolicy": LinearPolicy,
-        "RFFPolicy": RFFPolicy,
-        "MlpPolicy": MlpPolicy,
-    }
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = POLICY_ALIASES  # type: ignore[assignment]
     policy: NPGPolicy
 
     def __init__(
@@ -193,33 +175,8 @@ class NPG(OnPolicyAlgorithm):
             raise ValueError(
                 f"NPG: policy must be one of {sorted(self.policy_aliases)} or an NPGPolicy subclass, got {policy!r}"
             )
-        if rollout_buffer_class is not None and not (
-            isinstance(rollout_buffer_class, type) and issubclass(rollout_buffer_class, RolloutBuffer)
-        ):
-            raise ValueError(
-                f"NPG: rollout_buffer_class must be SB3's RolloutBuffer or a subclass of it (NPG needs Box "
-                f"observations and fills the buffer's arrays), got {rollout_buffer_class!r}"
-            )
-        if seed is not None and not _is_int(seed):
-            raise ValueError(f"NPG: seed must be an integer or None, got {seed!r}")
-        _check_hyperparameters(
-            learning_rate=learning_rate,
-            delta=delta,
-            cg_max_steps=cg_max_steps,
-            cg_damping=cg_damping,
-            fisher=fisher,
-            fixed_step_size=fixed_step_size,
-            line_search_max_iter=line_search_max_iter,
-            gamma=gamma,
-            gae_lambda=gae_lambda,
-            n_steps=n_steps,
-            normalize_advantage=normalize_advantage,
-            n_critic_updates=n_critic_updates,
-            batch_size=batch_size,
-            vf_ridge=vf_ridge,
-            n_workers=n_workers,
-            sampler_kwargs=sampler_kwargs,
-        )
+        arguments = locals()
+        check_hyperparameters({name: arguments[name] for name in HYPERPARAMETER_RULES})
         super().__init__(
             policy,
             env,
@@ -261,10 +218,9 @@ class NPG(OnPolicyAlgorithm):
         self.vf_ridge = vf_ridge
         self.n_workers = n_workers
         self.sampler_kwargs = dict(sampler_kwargs or {})
-        self._sampler: Sampler | None = None
+        self._workers = WorkerCollector()
         self._value_fitter: ThreadPoolExecutor | None = None
         self._pending_value_fit: Future[float] | None = None
-        self._pending_ignores_observations = False
         self.n_sampler_starts = 0  # saved: a continued training's workers draw new seeds
         self.n_episodes = 0
         self._batch_in_statistics = True  # whether the last batch is already in the observation statistics
@@ -287,9 +243,9 @@ class NPG(OnPolicyAlgorithm):
             )
         super()._setup_model()
         if not isinstance(self.policy, NPGPolicy):
-            raise ValueError(f"NPG needs an NPGPolicy (LinearPolicy, RFFPolicy, MlpPolicy), got {type(self.policy)}")
-        if self.parallel_sampling:
-            self._check_parallel_sampling()
+            raise ValueError(f"NPG needs an NPGPolicy ({', '.join(self.policy_aliases)}), got {type(self.policy)}")
+        if self.parallel_sampling and self.env is not None:
+            check_worker_envs(self.env, self.n_workers)
 
     # -- parallel sampling (see sb3_npg.sampling) ---------------------------------------------------------------
 
@@ -298,19 +254,8 @@ class NPG(OnPolicyAlgorithm):
         """Whether rollouts are sampled by workers (``n_workers > 1`` or a ``ray_address``)."""
         return self.n_workers > 1 or self.sampler_kwargs.get("ray_address") is not None
 
-    def _check_parallel_sampling(self) -> None:
-        if self.env is None:
-            return
-        if self.env.num_envs < self.n_workers:
-            raise ValueError(
-                f"NPG(n_workers={self.n_workers}) needs at least as many env copies, got n_envs={self.env.num_envs}: "
-                "each worker steps whole copies (e.g. make_vec_env(id, n_envs=n_workers) with n_steps divided by "
-                "n_workers keeps the batch)"
-            )
-        env_recipes(self.env)  # raises if a worker cannot rebuild the env
-
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_sampler", "_value_fitter", "_pending_value_fit"]
+        return [*super()._excluded_save_params(), "_workers", "_value_fitter", "_pending_value_fit"]
 
     def start_sampler(self) -> Sampler:
         """
@@ -319,97 +264,25 @@ class NPG(OnPolicyAlgorithm):
 
         :return: the sampler
         """
-        if self._sampler is None:
+        if self._workers.sampler is None:
             assert self.env is not None
-            self._check_parallel_sampling()
-            self._sampler = make_sampler(
-                env_recipes(self.env), self.n_workers, self.seed, self.n_sampler_starts, **self.sampler_kwargs
-            )
+            recipes = check_worker_envs(self.env, self.n_workers)
+            self._workers.start(recipes, self.n_workers, self.seed, self.n_sampler_starts, **self.sampler_kwargs)
             self.n_sampler_starts += 1
             self._last_episode_starts = np.ones(self.env.num_envs, dtype=bool)  # the workers' copies start anew
-        return self._sampler
+        assert self._workers.sampler is not None
+        return self._workers.sampler
 
     def close_sampler(self) -> None:
         """Stop the sampling workers, if any (``learn`` does it when it returns or raises)."""
-        if self._sampler is not None:
-            sampler, self._sampler = self._sampler, None
-            sampler.close()
-
-    def _collect_sampled_rollouts(
-        self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer, n_rollout_steps: int
-    ) -> bool:
-        """:meth:`collect_rollouts` with workers (see the class docstring)."""
-        self._last_obs = self.non_finite.start_rollout(env, self._last_obs)  # checks the VecNormalize statistics
-        sampler = self.start_sampler()
-        self.policy.set_training_mode(False)
-        rollout_buffer.reset()
-        callback.on_rollout_start()
-        if sampler.pending is None or sampler.pending.n_steps != n_rollout_steps:
-            if sampler.pending is not None:
-                sampler.receive()  # requested for another rollout length: not this batch
-            self._submit_rollout(n_rollout_steps)
-        request, ignores_observations = sampler.pending, self._pending_ignores_observations
-        assert request is not None
-        segments = sampler.receive()
-        batch = concatenate(segments)
-        vec_normalize = self._vec_normalize_env
-        frozen = request.normalizer
-
-        rewards = batch.rewards
-        if vec_normalize is not None:
-            rewards = merge_statistics(vec_normalize, segments, batch)
-        # The observations the policy acted on; where it ignored them (W = 0: the first batch), normalized with the
-        # merged statistics instead, so that a fresh VecNormalize does not leave the first batch unnormalized (the RFF
-        # bandwidth is estimated on it). Same log-likelihoods either way.
-        normalize = frozen
-        if ignores_observations and frozen is not None:
-            normalize = ObservationNormalizer.of(vec_normalize)
-
-        def observations_of(raw: np.ndarray) -> np.ndarray:
-            flat = raw.reshape(-1, *raw.shape[2:]) if raw.ndim > 1 else raw[None]
-            return self.non_finite.repair(flat if normalize is None else normalize(flat)).reshape(raw.shape)
-
-        observations = observations_of(batch.observations)
-        infos_by_step: dict[int, list[tuple[int, dict[str, Any]]]] = {}
-        for step, index, info in batch.done_infos:
-            if info.get("terminal_observation") is not None:
-                info["terminal_observation"] = observations_of(info["terminal_observation"])
-            infos_by_step.setdefault(step, []).append((index, info))
-
-        # The callbacks see the batch step by step, as in one process, once it has arrived.
-        n_envs = env.num_envs
-        for step in range(n_rollout_steps):
-            infos: list[dict[str, Any]] = [{} for _ in range(n_envs)]
-            for index, info in infos_by_step.get(step, ()):
-                infos[index] = info
-            new_obs, dones = observations[step + 1], batch.dones[step]
-            if not self._after_step(
-                env, callback, rollout_buffer, step, batch.actions[step], new_obs, rewards[step], dones, infos
-            ):
-                return False
-            if step in infos_by_step:
-                record_episodes(env, infos_by_step[step])
-        return self._store_batch(callback, rollout_buffer, batch, observations, rewards)
+        self._workers.close()
 
     def _submit_rollout(self, n_rollout_steps: int) -> None:
         """Send the current policy and VecNormalize statistics to the workers, which start sampling at once."""
-        assert self._sampler is not None
-        vec_normalize = self._vec_normalize_env
-        updating = vec_normalize is not None and vec_normalize.training
-        frozen = ObservationNormalizer.of(vec_normalize)
         mean_action = self.policy.numpy_mean_action()
-        assert mean_action is not None
-        self._pending_ignores_observations = self.policy.mean_ignores_observations()
-        self._sampler.submit(
-            SampleRequest(
-                mean_action=mean_action,
-                std=np.exp(self.policy.actor.log_std.detach().cpu().numpy()),
-                normalizer=frozen,
-                n_steps=n_rollout_steps,
-                observation_moments=updating and frozen is not None,
-                return_gamma=vec_normalize.gamma if updating else None,
-            )
-        )
+        std = np.exp(self.policy.actor.log_std.detach().cpu().numpy())
+        ignores = self.policy.mean_ignores_observations()
+        self._workers.submit(mean_action, std, ignores, self._vec_normalize_env, n_rollout_steps)
 
     # -- rollouts ---------------------------------------------------------------------------------------------
 
@@ -424,12 +297,12 @@ class NPG(OnPolicyAlgorithm):
         Fill ``rollout_buffer`` with ``n_rollout_steps`` steps of every env.
 
         The actions come from a NumPy copy of the policy (:meth:`NPGPolicy.numpy_mean_action`) and the exploration
-        noise is drawn for the whole rollout at once, in :func:`~sb3_npg.sampling.rollout_segment`, the loop that the
+        noise is drawn for the whole rollout at once, in :func:`~sb3_npg.rollout.rollout_segment`, the loop that the
         sampling workers run too; values, log-likelihoods and the timeout bootstrap ``r += gamma V(s_terminal)`` are
         computed in one batch after the rollout (the policy does not change during a rollout), so no PyTorch call
         happens per step for linear-head policies. A ``DummyVecEnv`` itself (what ``make_vec_env`` and
         ``NPG(policy, "env-id")`` build) is stepped without its per-step copies of observations and infos
-        (:meth:`~sb3_npg.sampling.SegmentVecEnv.sharing`): the same batch, and the same values in the callbacks'
+        (:meth:`~sb3_npg.rollout.SegmentVecEnv.sharing`): the same batch, and the same values in the callbacks'
         ``locals``, whose ``new_obs`` is the rollout's own copy and whose ``infos`` are the envs' dicts.
 
         :param env: the training environment
@@ -438,10 +311,20 @@ class NPG(OnPolicyAlgorithm):
         :param n_rollout_steps: steps per environment
         :return: False if a callback stopped the training
         """
-        if self.parallel_sampling:
-            return self._collect_sampled_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         assert self._last_obs is not None, "No previous observation was provided"
         self._last_obs = self.non_finite.start_rollout(env, self._last_obs)  # see sb3_npg.sanitize
+        on_step = functools.partial(self._after_step, env, callback, rollout_buffer)
+        if self.parallel_sampling:  # see the class docstring
+            self.start_sampler()
+            self.policy.set_training_mode(False)
+            rollout_buffer.reset()
+            callback.on_rollout_start()
+            if not self._workers.pending_for(n_rollout_steps):
+                self._submit_rollout(n_rollout_steps)
+            arrived = self._workers.receive(self._vec_normalize_env, self.non_finite.repair)
+            if not arrived.replay(env, on_step):
+                return False
+            return self._store_batch(callback, rollout_buffer, arrived.segment, arrived.observations, arrived.rewards)
         mean_action = self.policy.numpy_mean_action()
         self.policy.set_training_mode(False)
         rollout_buffer.reset()
@@ -450,13 +333,11 @@ class NPG(OnPolicyAlgorithm):
         std = np.exp(self.policy.actor.log_std.detach().cpu().numpy())
         # One draw of the whole rollout's noise from the seeded PyTorch generator: reproducible and cheap.
         noise = th.randn(n_rollout_steps, env.num_envs, std.shape[0]).numpy() * std
-
         # A DummyVecEnv itself (make_vec_env's, the default) is stepped without its per-step copies, which the loop
         # does not need (see SegmentVecEnv); any other VecEnv (VecNormalize, a subclass, SubprocVecEnv) as it steps.
         stepped = SegmentVecEnv.sharing(env) if type(env) is DummyVecEnv else env
-        on_step = functools.partial(self._after_step, env, callback, rollout_buffer)
         # Looked up on its module, as the workers do: a changed loop reaches both.
-        batch = sampling.rollout_segment(
+        batch = rollout.rollout_segment(
             stepped, self._last_obs, mean_action, noise, on_step=on_step, repair=self.non_finite.repair
         )
         if batch is None:
@@ -511,8 +392,8 @@ class NPG(OnPolicyAlgorithm):
         rewards: np.ndarray,
     ) -> bool:
         """
-        Build the batch, the one way it is built: the segment into ``rollout_buffer``, the values and
-        log-likelihoods, the timeout bootstrap, GAE; then the callback's ``on_rollout_end``.
+        Build the batch, the one way it is built (:mod:`sb3_npg.batch`): the segment into ``rollout_buffer``, the
+        values and log-likelihoods, the timeout bootstrap, GAE; then the callback's ``on_rollout_end``.
 
         :param callback: the training's callback
         :param rollout_buffer: the buffer to fill
@@ -521,62 +402,37 @@ class NPG(OnPolicyAlgorithm):
         :param rewards: the rewards to store (normalized where ``VecNormalize`` normalizes them)
         :return: True
         """
-        n_rollout_steps = batch.actions.shape[0]
-        rollout_buffer.observations[:] = observations[:-1].reshape(rollout_buffer.observations.shape)
-        rollout_buffer.actions[:] = batch.actions
-        rollout_buffer.rewards[:] = rewards
-        rollout_buffer.episode_starts[0] = self._last_episode_starts
-        rollout_buffer.episode_starts[1:] = batch.dones[:-1]
-        terminal_steps = [
-            (step, index, info["terminal_observation"])
-            for step, index, info in batch.done_infos
-            if info.get("terminal_observation") is not None and info.get("TimeLimit.truncated", False)
-        ]
+        terminal_steps = fill_buffer(rollout_buffer, batch, observations, rewards, self._last_episode_starts)
         self._last_obs = observations[-1]
         self._last_episode_starts = batch.dones[-1]
-        rollout_buffer.pos, rollout_buffer.full = n_rollout_steps, True
-        self._evaluate_rollout(rollout_buffer, terminal_steps)
-        with th.no_grad():
-            last_values = self.policy.predict_values(self.policy.obs_to_tensor(self._last_obs)[0])
-        compute_returns_and_advantage(rollout_buffer, last_values, batch.dones[-1])
+        self.finish_value_fit()  # the values need the value function fitted on the previous batch
+        self._fit_policy_inputs(rollout_buffer)
+        evaluate_batch(self.policy, rollout_buffer, terminal_steps, self._last_obs, batch.dones[-1], self.gamma)
         self.logger.record("time/episodes", self.n_episodes)
         callback.update_locals({"rollout_buffer": rollout_buffer, "dones": batch.dones[-1]})
         callback.on_rollout_end()
         return True
+
+    def _fit_policy_inputs(self, rollout_buffer: RolloutBuffer) -> None:
+        """
+        A policy that ignored the observations (W = 0: the first batch) gets its normalization statistics from this
+        batch before anything is computed on it, so that its feature map is fitted on what it will see; the others
+        after their step (see train), so that the step uses the statistics they acted with.
+        """
+        observations = rollout_buffer.observations.reshape(rollout_buffer.rewards.size, -1)
+        self._batch_in_statistics = self.policy.mean_ignores_observations()
+        if self._batch_in_statistics:
+            self.policy.update_observation_statistics(observations)
+        if self.policy.needs_feature_fit:
+            self.policy.fit_actor_features(th.as_tensor(observations))
+            if self.verbose >= 1:
+                print(f"{type(self.policy.actor_features).__name__} fitted on the first rollout")
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
         """Also count finished episodes (``time/episodes``, the x-axis of the paper's Table 2)."""
         super()._update_info_buffer(infos, dones)
         if dones is not None:
             self.n_episodes += int(np.sum(dones))
-
-    def _evaluate_rollout(
-        self, rollout_buffer: RolloutBuffer, terminal_steps: list[tuple[int, int, np.ndarray]]
-    ) -> None:
-        """Batch-compute values and log-likelihoods of a NumPy rollout; bootstrap the truncated episodes."""
-        self.finish_value_fit()  # the values need the value function fitted on the previous batch
-        n_rollout_steps, n_envs = rollout_buffer.rewards.shape
-        observations = th.as_tensor(rollout_buffer.observations.reshape(n_rollout_steps * n_envs, -1))
-        actions = th.as_tensor(rollout_buffer.actions.reshape(n_rollout_steps * n_envs, -1))
-        # A policy that ignored the observations (W = 0: the first batch) gets its normalization statistics from this
-        # batch before anything is computed on it, so that its feature map is fitted on what it will see; the others
-        # after their step (see train), so that the step uses the statistics they acted with.
-        self._batch_in_statistics = self.policy.mean_ignores_observations()
-        if self._batch_in_statistics:
-            self.policy.update_observation_statistics(rollout_buffer.observations.reshape(n_rollout_steps * n_envs, -1))
-        if self.policy.needs_feature_fit:
-            self.policy.fit_actor_features(observations)
-            if self.verbose >= 1:
-                print(f"{type(self.policy.actor_features).__name__} fitted on the first rollout")
-        with th.no_grad():
-            values, log_probs, _ = self.policy.evaluate_actions(observations, actions)
-            rollout_buffer.values[:] = values.reshape(n_rollout_steps, n_envs).numpy()
-            rollout_buffer.log_probs[:] = log_probs.reshape(n_rollout_steps, n_envs).numpy()
-            if terminal_steps:
-                terminal_obs = th.as_tensor(np.stack([obs for _, _, obs in terminal_steps]), dtype=th.float32)
-                terminal_values = self.policy.predict_values(terminal_obs).flatten().numpy()
-                for (step, idx, _), value in zip(terminal_steps, terminal_values, strict=True):
-                    rollout_buffer.rewards[step, idx] += self.gamma * value
 
     # -- the update ---------------------------------------------------------------------------------------------
 
@@ -598,7 +454,7 @@ class NPG(OnPolicyAlgorithm):
                 self.rollout_buffer.observations.reshape(observations.shape[0], -1)
             )
             self._batch_in_statistics = True
-        if self._sampler is not None and self._sampler.pending is None and self.num_timesteps < self._total_timesteps:
+        if self._workers.idle and self.num_timesteps < self._total_timesteps:
             # The next batch needs only the new policy: the workers sample it while the value function is fitted.
             self._submit_rollout(self.n_steps)
         fit_value_function = self._value_fit(observations, returns)
@@ -622,28 +478,25 @@ class NPG(OnPolicyAlgorithm):
             features = self.policy.actor_inputs(observations)
             old_mean, old_log_std = actor(features)
         params = {name: param.detach() for name, param in actor.named_parameters()}
-
-        def mean_and_log_std(params: dict[str, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
-            return functional_call(actor, params, (features,))
-
-        def log_likelihood(params: dict[str, th.Tensor]) -> th.Tensor:
-            return gaussian_log_prob(actions, *mean_and_log_std(params))
-
-        fisher: FisherProducts
-        analytic = self.fisher == "analytic"
-        if actor.is_linear:
-            linear_fisher = LinearGaussianAnalyticFisher if analytic else LinearGaussianFisher
-            fisher = linear_fisher(features, actions, params, actor.linear_head_roles, damping=self.cg_damping)
-        elif analytic:
-            fisher = AnalyticGaussianFisher(log_likelihood, mean_and_log_std, params, damping=self.cg_damping)
-        else:
-            fisher = EmpiricalFisher(log_likelihood, params, damping=self.cg_damping)
+        fisher = actor.fisher_products(features, actions, self.fisher, self.cg_damping)
         gradient = fisher.transpose_product(advantages / fisher.n_samples)
-        self._record_gradient_agreement(fisher, advantages, gradient)
-        delta = self._current_delta()
+        agreement = gradient_agreement(fisher, advantages, gradient)
+        if agreement is not None:
+            self.logger.record("train/grad_agreement", agreement)
+        delta = scheduled_delta(self.delta, self._current_progress_remaining)
         step = natural_gradient_step(fisher, gradient, delta, self.cg_max_steps, self.fixed_step_size)
         if self.line_search_max_iter > 0 and not step.skipped:
-            self._line_search(step, delta, params, mean_and_log_std, actions, advantages, old_mean, old_log_std)
+            # TRPO's check of the step: the first fraction that improves the surrogate within the trust region.
+            def mean_and_log_std(params: dict[str, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
+                return functional_call(actor, params, (features,))
+
+            test = surrogate_and_kl(mean_and_log_std, params, step.update, actions, advantages, old_mean, old_log_std)
+            fraction = backtracking_line_search(test, delta, self.line_search_max_iter)
+            self.logger.record("train/line_search_fraction", 0.0 if fraction is None else fraction)
+            if fraction is None:
+                step.skipped, step.reason = True, "no fraction of the step improved the surrogate in the trust region"
+            else:
+                step.step_size *= fraction
 
         old_vector = parameters_to_vector(actor.parameters()).detach()
         new_vector = old_vector + step.update
@@ -666,72 +519,6 @@ class NPG(OnPolicyAlgorithm):
         self.logger.record("train/natural_grad_norm", step.direction.norm().item())
         self.logger.record("train/std", th.exp(actor.log_std).mean().item())
         self.logger.record("train/skipped_steps", self.n_skipped_steps)
-
-    def _current_delta(self) -> float:
-        """
-        :return: this iteration's ``delta``: the number, or the schedule's value at the current remaining progress
-        :raises ValueError: if the schedule gives a negative or non-finite value (0, the end of a linear schedule,
-            is a step of size 0)
-        """
-        if not callable(self.delta):
-            return float(self.delta)
-        value = self.delta(self._current_progress_remaining)
-        if not (_is_number(value) and math.isfinite(value) and value >= 0):
-            raise ValueError(
-                f"NPG: the delta schedule {self.delta!r} gave {value!r} at remaining progress "
-                f"{self._current_progress_remaining:.3f}; it must give a number >= 0"
-            )
-        return float(value)
-
-    def _line_search(
-        self,
-        step: NaturalStep,
-        delta: float,
-        params: dict[str, th.Tensor],
-        mean_and_log_std: Callable[[dict[str, th.Tensor]], tuple[th.Tensor, th.Tensor]],
-        actions: th.Tensor,
-        advantages: th.Tensor,
-        old_mean: th.Tensor,
-        old_log_std: th.Tensor,
-    ) -> None:
-        """
-        Shrink ``step`` to the fraction that :func:`backtracking_line_search` accepts (a mean KL of at most
-        ``delta``), or mark it skipped.
-        """
-        old_log_prob = gaussian_log_prob(actions, old_mean, old_log_std)
-        full_update = unflatten(step.update, params)
-
-        def improvement_and_kl(fraction: float) -> tuple[float, float]:
-            candidate = {name: value + fraction * full_update[name] for name, value in params.items()}
-            with th.no_grad():
-                new_mean, new_log_std = mean_and_log_std(candidate)
-                ratio = th.exp(gaussian_log_prob(actions, new_mean, new_log_std) - old_log_prob)
-                improvement = (ratio * advantages).mean() - advantages.mean()
-                kl = gaussian_kl(old_mean, old_log_std, new_mean, new_log_std).mean()
-            return float(improvement), float(kl)
-
-        fraction = backtracking_line_search(improvement_and_kl, delta, self.line_search_max_iter)
-        self.logger.record("train/line_search_fraction", 0.0 if fraction is None else fraction)
-        if fraction is None:
-            step.skipped, step.reason = True, "no fraction of the step improved the surrogate within the trust region"
-        else:
-            step.step_size *= fraction
-
-    def _record_gradient_agreement(self, fisher: FisherProducts, advantages: th.Tensor, gradient: th.Tensor) -> None:
-        """
-        Log ``train/grad_agreement``: the cosine between the policy gradients of the batch's first and second
-        half, a measure of the gradient's signal against its sampling noise (near 1: the batch agrees on the
-        direction; near 0: the step follows noise). One extra product: the halves' sums make ``N * gradient``.
-        """
-        half = advantages.shape[0] // 2
-        if half == 0:
-            return
-        first_half = advantages.clone()
-        first_half[half:] = 0.0
-        first_gradient = fisher.transpose_product(first_half)
-        second_gradient = gradient * fisher.n_samples - first_gradient
-        cosine = th.nn.functional.cosine_similarity(first_gradient, second_gradient, dim=0).item()
-        self.logger.record("train/grad_agreement", cosine)
 
     def _value_fit(self, observations: th.Tensor, returns: th.Tensor) -> Callable[[], float]:
         """
@@ -783,7 +570,7 @@ class NPG(OnPolicyAlgorithm):
         integral_float = isinstance(total_timesteps, float) and math.isfinite(total_timesteps)
         if integral_float and total_timesteps.is_integer():
             total_timesteps = int(total_timesteps)
-        if not (_is_int(total_timesteps) and total_timesteps >= 1):
+        if not (is_int(total_timesteps) and total_timesteps >= 1):
             raise ValueError(f"NPG.learn: total_timesteps must be a positive integer, got {total_timesteps!r}")
         try:
             return super().learn(
@@ -861,7 +648,7 @@ class NPG(OnPolicyAlgorithm):
         :param kwargs: attributes to set on the loaded model
         :return: the model
         """
-        _check_model_file(path)
+        check_model_file(path)
         settable = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env", "_init_setup_model"}
         unknown = sorted(set(kwargs) - settable)
         if unknown:
@@ -880,7 +667,7 @@ class NPG(OnPolicyAlgorithm):
             raise
         except Exception as error:  # a damaged member (data, policy.pth) surfaces as any of pickle/json/torch errors
             raise ValueError(f"NPG.load: cannot read the model in {path}: {type(error).__name__}: {error}") from error
-        _check_hyperparameters(**{name: getattr(model, name) for name in HYPERPARAMETER_RULES})
+        check_hyperparameters({name: getattr(model, name) for name in HYPERPARAMETER_RULES})
         return model
 
     def get_parameters(self) -> dict[str, dict]:
@@ -901,7 +688,7 @@ class NPG(OnPolicyAlgorithm):
         :param exact_match: every module's parameters must be given
         :param device: PyTorch device
         """
-        _check_model_file(load_path_or_dict)
+        check_model_file(load_path_or_dict)
         self.finish_value_fit()
         previous = copy.deepcopy(self.get_parameters())  # the state dicts share the live tensors
         super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
@@ -909,111 +696,3 @@ class NPG(OnPolicyAlgorithm):
         if problems:
             super().set_parameters(previous, exact_match=True, device=device)
             raise ValueError(f"NPG.set_parameters: {'; '.join(problems)}; parameters left unchanged")
-
-
-def compute_returns_and_advantage(rollout_buffer: RolloutBuffer, last_values: th.Tensor, dones: np.ndarray) -> None:
-    """
-    ``RolloutBuffer.compute_returns_and_advantage`` (GAE, then ``returns = advantages + values``), with the same
-    float32 numbers, bit for bit (tested), about ten times faster.
-
-    Why by hand: SB3's loop runs about eight NumPy operations per step on arrays of ``n_envs`` values, a few percent
-    of a Hopper-v5 rollout. Here everything but the recursion is computed for the whole batch at once (elementwise:
-    the same roundings as step by step), and the recursion ``A_t = delta_t + gamma lambda (1 - done_t) A_{t+1}`` runs
-    on float32 scalars, the arithmetic of SB3's float32 arrays. A ``gamma`` or ``gae_lambda`` that is not a Python
-    number (a NumPy float64 makes SB3 compute in float64), and a buffer class with its own
-    ``compute_returns_and_advantage``, are left to the buffer's.
-
-    :param rollout_buffer: the full buffer (``rewards``, ``values``, ``episode_starts``; its ``gamma``, ``gae_lambda``)
-    :param last_values: the values of the observations after the last step, one per env copy
-    :param dones: whether the last step ended an episode, one per env copy
-    """
-    gamma, gae_lambda = rollout_buffer.gamma, rollout_buffer.gae_lambda
-    overridden = type(rollout_buffer).compute_returns_and_advantage is not RolloutBuffer.compute_returns_and_advantage
-    if overridden or not (type(gamma) in (int, float) and type(gae_lambda) in (int, float)):
-        rollout_buffer.compute_returns_and_advantage(last_values=last_values, dones=dones)
-        return
-    values, rewards = rollout_buffer.values, rollout_buffer.rewards
-    # SB3's expressions, in its order (NumPy casts the Python floats to float32 first, as there).
-    next_values = np.concatenate([values[1:], last_values.clone().cpu().numpy().reshape(1, -1)])
-    next_non_terminal = 1.0 - np.concatenate([rollout_buffer.episode_starts[1:], dones.astype(np.float32)[None]])
-    deltas = rewards + gamma * next_values * next_non_terminal - values
-    coefficients = gamma * gae_lambda * next_non_terminal
-    advantages = rollout_buffer.advantages
-    for env in range(rewards.shape[1]):
-        advantage, column = np.float32(0.0), []
-        for delta, coefficient in zip(deltas[::-1, env], coefficients[::-1, env], strict=True):
-            advantage = delta + coefficient * advantage
-            column.append(advantage)
-        advantages[::-1, env] = column
-    rollout_buffer.returns = advantages + values
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
-
-
-#: Hyperparameter -> (test, what it must be). Booleans are rejected where a number is asked for (``True == 1``).
-HYPERPARAMETER_RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
-    # 0 is what rl-zoo's enjoy loads with: no value-function updates.
-    "learning_rate": (lambda v: callable(v) or (_is_number(v) and math.isfinite(v) and v >= 0), "a number >= 0"),
-    "delta": (
-        lambda v: callable(v) or (_is_number(v) and math.isfinite(v) and v > 0),
-        "a positive number or a schedule (a function of the remaining progress)",
-    ),
-    "cg_max_steps": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
-    "cg_damping": (lambda v: _is_number(v) and math.isfinite(v) and v >= 0, "a number >= 0"),
-    "fisher": (lambda v: isinstance(v, str) and v in FISHER_ESTIMATORS, f"one of {FISHER_ESTIMATORS}"),
-    "fixed_step_size": (
-        lambda v: v is None or (_is_number(v) and math.isfinite(v) and v > 0),
-        "None or a positive number",
-    ),
-    "line_search_max_iter": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
-    "gamma": (lambda v: _is_number(v) and 0 < v <= 1, "in (0, 1]"),
-    "gae_lambda": (lambda v: _is_number(v) and 0 <= v <= 1, "in [0, 1]"),
-    "n_steps": (lambda v: _is_int(v) and v >= 1, "an integer >= 1"),
-    "normalize_advantage": (lambda v: isinstance(v, bool | np.bool_), "True or False"),
-    "n_critic_updates": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
-    "batch_size": (lambda v: _is_int(v) and v >= 1, "an integer >= 1"),
-    "vf_ridge": (lambda v: _is_number(v) and math.isfinite(v) and v >= 0, "a number >= 0"),
-    "n_workers": (lambda v: _is_int(v) and v >= 1, "an integer >= 1"),
-    "sampler_kwargs": (
-        check_sampler_kwargs,
-        "None or a dict with 'ray_address' (a non-empty str or None) and 'timeout' (seconds > 0 or None)",
-    ),
-}
-
-
-def _check_hyperparameters(**values: Any) -> None:
-    """Raise a ``ValueError`` that names the first invalid hyperparameter."""
-    for name, value in values.items():
-        test, expected = HYPERPARAMETER_RULES[name]
-        try:
-            valid = test(value)
-        except TypeError:
-            valid = False
-        if not valid:
-            raise ValueError(f"NPG: {name} must be {expected}, got {value!r}")
-
-
-def _check_model_file(path: Any) -> None:
-    """Raise a ``ValueError`` naming a model file that is not an intact zip (truncated, damaged)."""
-    if not isinstance(path, str | Path):
-        return  # a file object: SB3 reads it
-    file = Path(path)
-    if not file.is_file() and Path(f"{file}.zip").is_file():
-        file = Path(f"{file}.zip")  # SB3 adds the suffix too
-    if not file.is_file():
-        return  # SB3's FileNotFoundError names it
-    try:
-        with zipfile.ZipFile(file) as archive:
-            damaged = archive.testzip()
-            missing = "data" not in archive.namelist()
-    except (OSError, zipfile.BadZipFile, EOFError) as error:
-        raise ValueError(f"NPG.load: {file} is not an intact model zip (truncated or damaged?): {error}") from error
-    if damaged is not None or missing:
-        problem = f"member {damaged} is damaged" if damaged is not None else "it has no 'data' member"
-        raise ValueError(f"NPG.load: {file} is not an intact model zip: {problem}")

@@ -1,10 +1,11 @@
-"""Gaussian policies for NPG: linear, random Fourier features (the paper's "RBF" policy) and MLP."""
+"""
+Gaussian policies for NPG: linear, random Fourier features (the paper's "RBF" policy) and MLP, each registered once
+(:func:`register_policy`): its alias (NPG's ``policy_aliases``), its shipped-policy kind and its Optuna search space.
+"""
 
 import copy
-import math
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
@@ -16,6 +17,7 @@ from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_npg.actors import ActorMean, GaussianActor, NumpyConstantMean, NumpyLinearHead, NumpyMeanAction
 from sb3_npg.normalization import RunningObservationNormalizer
 from sb3_npg.torch_layers import (
     FeatureMap,
@@ -28,7 +30,6 @@ from sb3_npg.torch_layers import (
 from sb3_npg.value_functions import StandardizedRegressor
 
 VALUE_FUNCTIONS = ("mlp", "quadratic")
-LOG_2PI = math.log(2.0 * math.pi)
 #: Allowed ``log_std_init``: std from 2e-9 to 7.4, SB3's bounds for a Gaussian's log-std. Outside, the first
 #: rollout is deterministic or pure noise and every natural-gradient step is refused.
 LOG_STD_INIT_RANGE = (-20.0, 2.0)
@@ -49,127 +50,6 @@ def check_layer_sizes(name: str, sizes: Any) -> list[int]:
     if not all(isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 1 for n in sizes):
         raise ValueError(f"{name} must be a list of positive integers, got {sizes!r}")
     return [int(n) for n in sizes]
-
-
-def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:
-    """:return: per-sample log-density of a diagonal Gaussian, summed over action dimensions, shape (N,)."""
-    z = (actions - mean) * th.exp(-log_std)
-    return (-0.5 * z * z - log_std - 0.5 * LOG_2PI).sum(dim=-1)
-
-
-def gaussian_kl(mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Tensor, log_std_q: th.Tensor) -> th.Tensor:
-    """:return: per-sample ``KL(p || q)`` between diagonal Gaussians, shape (N,)."""
-    var_ratio = th.exp(2.0 * (log_std_p - log_std_q))
-    mean_term = ((mean_p - mean_q) * th.exp(-log_std_q)) ** 2
-    return 0.5 * (var_ratio + mean_term - 1.0 - 2.0 * (log_std_p - log_std_q)).sum(dim=-1)
-
-
-@dataclass(frozen=True, eq=False)
-class NumpyLinearHead:
-    """
-    ``mean = s W^T + b`` in NumPy: a picklable copy of a linear mean action (sent to sampling workers).
-
-    :param weight_t: ``W^T``, shape (input_dim, action_dim)
-    :param bias: ``b``, shape (action_dim,)
-    """
-
-    weight_t: np.ndarray
-    bias: np.ndarray
-
-    def __call__(self, observations: np.ndarray) -> np.ndarray:
-        return observations.reshape(len(observations), -1) @ self.weight_t + self.bias
-
-
-@dataclass(frozen=True, eq=False)
-class NumpyConstantMean:
-    """
-    ``mean = b`` whatever the observation: an RFF policy before its bandwidth is known (``W = 0``).
-
-    :param bias: ``b``, shape (action_dim,)
-    """
-
-    bias: np.ndarray
-
-    def __call__(self, observations: np.ndarray) -> np.ndarray:
-        return np.broadcast_to(self.bias, (len(observations), self.bias.shape[0])).copy()
-
-
-@dataclass(frozen=True, eq=False)
-class NumpyMeanAction:
-    """
-    ``mean = head(phi(normalize(s)))`` in NumPy: the policy's mean action, composed from the NumPy forms of its
-    parts, so that rollouts act with exactly what the update differentiates.
-
-    :param normalize: the frozen observation normalization, or None
-    :param features: the NumPy form of the feature map ``phi``
-    :param head: the mean on the features (a linear head, or the actor's torch form)
-    """
-
-    normalize: Callable[[np.ndarray], np.ndarray] | None
-    features: Callable[[np.ndarray], np.ndarray]
-    head: Callable[[np.ndarray], np.ndarray]
-
-    def __call__(self, observations: np.ndarray) -> np.ndarray:
-        flat = observations.reshape(len(observations), -1)
-        if self.normalize is not None:
-            flat = self.normalize(flat)
-        return self.head(self.features(flat))
-
-
-class ActorMean(nn.Module):
-    """
-    The mean action of a :class:`GaussianActor` alone (its torch form, for :class:`TorchAsNumpy`).
-
-    :param actor: the actor
-    """
-
-    def __init__(self, actor: "GaussianActor") -> None:
-        super().__init__()
-        self.actor = actor
-
-    def forward(self, features: th.Tensor) -> th.Tensor:
-        return self.actor(features)[0]
-
-
-class GaussianActor(nn.Module):
-    """
-    The trainable part of the policy: ``mean = W h(y) + b`` and a state-independent ``log_std``.
-
-    :param features_dim: size of the actor's fixed input features ``y``
-    :param action_dim: size of the action
-    :param net_arch: hidden layers of ``h``; empty for a policy that is linear in ``y``
-    :param activation_fn: activation of the hidden layers
-    :param log_std_init: initial log standard deviation of every action dimension
-    """
-
-    def __init__(
-        self,
-        features_dim: int,
-        action_dim: int,
-        net_arch: list[int],
-        activation_fn: type[nn.Module],
-        log_std_init: float,
-    ) -> None:
-        super().__init__()
-        self.net = nn.Sequential(*create_mlp(features_dim, -1, net_arch, activation_fn))
-        self.action_net = nn.Linear(net_arch[-1] if net_arch else features_dim, action_dim)
-        # Zero initial mean action: the first rollout is pure exploration noise, whatever the features.
-        nn.init.zeros_(self.action_net.weight)
-        nn.init.zeros_(self.action_net.bias)
-        self.log_std = nn.Parameter(th.full((action_dim,), float(log_std_init)))
-
-    @property
-    def is_linear(self) -> bool:
-        """Whether the mean is linear in the features (no hidden layers)."""
-        return len(self.net) == 0
-
-    @property
-    def linear_head_roles(self) -> dict[str, str]:
-        """The parameter names of ``W``, ``b`` and ``log_std``, for the closed-form Fisher of a linear head."""
-        return {"weight": "action_net.weight", "bias": "action_net.bias", "log_std": "log_std"}
-
-    def forward(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        return self.action_net(self.net(features)), self.log_std
 
 
 class NPGPolicy(BasePolicy):
@@ -201,6 +81,9 @@ class NPGPolicy(BasePolicy):
     :param normalize_observations: normalize the observations with the policy's own running statistics (NPG turns
         it on unless the env already normalizes them with ``VecNormalize``)
     """
+
+    #: The Optuna search space of the policy's own keyword arguments (the zoo's ``-optimize``): name -> choices.
+    search_space: ClassVar[dict[str, list[Any]]] = {}
 
     def __init__(
         self,
@@ -441,6 +324,40 @@ class NPGPolicy(BasePolicy):
         return data
 
 
+#: The policy classes by alias (``NPG("LinearPolicy", ...)``): ``NPG.policy_aliases`` is this dict.
+POLICY_ALIASES: dict[str, type[NPGPolicy]] = {}
+#: The shipped-policy kinds (``sb3_npg.pretrained.load(env_id, kind)``) and the class of each.
+POLICY_KINDS: dict[str, type[NPGPolicy]] = {}
+SomePolicy = TypeVar("SomePolicy", bound=type[NPGPolicy])
+
+
+def register_policy(alias: str | None = None, kind: str | None = None) -> Callable[[SomePolicy], SomePolicy]:
+    """
+    A class decorator that registers a policy class once: its alias, and the kind of its shipped policies if any.
+    Its Fisher products come with its actor (:meth:`~sb3_npg.actors.GaussianActor.fisher_products`), its Optuna
+    search space with its ``search_space``.
+
+    :param alias: the name ``NPG`` takes for it (default: the class name)
+    :param kind: the kind name of its shipped policies (``"linear"``, ``"rff"``), or None
+    :return: the decorator
+    """
+
+    def register(policy_class: SomePolicy) -> SomePolicy:
+        if not (isinstance(policy_class, type) and issubclass(policy_class, NPGPolicy)):
+            raise TypeError(f"register_policy registers NPGPolicy subclasses, got {policy_class!r}")
+        name = alias or policy_class.__name__
+        for registry, key in ((POLICY_ALIASES, name), (POLICY_KINDS, kind)):
+            if key is not None and registry.get(key, policy_class) is not policy_class:
+                raise ValueError(f"register_policy: {key!r} is already {registry[key].__name__}")
+        POLICY_ALIASES[name] = policy_class
+        if kind is not None:
+            POLICY_KINDS[kind] = policy_class
+        return policy_class
+
+    return register
+
+
+@register_policy(kind="linear")
 class LinearPolicy(NPGPolicy):
     """
     The paper's linear policy ``a ~ N(W s + b, sigma)`` (Section 2.2). Same parameters as :class:`NPGPolicy`
@@ -453,6 +370,7 @@ class LinearPolicy(NPGPolicy):
         super().__init__(*args, **kwargs)
 
 
+@register_policy(kind="rff")
 class RFFPolicy(NPGPolicy):
     """
     The paper's "RBF" policy: ``a ~ N(W y + b, sigma)`` on random Fourier features
@@ -463,6 +381,8 @@ class RFFPolicy(NPGPolicy):
         the observations of the first rollout
     :param kwargs: the other parameters of :class:`NPGPolicy` (``net_arch`` must stay empty)
     """
+
+    search_space: ClassVar[dict[str, list[Any]]] = {"n_features": [100, 250, 500, 1000]}
 
     def __init__(self, *args: Any, n_features: int = 500, bandwidth: float | None = None, **kwargs: Any) -> None:
         if kwargs.get("net_arch"):
@@ -494,6 +414,7 @@ class RFFPolicy(NPGPolicy):
         return data
 
 
+@register_policy()
 class MlpPolicy(NPGPolicy):
     """
     A neural-network Gaussian policy (the paper's NN comparison), trained by the same natural gradient.

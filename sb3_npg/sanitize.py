@@ -2,7 +2,7 @@
 What NPG does with non-finite (NaN, +-inf) data, decided in one place.
 
 - Observation (also a reset or terminal observation): its non-finite entries are replaced by 0 where the env hands
-  it over (:meth:`NonFiniteGuard.repair`, called by the rollout loop, :func:`sb3_npg.sampling.rollout_segment`, once
+  it over (:meth:`NonFiniteGuard.repair`, called by the rollout loop, :func:`sb3_npg.rollout.rollout_segment`, once
   per step), so that the policy acts, the callbacks see and the buffer stores finite numbers only; the batch it falls
   in is dropped.
 - Reward, return, advantage, value target (and anything else in the rollout buffer): the batch is dropped.

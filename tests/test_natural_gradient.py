@@ -6,6 +6,7 @@ import pytest
 import torch as th
 from torch.func import functional_call, jacrev
 
+from sb3_npg.actors import GaussianActor
 from sb3_npg.natural_gradient import (
     LINE_SEARCH_SHRINK,
     AnalyticGaussianFisher,
@@ -14,10 +15,10 @@ from sb3_npg.natural_gradient import (
     LinearGaussianFisher,
     backtracking_line_search,
     flatten,
+    gaussian_log_prob,
     natural_gradient_step,
     unflatten,
 )
-from sb3_npg.policies import GaussianActor, gaussian_log_prob
 
 
 def small_problem(net_arch: list[int], seed: int = 0):

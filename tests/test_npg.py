@@ -23,7 +23,7 @@ from torch.nn.utils import parameters_to_vector
 
 import sb3_npg.npg
 from sb3_npg import NPG, LinearPolicy, RFFPolicy
-from sb3_npg.npg import compute_returns_and_advantage
+from sb3_npg.batch import compute_returns_and_advantage
 
 PENDULUM = "Pendulum-v1"  # 200-step episodes ended by truncation only: exercises the timeout bootstrap
 

@@ -6,7 +6,8 @@ import pytest
 import torch as th
 
 from sb3_npg import NPG
-from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy, gaussian_kl, gaussian_log_prob
+from sb3_npg.natural_gradient import gaussian_kl, gaussian_log_prob
+from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy
 from sb3_npg.torch_layers import FeatureMap
 
 OBS = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)

@@ -1,7 +1,7 @@
 """
-Tests of sb3_npg.sampling and NPG(n_workers=...): reproducibility, the statistics one process gives on the same
-transitions, callbacks, save/load, the Ray path on a local head, and faults (a killed, exiting, hung or raising worker);
-the one-process loop: a DummyVecEnv stepped without its copies, observations repaired once.
+Tests of sb3_npg.sampling, sb3_npg.rollout and NPG(n_workers=...): reproducibility, the statistics one process gives
+on the same transitions, callbacks, save/load, the Ray path on a local head, and faults (a killed, exiting, hung or
+raising worker); the one-process loop: a DummyVecEnv stepped without its copies, observations repaired once.
 """
 
 import copy
@@ -23,17 +23,10 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-import sb3_npg.npg
-from sb3_npg import NPG, sampling
-from sb3_npg.sampling import (
-    SampleRequest,
-    SamplingError,
-    SegmentVecEnv,
-    SegmentWorker,
-    env_recipes,
-    rollout_segment,
-    worker_setups,
-)
+import sb3_npg.sampling.collector
+from sb3_npg import NPG, rollout
+from sb3_npg.rollout import SegmentVecEnv, rollout_segment
+from sb3_npg.sampling import SampleRequest, SamplingError, SegmentWorker, env_recipes, worker_setups
 
 PENDULUM = "Pendulum-v1"
 
@@ -69,7 +62,7 @@ def test_same_seed_and_worker_count_give_the_same_parameters():
     assert_same_parameters(first, second)
     np.testing.assert_array_equal(first_statistics, second_statistics)
     assert model.num_timesteps == 1200 and model.n_episodes == 4  # one 200-step episode per env copy
-    assert model._sampler is None  # learn stopped its workers
+    assert model._workers.sampler is None  # learn stopped its workers
     other, _, _ = trained(n_workers=2, seed=1)
     assert not th.equal(first["actor.action_net.weight"], other["actor.action_net.weight"])
 
@@ -78,10 +71,10 @@ def test_the_default_never_starts_a_sampler(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("the default path started a sampler")
 
-    monkeypatch.setattr(sb3_npg.npg, "make_sampler", refuse)
+    monkeypatch.setattr(sb3_npg.sampling.collector, "make_sampler", refuse)
     model = NPG("LinearPolicy", PENDULUM, n_steps=100, seed=0)
     model.learn(200)
-    assert not model.parallel_sampling and model._sampler is None
+    assert not model.parallel_sampling and model._workers.sampler is None
 
 
 def clock_model(n_workers: int) -> NPG:
@@ -353,7 +346,7 @@ def test_save_and_load_keep_the_worker_count_without_starting_workers(tmp_path):
     model.learn(400)
     model.save(tmp_path / "model.zip")
     loaded = NPG.load(tmp_path / "model.zip")
-    assert loaded.n_workers == 2 and loaded.sampler_kwargs == {"timeout": 120} and loaded._sampler is None
+    assert loaded.n_workers == 2 and loaded.sampler_kwargs == {"timeout": 120} and loaded._workers.sampler is None
     assert loaded.n_sampler_starts == 1  # the continuation's workers draw new seeds
     loaded.set_env(model.get_env())
     loaded.learn(400, reset_num_timesteps=False)
@@ -404,7 +397,7 @@ def test_a_killed_ray_worker_stops_the_training_with_an_error(ray_head, monkeypa
             pytest.fail("the killed Ray actor kept answering")
         with pytest.raises(SamplingError, match=r"Ray sampling worker 1 died during its batch; the batch is discarded"):
             model.learn(400, reset_num_timesteps=False)
-        assert model._sampler is None and not ray.is_initialized()  # the other actor stopped, Ray disconnected
+        assert model._workers.sampler is None and not ray.is_initialized()  # the other actor stopped, Ray disconnected
         assert model.num_timesteps == 0 and model.rollout_buffer.pos == 0
     finally:
         if ray.is_initialized():
@@ -428,7 +421,7 @@ def test_a_killed_worker_stops_the_training_with_an_error():
     victim.join()
     with pytest.raises(SamplingError, match=rf"worker 1 \(pid {victim.pid}\) died .* exit code -9"):
         model.learn(100, reset_num_timesteps=False)
-    assert model._sampler is None and not any(process.is_alive() for process in sampler.processes)
+    assert model._workers.sampler is None and not any(process.is_alive() for process in sampler.processes)
 
 
 def test_a_worker_that_exits_during_a_batch_is_an_error_not_a_partial_batch():
@@ -535,7 +528,7 @@ def test_a_changed_rollout_loop_samples_the_training_processs_batch_and_every_wo
         shapes.append(noise.shape)
         return original(env, first_observations, mean_action, np.zeros_like(noise), *args, **kwargs)
 
-    monkeypatch.setattr(sampling, "rollout_segment", noiseless)
+    monkeypatch.setattr(rollout, "rollout_segment", noiseless)
     model = NPG("LinearPolicy", make_vec_env(PENDULUM, n_envs=2, seed=0), n_steps=50, seed=0)
     _, callback = model._setup_learn(100)
     assert model.collect_rollouts(model.env, callback, model.rollout_buffer, 50)
