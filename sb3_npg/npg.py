@@ -331,14 +331,12 @@ class NPG(OnPolicyAlgorithm):
         callback.on_rollout_start()
 
         std = np.exp(self.policy.actor.log_std.detach().cpu().numpy())
-        # One draw of the whole rollout's noise from the seeded PyTorch generator: reproducible and cheap.
-        noise = th.randn(n_rollout_steps, env.num_envs, std.shape[0]).numpy() * std
         # A DummyVecEnv itself (make_vec_env's, the default) is stepped without its per-step copies, which the loop
         # does not need (see SegmentVecEnv); any other VecEnv (VecNormalize, a subclass, SubprocVecEnv) as it steps.
         stepped = SegmentVecEnv.sharing(env) if type(env) is DummyVecEnv else env
         # Looked up on its module, as the workers do: a changed loop reaches both.
         batch = rollout.rollout_segment(
-            stepped, self._last_obs, mean_action, noise, on_step=on_step, repair=self.non_finite.repair
+            stepped, self._last_obs, mean_action, std, n_rollout_steps, on_step=on_step, repair=self.non_finite.repair
         )
         if batch is None:
             return False

@@ -12,6 +12,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_npg.normalization import ObservationNormalizer
@@ -106,6 +107,20 @@ class SegmentVecEnv(DummyVecEnv):
         return observations, self.buf_rews, self.buf_dones, list(self.buf_infos)
 
 
+def draw_noise(n_steps: int, n_envs: int, std: np.ndarray, generator: th.Generator | None = None) -> np.ndarray:
+    """
+    The exploration noise of a whole segment in one draw, the one place it is drawn: in the training process from
+    PyTorch's global (seeded) generator, in a worker from the worker's own generator.
+
+    :param n_steps: steps per env copy
+    :param n_envs: env copies
+    :param std: the Gaussian's standard deviation per action dimension
+    :param generator: the generator to draw from; None: PyTorch's global one
+    :return: the noise, scaled by ``std``, shape (n_steps, n_envs, action_dim)
+    """
+    return th.randn(n_steps, n_envs, std.shape[0], generator=generator).numpy() * std
+
+
 #: Called after every step of :func:`rollout_segment` with ``(step, actions, new_obs, rewards, dones, infos)``;
 #: returning False stops the rollout (a callback's early stop).
 StepHook = Callable[[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]], bool]
@@ -115,7 +130,9 @@ def rollout_segment(
     env: VecEnv,
     first_observations: np.ndarray,
     mean_action: Callable[[np.ndarray], np.ndarray],
-    noise: np.ndarray,
+    std: np.ndarray,
+    n_steps: int,
+    generator: th.Generator | None = None,
     normalizer: ObservationNormalizer | None = None,
     running_returns: tuple[np.ndarray, float] | None = None,
     on_step: StepHook | None = None,
@@ -123,13 +140,17 @@ def rollout_segment(
 ) -> Segment | None:
     """
     The rollout loop, the one NPG has: in the training process (with ``on_step`` for the callbacks) and in every
-    sampling worker. Acts with ``mean_action + noise``, clipped to the action space, for ``len(noise)`` steps.
+    sampling worker. Acts with ``mean_action + noise``, clipped to the action space, for ``n_steps`` steps; the
+    Gaussian noise is drawn here (:func:`draw_noise`), so a change to it reaches the training process and every worker.
 
     :param env: the env copies to step (they auto-reset, as every ``VecEnv`` does); it may return its own buffers
         (:class:`SegmentVecEnv`): each step's observations are copied into the segment at once
     :param first_observations: the observations the segment starts from, shape (k, *obs_shape)
     :param mean_action: the policy's NumPy mean action (:meth:`NPGPolicy.numpy_mean_action`)
-    :param noise: the exploration noise, already scaled by the policy's std, shape (n, k, action_dim)
+    :param std: the policy's standard deviation per action dimension
+    :param n_steps: steps per env copy
+    :param generator: the generator of the noise: None (PyTorch's global one) in the training process, a worker's own
+        in a worker
     :param normalizer: frozen ``VecNormalize`` statistics to apply before acting (a worker's raw copies), or None
     :param running_returns: ``(returns, gamma)``: VecNormalize's running discounted return per copy, updated in
         place, and its discount; the segment then carries the returns after each step
@@ -141,7 +162,8 @@ def rollout_segment(
         returned them (a worker's: the main process repairs them) and acted on as zeros. Only without a normalizer
     :return: the segment, or None if ``on_step`` stopped it
     """
-    n_steps, n_envs, action_dim = noise.shape
+    n_envs, action_dim = first_observations.shape[0], std.shape[0]
+    noise = draw_noise(n_steps, n_envs, std, generator)
     assert isinstance(env.action_space, gym.spaces.Box)
     assert repair is None or normalizer is None, "repair the env's observations before they are normalized"
     low, high = env.action_space.low, env.action_space.high

@@ -247,8 +247,8 @@ def test_the_segment_keeps_the_episode_ends_infos_of_an_env_that_hands_out_one_d
     segments = []
     for vec_env_class in (DummyVecEnv, SegmentVecEnv):  # DummyVecEnv deep-copies every step's infos
         env = one_info_clocks(vec_env_class)
-        noise = np.zeros((40, 1, 2), dtype=np.float32)
-        segment = rollout_segment(env, env.reset(), lambda obs: np.zeros((len(obs), 2), np.float32), noise)
+        no_noise = np.zeros(2, dtype=np.float32)
+        segment = rollout_segment(env, env.reset(), lambda obs: np.zeros((len(obs), 2), np.float32), no_noise, 40)
         segments.append(segment)
     expected, kept = segments
     assert [(step, index) for step, index, _ in kept.done_infos] == [(s, i) for s, i, _ in expected.done_infos]
@@ -517,19 +517,9 @@ def test_worker_seeds_follow_sb3s_env_seeding_then_the_start_count():
     assert [setup.env_seed for setup in worker_setups(recipes, 2, seed=None, start=0)] == [None, None]
 
 
-def test_a_changed_rollout_loop_samples_the_training_processs_batch_and_every_workers(monkeypatch):
-    """
-    CONTRIBUTING's "how a batch is sampled": ``rollout_segment`` is the one loop. Changed (here: no exploration
-    noise), it samples both the training process's batch and a worker's segment (what each process or Ray actor runs).
-    """
-    original, shapes = rollout_segment, []
-
-    def noiseless(env, first_observations, mean_action, noise, *args, **kwargs):
-        shapes.append(noise.shape)
-        return original(env, first_observations, mean_action, np.zeros_like(noise), *args, **kwargs)
-
-    monkeypatch.setattr(rollout, "rollout_segment", noiseless)
-    model = NPG("LinearPolicy", make_vec_env(PENDULUM, n_envs=2, seed=0), n_steps=50, seed=0)
+def acts_with_the_mean(model: NPG) -> None:
+    """Check that the training process's batch and a worker's segment (what each process or Ray actor runs) were
+    sampled with the mean action, no exploration noise."""
     _, callback = model._setup_learn(100)
     assert model.collect_rollouts(model.env, callback, model.rollout_buffer, 50)
     buffer = model.rollout_buffer
@@ -542,5 +532,42 @@ def test_a_changed_rollout_loop_samples_the_training_processs_batch_and_every_wo
     segment = worker.sample(SampleRequest(mean_action=mean_action, std=np.ones(1), normalizer=None, n_steps=20))
     acted_on = segment.observations[:-1].astype(np.float32).reshape(40, -1)
     np.testing.assert_allclose(segment.actions.reshape(40, -1), mean_action(acted_on), rtol=1e-5, atol=1e-6)
-    assert shapes == [(50, 2, 1), (20, 2, 1)]
     worker.close()
+
+
+def test_a_changed_rollout_loop_samples_the_training_processs_batch_and_every_workers(monkeypatch):
+    """
+    CONTRIBUTING's "how a batch is sampled": ``rollout_segment`` is the one loop and ``draw_noise`` the one place
+    the exploration noise is drawn. Changed (here: no exploration noise), either samples both the training process's
+    batch and a worker's segment.
+    """
+    original_loop, original_noise, calls = rollout.rollout_segment, rollout.draw_noise, []
+
+    def noiseless_loop(env, first_observations, mean_action, std, n_steps, *args, **kwargs):
+        calls.append(("loop", n_steps, std.shape))
+        return original_loop(env, first_observations, mean_action, np.zeros_like(std), n_steps, *args, **kwargs)
+
+    def noiseless_draw(n_steps, n_envs, std, generator=None):
+        calls.append(("noise", (n_steps, n_envs, *std.shape), generator is None))
+        return np.zeros_like(original_noise(n_steps, n_envs, std, generator))
+
+    for name, changed in (("rollout_segment", noiseless_loop), ("draw_noise", noiseless_draw)):
+        with monkeypatch.context() as patch:
+            patch.setattr(rollout, name, changed)
+            acts_with_the_mean(NPG("LinearPolicy", make_vec_env(PENDULUM, n_envs=2, seed=0), n_steps=50, seed=0))
+    # The training process draws from PyTorch's global generator, a worker from its own.
+    assert calls == [("loop", 50, (1,)), ("loop", 20, (1,)), ("noise", (50, 2, 1), True), ("noise", (20, 2, 1), False)]
+
+
+def test_the_noise_is_drawn_from_pytorchs_generator_in_the_training_process_and_a_workers_own_in_each_worker():
+    std = np.full(2, 0.5, dtype=np.float32)
+    th.manual_seed(3)
+    expected = th.randn(4, 3, 2).numpy() * std
+    th.manual_seed(3)
+    np.testing.assert_array_equal(rollout.draw_noise(4, 3, std), expected)
+    first = SegmentWorker(env_recipes(make_vec_env(PENDULUM, n_envs=1)), 0, np.random.SeedSequence(5)).generator
+    second = SegmentWorker(env_recipes(make_vec_env(PENDULUM, n_envs=1)), 0, np.random.SeedSequence(5)).generator
+    other = SegmentWorker(env_recipes(make_vec_env(PENDULUM, n_envs=1)), 0, np.random.SeedSequence(6)).generator
+    draws = [rollout.draw_noise(4, 3, std, generator) for generator in (first, second, other)]
+    np.testing.assert_array_equal(draws[0], draws[1])
+    assert not np.array_equal(draws[0], draws[2]) and not np.array_equal(draws[0], expected)

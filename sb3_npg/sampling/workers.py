@@ -6,8 +6,8 @@ the :class:`SegmentWorker` that samples segments with the one rollout loop.
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import gymnasium as gym
 import numpy as np
+import torch as th
 
 from sb3_npg import rollout
 from sb3_npg.rollout import Segment, SegmentVecEnv
@@ -63,18 +63,17 @@ class SegmentWorker:
     :param recipes: the env copies to build
     :param env_seed: seed of the first copy's first reset (the others get the next integers, as ``VecEnv.seed``
         gives them), or None
-    :param noise_seed: seed of the exploration noise
+    :param noise_seed: seed of the exploration noise (of the worker's own PyTorch generator, which
+        :func:`~sb3_npg.rollout.draw_noise` draws from)
     """
 
     def __init__(self, recipes: Sequence[EnvRecipe], env_seed: int | None, noise_seed: np.random.SeedSequence) -> None:
         self.env = SegmentVecEnv([recipe.make for recipe in recipes])
         if env_seed is not None:
             self.env.seed(env_seed)
-        self.rng = np.random.default_rng(noise_seed)
+        self.generator = th.Generator().manual_seed(int(noise_seed.generate_state(1, dtype=np.uint64)[0]))
         self.observations: np.ndarray | None = None
         self.returns = np.zeros(self.env.num_envs)
-        assert isinstance(self.env.action_space, gym.spaces.Box)
-        self.low, self.high = self.env.action_space.low, self.env.action_space.high
 
     def ready(self) -> int:
         """:return: the number of env copies (a Ray actor's start-up check)"""
@@ -91,12 +90,17 @@ class SegmentWorker:
         if self.observations is None:
             self.observations = self.env.reset()
             self.returns[:] = 0.0
-        # The whole segment's noise in one draw, as the one-process rollout does.
-        shape = (request.n_steps, self.env.num_envs, self.low.shape[0])
-        noise = self.rng.standard_normal(shape, dtype=np.float32) * request.std
         returns = None if request.return_gamma is None else (self.returns, request.return_gamma)
+        # Looked up on its module, as the training process does: a changed loop reaches both.
         segment = rollout.rollout_segment(
-            self.env, self.observations, request.mean_action, noise, request.normalizer, returns
+            self.env,
+            self.observations,
+            request.mean_action,
+            request.std,
+            request.n_steps,
+            self.generator,
+            request.normalizer,
+            returns,
         )
         assert segment is not None  # no step hook: never stopped
         observations = segment.observations
