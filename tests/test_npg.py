@@ -494,7 +494,9 @@ def test_a_policy_that_is_neither_a_name_nor_a_class_is_refused():
 @pytest.mark.parametrize(("name", "n_workers"), [("lin", 1), pytest.param("lin_w2", 2, marks=pytest.mark.slow)])
 def test_training_gives_the_previous_releases_parameters_on_float32_observations(name, n_workers):
     # Recorded at commit 0ba6927 with the same call (Pendulum's observations are float32, so acting on them in float32
-    # changes nothing; on float64 observations the one rollout loop now acts on the float32 values the update sees).
+    # changes nothing; on float64 observations the one rollout loop now acts on the float32 values the update sees);
+    # "lin_w2" re-recorded when the workers' noise came to be drawn from a PyTorch generator, as the training
+    # process's is.
     # Compared to float32 rounding, not bitwise: on another CPU the float32 kernels (AVX2 or AVX-512, MKL's code
     # path) round differently; across those kernels the parameters differed by at most 2.5e-6, while delta 0.0505
     # instead of 0.05 moves them by 1.3e-3, cg_damping 2e-4 by 3.1e-4 and gae_lambda 0.971 by 6.3e-3. The recorded
