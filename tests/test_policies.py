@@ -7,7 +7,15 @@ import torch as th
 
 from sb3_npg import NPG
 from sb3_npg.natural_gradient import gaussian_kl, gaussian_log_prob
-from sb3_npg.policies import LinearPolicy, MlpPolicy, NPGPolicy, RFFPolicy
+from sb3_npg.policies import (
+    POLICY_ALIASES,
+    POLICY_KINDS,
+    LinearPolicy,
+    MlpPolicy,
+    NPGPolicy,
+    RFFPolicy,
+    register_policy,
+)
 from sb3_npg.torch_layers import FeatureMap
 
 OBS = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
@@ -134,25 +142,41 @@ class SquaredFeatures(FeatureMap):
         return th.cat([observations, observations * observations], dim=-1)
 
 
-class SquaredPolicy(NPGPolicy):
-    def make_actor_features(self, obs_dim: int) -> FeatureMap:
-        return SquaredFeatures(obs_dim)
+@pytest.fixture
+def new_policies():
+    """
+    CONTRIBUTING's "add a policy": a feature map (above) and a policy class that registers itself; nothing else.
+    Registered for one test: the registry is restored after it.
+    """
+    aliases, kinds = dict(POLICY_ALIASES), dict(POLICY_KINDS)
+
+    @register_policy(kind="squared")
+    class SquaredPolicy(NPGPolicy):
+        def make_actor_features(self, obs_dim: int) -> FeatureMap:
+            return SquaredFeatures(obs_dim)
+
+    @register_policy()
+    class PlainModulePolicy(NPGPolicy):
+        """The older recipe: a plain module, its size in ``actor_features_dim``."""
+
+        def make_actor_features(self, obs_dim: int) -> th.nn.Module:
+            self.actor_features_dim = obs_dim
+            return th.nn.Tanh()
+
+    yield {"SquaredPolicy": SquaredPolicy, "PlainModulePolicy": PlainModulePolicy}
+    for registry, saved in ((POLICY_ALIASES, aliases), (POLICY_KINDS, kinds)):
+        registry.clear()
+        registry.update(saved)
 
 
-class PlainModulePolicy(NPGPolicy):
-    """The older recipe: a plain module, its size in ``actor_features_dim``."""
-
-    def make_actor_features(self, obs_dim: int) -> th.nn.Module:
-        self.actor_features_dim = obs_dim
-        return th.nn.Tanh()
-
-
-@pytest.mark.parametrize("policy_class", [SquaredPolicy, PlainModulePolicy, LinearPolicy, RFFPolicy, MlpPolicy])
-def test_a_new_feature_map_acts_with_the_mean_the_update_differentiates(policy_class):
-    policy_kwargs = {"log_std_init": -20.0}  # std 2e-9: a sampled action is the mean
-    if policy_class is RFFPolicy:
-        policy_kwargs["n_features"] = 16
-    model = NPG(policy_class, "Pendulum-v1", n_steps=200, seed=0, policy_kwargs=policy_kwargs)
+@pytest.mark.parametrize("policy", ["SquaredPolicy", "PlainModulePolicy", "LinearPolicy", "RFFPolicy", "MlpPolicy"])
+def test_a_new_feature_map_acts_with_the_mean_the_update_differentiates(policy, new_policies):
+    assert NPG.policy_aliases[policy] is {**new_policies, **POLICY_ALIASES}[policy]  # known to NPG by its name
+    size = {"n_features": 16} if policy == "RFFPolicy" else {}
+    trained = NPG(policy, "Pendulum-v1", n_steps=200, seed=0, policy_kwargs=size).learn(400)  # trains
+    assert trained.n_skipped_steps == 0 and trained.logger.name_to_value["train/kl"] > 0
+    policy_kwargs = {**size, "log_std_init": -20.0}  # std 2e-9: a sampled action is the mean
+    model = NPG(policy, "Pendulum-v1", n_steps=200, seed=0, policy_kwargs=policy_kwargs)
     model.learn(200)  # the first batch fits the statistics (and the RFF bandwidth); the step moves W
     with th.no_grad():
         model.policy.actor.action_net.weight.normal_()  # a mean that depends on the observation
@@ -164,6 +188,18 @@ def test_a_new_feature_map_acts_with_the_mean_the_update_differentiates(policy_c
         mean, _ = model.policy.mean_and_log_std(observations)
     assert mean.abs().max() > 0.5
     np.testing.assert_allclose(buffer.actions.reshape(-1, 1), mean.numpy(), atol=1e-5)
+
+
+def test_each_policy_kind_is_registered_once_with_its_alias_and_shipped_kind():
+    assert NPG.policy_aliases is POLICY_ALIASES
+    assert {"LinearPolicy": LinearPolicy, "RFFPolicy": RFFPolicy, "MlpPolicy": MlpPolicy} == POLICY_ALIASES
+    assert {"linear": LinearPolicy, "rff": RFFPolicy} == POLICY_KINDS
+    assert RFFPolicy.search_space == {"n_features": [100, 250, 500, 1000]} and LinearPolicy.search_space == {}
+    with pytest.raises(ValueError, match="'LinearPolicy' is already LinearPolicy"):
+
+        @register_policy(alias="LinearPolicy")
+        class Impostor(NPGPolicy):
+            pass
 
 
 def test_normalized_policy_feeds_normalized_observations_to_actor_and_value_function():
