@@ -4,6 +4,7 @@ import copy
 import functools
 import inspect
 import math
+import warnings
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -28,7 +29,7 @@ from sb3_npg.natural_gradient import (
     natural_gradient_step,
     surrogate_and_kl,
 )
-from sb3_npg.policies import POLICY_ALIASES, NPGPolicy
+from sb3_npg.policies import LOG_STD_INIT_RANGE, POLICY_ALIASES, NPGPolicy
 from sb3_npg.sampling import check_worker_envs
 from sb3_npg.value_functions import epoch_permutations, fit_least_squares, fit_regression
 
@@ -202,6 +203,7 @@ class NPG(SegmentOnPolicyAlgorithm):
         self._value_fitter: ThreadPoolExecutor | None = None
         self._pending_value_fit: Future[float] | None = None
         self.n_skipped_steps = 0
+        self._warned_log_std = False  # warned that a step left the log-std's bound (once per model)
         if _init_setup_model:
             self._setup_model()
 
@@ -224,7 +226,7 @@ class NPG(SegmentOnPolicyAlgorithm):
             check_worker_envs(self.env, self.n_workers)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_value_fitter", "_pending_value_fit"]
+        return [*super()._excluded_save_params(), "_value_fitter", "_pending_value_fit", "_warned_log_std"]
 
     # -- the update ---------------------------------------------------------------------------------------------
 
@@ -300,6 +302,15 @@ class NPG(SegmentOnPolicyAlgorithm):
                 print(f"NPG: skipped the policy step ({step.reason}); parameters left unchanged")
         else:
             vector_to_parameters(new_vector, actor.parameters())
+            if self.policy.clamp_log_std() and not self._warned_log_std:
+                self._warned_log_std = True
+                name = "delta" if self.fixed_step_size is None else "fixed_step_size"
+                warnings.warn(
+                    f"NPG: a policy step took actor.log_std outside {list(LOG_STD_INIT_RANGE)}, the bound NPG.load "
+                    f"accepts; it is clamped into it (a smaller {name} than {getattr(self, name)!r} takes smaller "
+                    "steps)",
+                    stacklevel=2,
+                )
 
         with th.no_grad():
             new_mean, new_log_std = actor(features)

@@ -246,6 +246,21 @@ class NPGPolicy(BasePolicy):
         """Whether the mean action is the same for every observation (an output layer with ``W = 0``, as at start)."""
         return not bool(self.actor.action_net.weight.any())
 
+    def clamp_log_std(self) -> bool:
+        """
+        Clamp the actor's log-std into ``LOG_STD_INIT_RANGE``, the bound :meth:`state_problems` (and so ``NPG.load``)
+        accepts.
+
+        :return: whether a finite entry was outside it
+        """
+        low, high = LOG_STD_INIT_RANGE
+        log_std = self.actor.log_std.detach()
+        outside = bool((th.isfinite(log_std) & ((log_std < low) | (log_std > high))).any())
+        if outside:
+            with th.no_grad():
+                self.actor.log_std.clamp_(low, high)
+        return outside
+
     def state_problems(self) -> list[str]:
         """
         :return: what makes the policy's current state unusable (non-finite weights or buffers, a log-std outside

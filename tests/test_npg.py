@@ -228,6 +228,15 @@ def test_a_step_with_non_finite_natural_gradient_is_skipped():
     assert model.logger.name_to_value["train/step_size"] == 0.0
 
 
+def test_a_step_past_the_log_std_bound_load_checks_is_clamped_with_one_warning_so_the_model_loads(tmp_path):
+    with pytest.warns(UserWarning, match=r"log_std outside \[-20\.0, 2\.0\].*a smaller delta than 5\.0") as caught:
+        model = NPG("LinearPolicy", PENDULUM, n_steps=256, delta=5.0, seed=0).learn(4096)
+    assert len([warning for warning in caught if "log_std" in str(warning.message)]) == 1
+    assert model.policy.state_problems() == []
+    model.save(tmp_path / "model.zip")
+    NPG.load(tmp_path / "model.zip")
+
+
 def test_zero_cg_steps_and_fixed_step_mode_train():
     for kwargs in ({"cg_max_steps": 0}, {"fixed_step_size": 0.01}):
         model = NPG("LinearPolicy", PENDULUM, n_steps=200, seed=0, **kwargs)
