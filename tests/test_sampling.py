@@ -565,9 +565,10 @@ def test_the_noise_is_drawn_from_pytorchs_generator_in_the_training_process_and_
     expected = th.randn(4, 3, 2).numpy() * std
     th.manual_seed(3)
     np.testing.assert_array_equal(rollout.draw_noise(4, 3, std), expected)
-    first = SegmentWorker(env_recipes(make_vec_env(PENDULUM, n_envs=1)), 0, np.random.SeedSequence(5)).generator
-    second = SegmentWorker(env_recipes(make_vec_env(PENDULUM, n_envs=1)), 0, np.random.SeedSequence(5)).generator
-    other = SegmentWorker(env_recipes(make_vec_env(PENDULUM, n_envs=1)), 0, np.random.SeedSequence(6)).generator
-    draws = [rollout.draw_noise(4, 3, std, generator) for generator in (first, second, other)]
+    recipes = env_recipes(make_vec_env(PENDULUM, n_envs=1))
+    workers = [SegmentWorker(recipes, 0, np.random.SeedSequence(entropy)) for entropy in (5, 5, 6)]
+    draws = [rollout.draw_noise(4, 3, std, worker.generator) for worker in workers]
+    for worker in workers:
+        worker.close()
     np.testing.assert_array_equal(draws[0], draws[1])
     assert not np.array_equal(draws[0], draws[2]) and not np.array_equal(draws[0], expected)
