@@ -1,11 +1,9 @@
 """Natural Policy Gradient (Rajeswaran, Lowrey, Todorov, Kakade 2017), an SB3 ``OnPolicyAlgorithm``."""
 
 import copy
-import functools
 import inspect
 import math
 import warnings
-from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
@@ -31,7 +29,6 @@ from sb3_npg.natural_gradient import (
 )
 from sb3_npg.policies import LOG_STD_INIT_RANGE, POLICY_ALIASES, NPGPolicy
 from sb3_npg.sampling import check_worker_envs
-from sb3_npg.value_functions import epoch_permutations, fit_least_squares, fit_regression
 
 SelfNPG = TypeVar("SelfNPG", bound="NPG")
 
@@ -251,7 +248,9 @@ class NPG(SegmentOnPolicyAlgorithm):
         if self._workers.idle and self.num_timesteps < self._total_timesteps:
             # The next batch needs only the new policy: the workers sample it while the value function is fitted.
             self._submit_rollout(self.n_steps)
-        fit_value_function = self._value_fit(observations, returns)
+        fit_value_function = self.policy.value_fit(
+            observations, returns, self.vf_ridge, self.n_critic_updates, self.batch_size
+        )
 
         self._n_updates += 1
         self.logger.record(
@@ -322,26 +321,6 @@ class NPG(SegmentOnPolicyAlgorithm):
         self.logger.record("train/natural_grad_norm", step.direction.norm().item())
         self.logger.record("train/std", th.exp(actor.log_std).mean().item())
         self.logger.record("train/skipped_steps", self.n_skipped_steps)
-
-    def _value_fit(self, observations: th.Tensor, returns: th.Tensor) -> Callable[[], float]:
-        """
-        :return: the value function's fit on this batch, to be called now or in another thread: its inputs (the
-            normalized observations, the minibatch orders drawn from PyTorch's seeded generator) are prepared here
-        """
-        flat_obs = self.policy.normalized_observations(observations)
-        if self.policy.value_function == "quadratic":
-            features = self.policy.value_features(flat_obs)
-            return functools.partial(fit_least_squares, self.policy.value_net, features, returns, self.vf_ridge)
-        return functools.partial(
-            fit_regression,
-            self.policy.value_net,
-            self.policy.optimizer,
-            flat_obs,
-            returns,
-            self.n_critic_updates,
-            self.batch_size,
-            permutations=epoch_permutations(flat_obs.shape[0], self.n_critic_updates),
-        )
 
     def finish_value_fit(self) -> None:
         """Wait for the value fit running in the background, if any, log its loss and raise what it raised."""

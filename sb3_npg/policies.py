@@ -4,6 +4,7 @@ Gaussian policies for NPG: linear, random Fourier features (the paper's "RBF" po
 """
 
 import copy
+import functools
 from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
@@ -27,7 +28,7 @@ from sb3_npg.torch_layers import (
     TorchAsNumpy,
     WrappedFeatureMap,
 )
-from sb3_npg.value_functions import StandardizedRegressor
+from sb3_npg.value_functions import StandardizedRegressor, epoch_permutations, fit_least_squares, fit_regression
 
 VALUE_FUNCTIONS = ("mlp", "quadratic")
 #: Allowed ``log_std_init``: std from 2e-9 to 7.4, SB3's bounds for a Gaussian's log-std. Outside, the first
@@ -245,6 +246,34 @@ class NPGPolicy(BasePolicy):
     def mean_ignores_observations(self) -> bool:
         """Whether the mean action is the same for every observation (an output layer with ``W = 0``, as at start)."""
         return not bool(self.actor.action_net.weight.any())
+
+    def value_fit(
+        self, observations: th.Tensor, returns: th.Tensor, ridge: float, n_epochs: int, batch_size: int
+    ) -> Callable[[], float]:
+        """
+        :param observations: the batch's raw observations
+        :param returns: their value targets
+        :param ridge: relative ridge coefficient of the quadratic value function's least squares
+        :param n_epochs: epochs of the MLP value function's regression
+        :param batch_size: its minibatch size
+        :return: the value function's fit on this batch, to be called now or in another thread, returning its loss:
+            its inputs (the normalized observations, the minibatch orders drawn from PyTorch's seeded generator) are
+            prepared here
+        """
+        flat_obs = self.normalized_observations(observations)
+        if self.value_function == "quadratic":
+            return functools.partial(fit_least_squares, self.value_net, self.value_features(flat_obs), returns, ridge)
+        permutations = epoch_permutations(flat_obs.shape[0], n_epochs)
+        return functools.partial(
+            fit_regression,
+            self.value_net,
+            self.optimizer,
+            flat_obs,
+            returns,
+            n_epochs,
+            batch_size,
+            permutations=permutations,
+        )
 
     def clamp_log_std(self) -> bool:
         """

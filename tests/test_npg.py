@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from torch.nn.utils import parameters_to_vector
 
-import sb3_npg.npg
+import sb3_npg.policies
 from sb3_npg import NPG, LinearPolicy, RFFPolicy
 from sb3_npg.batch import compute_returns_and_advantage
 
@@ -613,7 +613,7 @@ def test_an_error_of_the_value_fit_stops_learn_and_leaves_no_thread(monkeypatch)
     def failing_fit(*args, **kwargs):
         raise FloatingPointError("value fit failed")
 
-    monkeypatch.setattr(sb3_npg.npg, "fit_regression", failing_fit)
+    monkeypatch.setattr(sb3_npg.policies, "fit_regression", failing_fit)
     model = NPG("LinearPolicy", PENDULUM, n_steps=256, seed=0)
     with pytest.raises(FloatingPointError, match="value fit failed"):
         model.learn(256 * 3)
