@@ -21,9 +21,9 @@ from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from torch.nn.utils import parameters_to_vector
 
-import sb3_npg.npg
+import sb3_npg.policies
 from sb3_npg import NPG, LinearPolicy, RFFPolicy
-from sb3_npg.npg import compute_returns_and_advantage
+from sb3_npg.batch import compute_returns_and_advantage
 
 PENDULUM = "Pendulum-v1"  # 200-step episodes ended by truncation only: exercises the timeout bootstrap
 
@@ -226,6 +226,15 @@ def test_a_step_with_non_finite_natural_gradient_is_skipped():
     assert model.n_skipped_steps == 1
     assert model.logger.name_to_value["train/skipped_steps"] == 1
     assert model.logger.name_to_value["train/step_size"] == 0.0
+
+
+def test_a_step_past_the_log_std_bound_load_checks_is_clamped_with_one_warning_so_the_model_loads(tmp_path):
+    with pytest.warns(UserWarning, match=r"log_std outside \[-20\.0, 2\.0\].*a smaller delta than 5\.0") as caught:
+        model = NPG("LinearPolicy", PENDULUM, n_steps=256, delta=5.0, seed=0).learn(4096)
+    assert len([warning for warning in caught if "log_std" in str(warning.message)]) == 1
+    assert model.policy.state_problems() == []
+    model.save(tmp_path / "model.zip")
+    NPG.load(tmp_path / "model.zip")
 
 
 def test_zero_cg_steps_and_fixed_step_mode_train():
@@ -494,7 +503,9 @@ def test_a_policy_that_is_neither_a_name_nor_a_class_is_refused():
 @pytest.mark.parametrize(("name", "n_workers"), [("lin", 1), pytest.param("lin_w2", 2, marks=pytest.mark.slow)])
 def test_training_gives_the_previous_releases_parameters_on_float32_observations(name, n_workers):
     # Recorded at commit 0ba6927 with the same call (Pendulum's observations are float32, so acting on them in float32
-    # changes nothing; on float64 observations the one rollout loop now acts on the float32 values the update sees).
+    # changes nothing; on float64 observations the one rollout loop now acts on the float32 values the update sees);
+    # "lin_w2" re-recorded when the workers' noise came to be drawn from a PyTorch generator, as the training
+    # process's is.
     # Compared to float32 rounding, not bitwise: on another CPU the float32 kernels (AVX2 or AVX-512, MKL's code
     # path) round differently; across those kernels the parameters differed by at most 2.5e-6, while delta 0.0505
     # instead of 0.05 moves them by 1.3e-3, cg_damping 2e-4 by 3.1e-4 and gae_lambda 0.971 by 6.3e-3. The recorded
@@ -602,7 +613,7 @@ def test_an_error_of_the_value_fit_stops_learn_and_leaves_no_thread(monkeypatch)
     def failing_fit(*args, **kwargs):
         raise FloatingPointError("value fit failed")
 
-    monkeypatch.setattr(sb3_npg.npg, "fit_regression", failing_fit)
+    monkeypatch.setattr(sb3_npg.policies, "fit_regression", failing_fit)
     model = NPG("LinearPolicy", PENDULUM, n_steps=256, seed=0)
     with pytest.raises(FloatingPointError, match="value fit failed"):
         model.learn(256 * 3)

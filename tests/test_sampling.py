@@ -1,7 +1,7 @@
 """
-Tests of sb3_npg.sampling and NPG(n_workers=...): reproducibility, the statistics one process gives on the same
-transitions, callbacks, save/load, the Ray path on a local head, and faults (a killed, exiting, hung or raising worker);
-the one-process loop: a DummyVecEnv stepped without its copies, observations repaired once.
+Tests of sb3_npg.sampling, sb3_npg.rollout and NPG(n_workers=...): reproducibility, the statistics one process gives
+on the same transitions, callbacks, save/load, the Ray path on a local head, and faults (a killed, exiting, hung or
+raising worker); the one-process loop: a DummyVecEnv stepped without its copies, observations repaired once.
 """
 
 import copy
@@ -23,17 +23,10 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-import sb3_npg.npg
-from sb3_npg import NPG, sampling
-from sb3_npg.sampling import (
-    SampleRequest,
-    SamplingError,
-    SegmentVecEnv,
-    SegmentWorker,
-    env_recipes,
-    rollout_segment,
-    worker_setups,
-)
+import sb3_npg.sampling.collector
+from sb3_npg import NPG, rollout
+from sb3_npg.rollout import SegmentVecEnv, rollout_segment
+from sb3_npg.sampling import SampleRequest, SamplingError, SegmentWorker, env_recipes, worker_setups
 
 PENDULUM = "Pendulum-v1"
 
@@ -69,7 +62,7 @@ def test_same_seed_and_worker_count_give_the_same_parameters():
     assert_same_parameters(first, second)
     np.testing.assert_array_equal(first_statistics, second_statistics)
     assert model.num_timesteps == 1200 and model.n_episodes == 4  # one 200-step episode per env copy
-    assert model._sampler is None  # learn stopped its workers
+    assert model._workers.sampler is None  # learn stopped its workers
     other, _, _ = trained(n_workers=2, seed=1)
     assert not th.equal(first["actor.action_net.weight"], other["actor.action_net.weight"])
 
@@ -78,10 +71,10 @@ def test_the_default_never_starts_a_sampler(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("the default path started a sampler")
 
-    monkeypatch.setattr(sb3_npg.npg, "make_sampler", refuse)
+    monkeypatch.setattr(sb3_npg.sampling.collector, "make_sampler", refuse)
     model = NPG("LinearPolicy", PENDULUM, n_steps=100, seed=0)
     model.learn(200)
-    assert not model.parallel_sampling and model._sampler is None
+    assert not model.parallel_sampling and model._workers.sampler is None
 
 
 def clock_model(n_workers: int) -> NPG:
@@ -254,8 +247,8 @@ def test_the_segment_keeps_the_episode_ends_infos_of_an_env_that_hands_out_one_d
     segments = []
     for vec_env_class in (DummyVecEnv, SegmentVecEnv):  # DummyVecEnv deep-copies every step's infos
         env = one_info_clocks(vec_env_class)
-        noise = np.zeros((40, 1, 2), dtype=np.float32)
-        segment = rollout_segment(env, env.reset(), lambda obs: np.zeros((len(obs), 2), np.float32), noise)
+        no_noise = np.zeros(2, dtype=np.float32)
+        segment = rollout_segment(env, env.reset(), lambda obs: np.zeros((len(obs), 2), np.float32), no_noise, 40)
         segments.append(segment)
     expected, kept = segments
     assert [(step, index) for step, index, _ in kept.done_infos] == [(s, i) for s, i, _ in expected.done_infos]
@@ -353,7 +346,7 @@ def test_save_and_load_keep_the_worker_count_without_starting_workers(tmp_path):
     model.learn(400)
     model.save(tmp_path / "model.zip")
     loaded = NPG.load(tmp_path / "model.zip")
-    assert loaded.n_workers == 2 and loaded.sampler_kwargs == {"timeout": 120} and loaded._sampler is None
+    assert loaded.n_workers == 2 and loaded.sampler_kwargs == {"timeout": 120} and loaded._workers.sampler is None
     assert loaded.n_sampler_starts == 1  # the continuation's workers draw new seeds
     loaded.set_env(model.get_env())
     loaded.learn(400, reset_num_timesteps=False)
@@ -404,7 +397,7 @@ def test_a_killed_ray_worker_stops_the_training_with_an_error(ray_head, monkeypa
             pytest.fail("the killed Ray actor kept answering")
         with pytest.raises(SamplingError, match=r"Ray sampling worker 1 died during its batch; the batch is discarded"):
             model.learn(400, reset_num_timesteps=False)
-        assert model._sampler is None and not ray.is_initialized()  # the other actor stopped, Ray disconnected
+        assert model._workers.sampler is None and not ray.is_initialized()  # the other actor stopped, Ray disconnected
         assert model.num_timesteps == 0 and model.rollout_buffer.pos == 0
     finally:
         if ray.is_initialized():
@@ -428,7 +421,7 @@ def test_a_killed_worker_stops_the_training_with_an_error():
     victim.join()
     with pytest.raises(SamplingError, match=rf"worker 1 \(pid {victim.pid}\) died .* exit code -9"):
         model.learn(100, reset_num_timesteps=False)
-    assert model._sampler is None and not any(process.is_alive() for process in sampler.processes)
+    assert model._workers.sampler is None and not any(process.is_alive() for process in sampler.processes)
 
 
 def test_a_worker_that_exits_during_a_batch_is_an_error_not_a_partial_batch():
@@ -524,19 +517,9 @@ def test_worker_seeds_follow_sb3s_env_seeding_then_the_start_count():
     assert [setup.env_seed for setup in worker_setups(recipes, 2, seed=None, start=0)] == [None, None]
 
 
-def test_a_changed_rollout_loop_samples_the_training_processs_batch_and_every_workers(monkeypatch):
-    """
-    CONTRIBUTING's "how a batch is sampled": ``rollout_segment`` is the one loop. Changed (here: no exploration
-    noise), it samples both the training process's batch and a worker's segment (what each process or Ray actor runs).
-    """
-    original, shapes = rollout_segment, []
-
-    def noiseless(env, first_observations, mean_action, noise, *args, **kwargs):
-        shapes.append(noise.shape)
-        return original(env, first_observations, mean_action, np.zeros_like(noise), *args, **kwargs)
-
-    monkeypatch.setattr(sampling, "rollout_segment", noiseless)
-    model = NPG("LinearPolicy", make_vec_env(PENDULUM, n_envs=2, seed=0), n_steps=50, seed=0)
+def acts_with_the_mean(model: NPG) -> None:
+    """Check that the training process's batch and a worker's segment (what each process or Ray actor runs) were
+    sampled with the mean action, no exploration noise."""
     _, callback = model._setup_learn(100)
     assert model.collect_rollouts(model.env, callback, model.rollout_buffer, 50)
     buffer = model.rollout_buffer
@@ -549,5 +532,43 @@ def test_a_changed_rollout_loop_samples_the_training_processs_batch_and_every_wo
     segment = worker.sample(SampleRequest(mean_action=mean_action, std=np.ones(1), normalizer=None, n_steps=20))
     acted_on = segment.observations[:-1].astype(np.float32).reshape(40, -1)
     np.testing.assert_allclose(segment.actions.reshape(40, -1), mean_action(acted_on), rtol=1e-5, atol=1e-6)
-    assert shapes == [(50, 2, 1), (20, 2, 1)]
     worker.close()
+
+
+def test_a_changed_rollout_loop_samples_the_training_processs_batch_and_every_workers(monkeypatch):
+    """
+    CONTRIBUTING's "how a batch is sampled": ``rollout_segment`` is the one loop and ``draw_noise`` the one place
+    the exploration noise is drawn. Changed (here: no exploration noise), either samples both the training process's
+    batch and a worker's segment.
+    """
+    original_loop, original_noise, calls = rollout.rollout_segment, rollout.draw_noise, []
+
+    def noiseless_loop(env, first_observations, mean_action, std, n_steps, *args, **kwargs):
+        calls.append(("loop", n_steps, std.shape))
+        return original_loop(env, first_observations, mean_action, np.zeros_like(std), n_steps, *args, **kwargs)
+
+    def noiseless_draw(n_steps, n_envs, std, generator=None):
+        calls.append(("noise", (n_steps, n_envs, *std.shape), generator is None))
+        return np.zeros_like(original_noise(n_steps, n_envs, std, generator))
+
+    for name, changed in (("rollout_segment", noiseless_loop), ("draw_noise", noiseless_draw)):
+        with monkeypatch.context() as patch:
+            patch.setattr(rollout, name, changed)
+            acts_with_the_mean(NPG("LinearPolicy", make_vec_env(PENDULUM, n_envs=2, seed=0), n_steps=50, seed=0))
+    # The training process draws from PyTorch's global generator, a worker from its own.
+    assert calls == [("loop", 50, (1,)), ("loop", 20, (1,)), ("noise", (50, 2, 1), True), ("noise", (20, 2, 1), False)]
+
+
+def test_the_noise_is_drawn_from_pytorchs_generator_in_the_training_process_and_a_workers_own_in_each_worker():
+    std = np.full(2, 0.5, dtype=np.float32)
+    th.manual_seed(3)
+    expected = th.randn(4, 3, 2).numpy() * std
+    th.manual_seed(3)
+    np.testing.assert_array_equal(rollout.draw_noise(4, 3, std), expected)
+    recipes = env_recipes(make_vec_env(PENDULUM, n_envs=1))
+    workers = [SegmentWorker(recipes, 0, np.random.SeedSequence(entropy)) for entropy in (5, 5, 6)]
+    draws = [rollout.draw_noise(4, 3, std, worker.generator) for worker in workers]
+    for worker in workers:
+        worker.close()
+    np.testing.assert_array_equal(draws[0], draws[1])
+    assert not np.array_equal(draws[0], draws[2]) and not np.array_equal(draws[0], expected)
