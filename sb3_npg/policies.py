@@ -19,6 +19,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_npg.actors import ActorMean, GaussianActor, NumpyConstantMean, NumpyLinearHead, NumpyMeanAction
+from sb3_npg.hyperparameters import is_int, is_number
 from sb3_npg.normalization import RunningObservationNormalizer
 from sb3_npg.torch_layers import (
     FeatureMap,
@@ -48,7 +49,7 @@ def check_layer_sizes(name: str, sizes: Any) -> list[int]:
         sizes = list(sizes)
     except TypeError:
         raise ValueError(f"{name} must be a list of positive integers, got {sizes!r}") from None
-    if not all(isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 1 for n in sizes):
+    if not all(is_int(n) and n >= 1 for n in sizes):
         raise ValueError(f"{name} must be a list of positive integers, got {sizes!r}")
     return [int(n) for n in sizes]
 
@@ -110,7 +111,7 @@ class NPGPolicy(BasePolicy):
         if value_function not in VALUE_FUNCTIONS:
             raise ValueError(f"value_function must be one of {VALUE_FUNCTIONS}, got {value_function!r}")
         low, high = LOG_STD_INIT_RANGE
-        number = isinstance(log_std_init, int | float | np.number) and not isinstance(log_std_init, bool)
+        number = is_number(log_std_init)
         if not (number and low <= log_std_init <= high):
             raise ValueError(f"log_std_init must be a number in [{low}, {high}], got {log_std_init!r}")
         if is_image_space(observation_space, check_channels=False):

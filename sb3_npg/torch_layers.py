@@ -16,6 +16,8 @@ import numpy as np
 import torch as th
 from torch import nn
 
+from sb3_npg.hyperparameters import is_int, is_number
+
 #: Observations used for the bandwidth estimate; pairwise distances grow quadratically with the count.
 MAX_BANDWIDTH_SAMPLES = 2000
 
@@ -153,9 +155,9 @@ class RandomFourierFeatures(FeatureMap):
     """
 
     def __init__(self, obs_dim: int, n_features: int = 500, bandwidth: float | None = None) -> None:
-        if not (isinstance(n_features, int | np.integer) and not isinstance(n_features, bool) and n_features >= 1):
+        if not (is_int(n_features) and n_features >= 1):
             raise ValueError(f"n_features must be a positive integer, got {n_features!r}")
-        number = isinstance(bandwidth, int | float | np.number) and not isinstance(bandwidth, bool)
+        number = is_number(bandwidth)
         if bandwidth is not None and not (number and math.isfinite(bandwidth) and bandwidth > 0):
             raise ValueError(f"bandwidth must be a positive finite number or None, got {bandwidth!r}")
         n_features = int(n_features)

@@ -69,6 +69,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 import simplepol_envs  # noqa: F401  (registers the Simple*-v0 tasks)
 from sb3_npg.configs import ConfigError, check_config_file, entry_source, worker_layout
+from sb3_npg.hyperparameters import is_int
 from sb3_npg.hyperparams_opt import convert_npg_params, current_context, sample_npg_params, search_context
 from sb3_npg.npg import NPG
 from simplepol_envs.extras import import_extra
@@ -275,7 +276,7 @@ def spread_env_copies(hyperparams: dict[str, Any]) -> bool:
     """
     n_workers, n_envs, n_steps = (hyperparams.get(key) for key in ("n_workers", "n_envs", "n_steps"))
     n_envs = 1 if n_envs is None else n_envs
-    if not all(isinstance(value, int) and not isinstance(value, bool) for value in (n_workers, n_envs, n_steps)):
+    if not all(is_int(value) for value in (n_workers, n_envs, n_steps)):
         return False
     spread = worker_layout(n_workers, n_envs, n_steps)
     if spread == (n_envs, n_steps):

@@ -35,7 +35,9 @@ def _reimport(monkeypatch: pytest.MonkeyPatch, *modules: str) -> Callable[[], ob
     return lambda: importlib.import_module(modules[0])
 
 
-REPORT_MODULES = [f"sb3_npg.experiments.{name}" for name in ("report", "results", "tables", "plots", "markdown")]
+REPORT_MODULES = [
+    f"sb3_npg.experiments.{name}" for name in ("report", "results", "tables", "plots", "markdown", "pandas_extra")
+]
 SUMMARY = pd.DataFrame({"perturbation": ["push"], "magnitude": [0.0], "distance_mean": [1.0], "distance_std": [0.0]})
 
 #: The commands that are whole modules: importing them is what fails.

@@ -16,6 +16,7 @@ from typing import Any
 import simplepol_envs
 from sb3_npg.experiments.evaluations import get_evaluation, robustness_env
 from sb3_npg.experiments.spec import RunSpec, hyperparameters
+from sb3_npg.hyperparameters import is_int
 
 STOCK_ENVS = ("Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5")
 #: The training configurations of Figure 5 (:data:`simplepol_envs.TASKS`), in the order of its legends.
@@ -247,7 +248,7 @@ def make_spec(
     """
     if not (isinstance(budget, int | float) and math.isfinite(budget) and budget > 0):
         raise ValueError(f"budget must be a finite number > 0, got {budget!r}")
-    if steps is not None and not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 1):
+    if steps is not None and not (is_int(steps) and steps >= 1):
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     evaluations = tuple(name for name in experiment.evaluations if get_evaluation(name).applies(env_id))
     entry = hyperparameters(variant.config, env_id)
@@ -305,7 +306,7 @@ def build_grid(
         ("eval_episodes", eval_episodes),
         ("robustness_episodes", robustness_episodes),
     ):
-        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+        if not (is_int(value) and value >= 1):
             raise ValueError(f"{argument} must be an integer >= 1, got {value!r}")
     specs = [
         make_spec(experiment, variant, env_id, seed, budget, extra_params, eval_episodes, robustness_episodes, steps)

@@ -28,6 +28,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from sb3_npg.model_files import model_damage
+
 SPEC_FILE = "spec.json"
 EVALUATION_FILE = "evaluation.json"
 ROBUSTNESS_FILE = "robustness.csv"
@@ -238,32 +240,6 @@ def write_json(path: Path, data: Any) -> None:
         file.flush()
         os.fsync(file.fileno())
     os.replace(temporary, path)
-
-
-def model_damage(path: Path) -> str | None:
-    """
-    Check an SB3 model file: its zip opens, every member passes its CRC check and its ``data`` member (the model's
-    attributes) is readable JSON. The last check matters: SB3 stores ``policy.pth`` and the other torch files
-    uncompressed, and they are zip archives too, so a model cut short often still opens, as the archive it was cut in.
-
-    :param path: the model's ``.zip``
-    :return: what is wrong with it, or ``None`` when it is intact
-    """
-    if not path.is_file():
-        return "missing"
-    try:
-        with zipfile.ZipFile(path) as archive:
-            bad = archive.testzip()
-            if bad is not None:
-                return f"damaged (its member {bad} fails its CRC check)"
-            if "data" not in archive.namelist():
-                return "damaged (no 'data' member: cut short, or not an SB3 model)"
-            data = json.loads(archive.read("data"))
-    except Exception as error:  # a damaged zip raises many kinds of errors (BadZipFile, EOFError, zlib.error, ...)
-        return f"damaged ({type(error).__name__}: {error})"
-    if not isinstance(data, dict):
-        return "damaged (its 'data' member is not an SB3 model's attributes)"
-    return None
 
 
 def saved_num_timesteps(path: Path) -> int | None:

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 from sb3_npg import NPG
 from sb3_npg.configs import ConfigError, config_file, read_config, worker_layout
 from sb3_npg.experiments.layout import TENSORBOARD_FOLDER, run_folder
+from sb3_npg.hyperparameters import is_int
 
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -148,7 +149,7 @@ class RunSpec:
         """
         defaults = {"n_workers": 1, "n_envs": 1, "n_steps": 0}
         values = [self.hyperparameter(key, default) for key, default in defaults.items()]
-        if self.algo == "npg" and all(isinstance(value, int) and not isinstance(value, bool) for value in values):
+        if self.algo == "npg" and all(is_int(value) for value in values):
             try:
                 worker_layout(*values)
             except ConfigError as error:

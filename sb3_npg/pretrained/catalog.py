@@ -21,6 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+from sb3_npg.hyperparameters import is_number
+from sb3_npg.policies import POLICY_KINDS
+
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
 
@@ -36,8 +39,8 @@ OLDER_FORMATS: dict[int, str] = {
     2: "its checks compare returns only, which a policy can keep while it acts otherwise: a stock Hopper's return "
     "moves by 0.5% when its actor is scaled by 0.9",
 }
-#: Policy kind -> the policy class of its models.
-KINDS: dict[str, str] = {"linear": "LinearPolicy", "rff": "RFFPolicy"}
+#: Policy kind -> the policy class of its models: the kinds the policies registered (``register_policy(kind=...)``).
+KINDS: dict[str, str] = {kind: policy.__name__ for kind, policy in POLICY_KINDS.items()}
 
 
 @dataclass(frozen=True)
@@ -284,10 +287,6 @@ def _to_json(value: Any) -> Any:
     return value
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
 def _from_dict(cls: type, data: Any, where: str) -> Any:
     """Build the dataclass ``cls`` from its JSON dict, checking the fields' names and types."""
     if not isinstance(data, dict):
@@ -310,12 +309,12 @@ def _from_dict(cls: type, data: Any, where: str) -> Any:
             values[name] = _from_dict(kind, value, f"{where}.{name}")
         elif kind is float and value is None:
             values[name] = math.nan
-        elif kind is float and _is_number(value):
+        elif kind is float and is_number(value):
             values[name] = float(value)
         elif kind in (int, str) and isinstance(value, kind) and not isinstance(value, bool):
             values[name] = value
         elif typing.get_origin(kind) is tuple:  # tuple[float, ...]: a list of numbers
-            if not (isinstance(value, list) and all(_is_number(item) for item in value)):
+            if not (isinstance(value, list) and all(is_number(item) for item in value)):
                 raise ValueError(f"{where}: {name} must be a list of numbers, got {value!r}")
             values[name] = tuple(float(item) for item in value)
         else:
