@@ -10,7 +10,7 @@
 # (Swimmer, Hopper, Walker2d, Ant), untuned.
 #
 # Expected return: rl-zoo's benchmark.md lists its trained PPO agents (v3/v4 envs); the simplepol_envs tasks have
-# no published target. Measured here on the Diverse Hopper: docs/results/README.md.
+# no published target. Measured here on the Diverse Hopper: docs/results/diverse_hopper.md.
 
 # rl-zoo's `&mujoco-defaults`: SB3's PPO defaults (written out here) with observation and reward normalization.
 Ant-v5: &mujoco-defaults

@@ -8,10 +8,8 @@
 # falls back to its `default` entry. The Simple*-v0 tasks take the entry of their stock counterpart (Swimmer,
 # Hopper, Walker2d, Ant), untuned.
 #
-# Expected return (rl-zoo benchmark, v3 envs, 1M steps): Swimmer 366, Hopper 3618, HalfCheetah 1786, Walker2d 4933,
-# Ant 4982; Humanoid: not benchmarked by rl-zoo (the paper's TRPO+NN reached 6482 with far more samples).
-# Measured on gymnasium v5 (benchmarks/sample_efficiency.py, mean-action evaluation every 25k steps): see the race in
-# docs/results/README.md.
+# Expected return: rl-zoo's benchmark (v3 envs, 1M steps); Humanoid is not benchmarked by rl-zoo.
+# Measured on gymnasium v5: the race, docs/results/race.md.
 
 Hopper-v5: &mujoco-defaults
   normalize: true
@@ -28,10 +26,8 @@ Hopper-v5: &mujoco-defaults
   n_critic_updates: 20
   learning_rate: !!float 1e-3
 
-# rl-zoo's entry is for Ant-v4, which observes 27 positions and velocities (use_contact_forces=False by default);
-# Ant-v5 adds 78 contact-force entries unless include_cfrc_ext_in_observation=False, so this entry sets it. Measured
-# (the runner's race at 1M steps, seeds 0-2, best mean-action evaluation every 50k steps): 2886, 2405, 4024, against
-# 2525, 762, 478 with the contact forces observed. See docs/results/README.md.
+# No contact forces in the observation, as rl-zoo's Ant-v4 entry saw it: better on every seed.
+# See docs/results/tianshou.md.
 Ant-v5:
   <<: *mujoco-defaults
   env_kwargs:
