@@ -17,25 +17,23 @@ version = release
 
 extensions = [
     "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
     "sphinx.ext.napoleon",
     "sphinx.ext.viewcode",
     "myst_parser",
     "sphinxarg.ext",
     "hyperparameters",
     "command_help",
+    "pretrained_gallery",
+    "tasks",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-# docs/results/README.md points GitHub readers at index.md; the data folders' reports (results/<study>/*.md,
-# results/table1.md, results/table2.md) are files the study pages link to, not pages of their own.
-exclude_patterns = [
-    "_build",
-    "results/README.md",
-    "results/*/**",
-    "results/table1.md",
-    "results/table2.md",
-]
+# docs/results/README.md points GitHub readers at index.md (the data folders' reports are pages: results/data.md).
+exclude_patterns = ["_build", "results/README.md"]
+# The races' reports (results/race/*/race.md) are tables without a title; the study pages link each of them.
+suppress_warnings = ["toc.no_title"]
 
 myst_enable_extensions = ["colon_fence", "dollarmath"]
 myst_heading_anchors = 3

@@ -10,6 +10,7 @@ sphinx-argparse).
 import contextlib
 import importlib
 import io
+import os
 import sys
 from typing import Any
 
@@ -30,8 +31,9 @@ def help_text(target: str, prog: str, argv: list[str]) -> str:
     module_name, function_name = target.split(":")
     function = getattr(importlib.import_module(module_name), function_name)
     out = io.StringIO()
-    saved = sys.argv
+    saved, columns = sys.argv, os.environ.get("COLUMNS")
     sys.argv = [prog]
+    os.environ["COLUMNS"] = "110"  # argparse wraps to the terminal's width: the same page on every machine
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
             function(argv)
@@ -42,6 +44,10 @@ def help_text(target: str, prog: str, argv: list[str]) -> str:
         raise RuntimeError(f"{target}({argv}) did not print a help and exit")
     finally:
         sys.argv = saved
+        if columns is None:
+            os.environ.pop("COLUMNS", None)
+        else:
+            os.environ["COLUMNS"] = columns
     return out.getvalue().rstrip()
 
 
