@@ -94,7 +94,7 @@ class ExportedPolicy:
 
     def features(self, observations: np.ndarray) -> np.ndarray:
         """
-        :param observations: a batch of raw observations, shape (N, *observation_shape)
+        :param observations: a batch of raw observations, shape ``(N, *observation_shape)``
         :return: the features ``phi(normalize(s))`` the head sees, float32, shape (N, features_dim)
         """
         flat = np.asarray(observations).reshape(len(observations), -1).astype(np.float32)
@@ -109,8 +109,8 @@ class ExportedPolicy:
         """
         The deterministic action, as ``model.predict(observation, deterministic=True)[0]`` returns it.
 
-        :param observation: one observation, shape ``observation_shape``, or a batch, shape (N, *observation_shape)
-        :return: the action, shape ``action_shape``, or the batch of actions, shape (N, *action_shape)
+        :param observation: one observation, shape ``observation_shape``, or a batch, shape ``(N, *observation_shape)``
+        :return: the action, shape ``action_shape``, or the batch of actions, shape ``(N, *action_shape)``
         :raise ValueError: for an observation of another shape
         """
         observation = np.asarray(observation)

@@ -13,16 +13,6 @@ from sphinx.application import Sphinx
 from sphinx.util.docutils import SphinxDirective
 
 #: Constructor arguments that are not hyperparameters: what to train, where to log, how to build.
-NOT_HYPERPARAMETERS = (
-    "self",
-    "policy",
-    "env",
-    "tensorboard_log",
-    "verbose",
-    "device",
-    "monitor_wrapper",
-    "_init_setup_model",
-)
 
 
 def documented_params(docstring: str) -> dict[str, str]:
@@ -44,21 +34,25 @@ def documented_params(docstring: str) -> dict[str, str]:
     return params
 
 
-def hyperparameter_rows(algorithm: type) -> list[tuple[str, str, str]]:
+def hyperparameter_rows(algorithm: type) -> list[tuple[str, str, str, str]]:
     """
     :param algorithm: the algorithm class (``sb3_npg.NPG``)
-    :return: ``(name, default, meaning)`` per hyperparameter, in the signature's order
-    :raises ValueError: naming a hyperparameter that the docstring does not document
+    :return: ``(name, default, what it must be, meaning)`` per hyperparameter of the declaration
+        (:data:`sb3_npg.hyperparameters.HYPERPARAMETER_RULES`), in its order
+    :raises ValueError: naming a declared hyperparameter that the constructor lacks or its docstring does not document
     """
+    from sb3_npg.hyperparameters import HYPERPARAMETER_RULES
+
     params = documented_params(algorithm.__doc__ or "")
+    signature = inspect.signature(algorithm.__init__).parameters
     rows = []
-    for name, parameter in inspect.signature(algorithm.__init__).parameters.items():
-        if name in NOT_HYPERPARAMETERS:
-            continue
-        if name not in params:
-            raise ValueError(f"{algorithm.__name__}.{name} has no :param: entry in the class docstring")
-        default = "" if parameter.default is inspect.Parameter.empty else f"``{parameter.default!r}``"
-        rows.append((name, default, params[name]))
+    for name, rule in HYPERPARAMETER_RULES.items():
+        if name not in signature or name not in params:
+            raise ValueError(f"{algorithm.__name__}.{name} is declared but not a documented constructor argument")
+        default = signature[name].default
+        rows.append(
+            (name, "" if default is inspect.Parameter.empty else f"``{default!r}``", rule.expected, params[name])
+        )
     return rows
 
 
@@ -73,14 +67,15 @@ class HyperparametersDirective(SphinxDirective):
         lines = [
             ".. list-table::",
             "   :header-rows: 1",
-            "   :widths: 15 15 70",
+            "   :widths: 15 12 23 50",
             "",
             "   * - parameter",
             "     - default",
+            "     - must be",
             "     - meaning",
         ]
-        for name, default, meaning in hyperparameter_rows(NPG):
-            lines += [f"   * - ``{name}``", f"     - {default}", f"     - {meaning}"]
+        for name, default, expected, meaning in hyperparameter_rows(NPG):
+            lines += [f"   * - ``{name}``", f"     - {default}", f"     - {expected}", f"     - {meaning}"]
         container = nodes.container()
         self.state.nested_parse(StringList(lines, source="sb3_npg.NPG"), self.content_offset, container)
         return container.children
