@@ -1,29 +1,44 @@
-"""The shipped rl-zoo configs: every task has an entry in every file, and every entry builds and trains."""
+"""
+The shipped rl-zoo configs: every env has an entry in every file (a task variant may take its task's), and every
+entry builds and trains. The ids come from :data:`simplepol_envs.TASKS`: a configuration added there needs no edit here.
+"""
 
 import argparse
 import ast
+import contextlib
 import inspect
+import io
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import pytest
-from rl_zoo3.exp_manager import ExperimentManager
 from sb3_contrib import TRPO
 from stable_baselines3 import PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
 
 import simplepol_envs
 from sb3_npg import NPG, LinearPolicy, RFFPolicy
-from sb3_npg import zoo as _zoo  # noqa: F401  (registers npg in rl_zoo3.ALGOS)
-from sb3_npg.configs import config_file, read_config
+from sb3_npg.configs import config_file, entry_source, read_config
+from sb3_npg.zoo import ExperimentManager
 
 FILES = {"npg_linear.yml": "npg", "npg_rff.yml": "npg", "trpo.yml": "trpo", "ppo.yml": "ppo"}
 MODEL_CLASSES = {"npg": NPG, "trpo": TRPO, "ppo": PPO}
 STOCK_IDS = ["Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5"]
-SIMPLE_IDS = [
-    simplepol_envs.env_id(task, configuration)
-    for task, (_, configurations) in simplepol_envs.TASKS.items()
-    for configuration in configurations
-]
+
+
+def simple_ids() -> list[str]:
+    """:return: the ids of every configuration of every task in :data:`simplepol_envs.TASKS`, as they are now"""
+    return [
+        simplepol_envs.env_id(task, configuration)
+        for task, (_, configurations) in simplepol_envs.TASKS.items()
+        for configuration in configurations
+    ]
+
+
+SIMPLE_IDS = simple_ids()
 ENV_IDS = STOCK_IDS + SIMPLE_IDS
 
 
@@ -31,17 +46,49 @@ def load(name: str) -> dict[str, Any]:
     return read_config(name)
 
 
+def entry_problems(config: Mapping[str, Any], simple: Iterable[str]) -> list[str]:
+    """
+    What CONTRIBUTING asks of a config file: no ``default`` entry (a v5 id must never fall back to one), an entry of
+    its own for every stock env and every task's first (Diverse) configuration, an entry of its task's for every
+    other configuration (:func:`sb3_npg.configs.entry_source`), and no entry for an env that is not trained.
+
+    :param config: the config, env id -> hyperparameters
+    :param simple: the :mod:`simplepol_envs` ids
+    :return: what is wrong, one line each; empty when nothing is
+    """
+    simple = list(simple)
+    firsts = {
+        simplepol_envs.env_id(task, next(iter(configurations)))
+        for task, (_, configurations) in simplepol_envs.TASKS.items()
+    }
+    problems = [f"{env_id} has no entry of its own" for env_id in [*STOCK_IDS, *sorted(firsts)] if env_id not in config]
+    problems += [
+        f"{env_id} has no entry, nor has its task" for env_id in simple if entry_source(config, env_id) is None
+    ]
+    problems += [f"{env_id} is not an env to train" for env_id in config if env_id not in {*STOCK_IDS, *simple}]
+    return problems
+
+
 def test_simple_ids_are_the_registered_ones() -> None:
-    assert len(SIMPLE_IDS) == 11
-    assert "SimpleSwimmerTerminate-v0" not in SIMPLE_IDS
+    assert list(simplepol_envs.ENV_IDS) == SIMPLE_IDS
+    assert all(env_id in gym.registry for env_id in SIMPLE_IDS)
 
 
 @pytest.mark.parametrize("name", FILES)
-def test_every_env_has_its_own_entry(name: str) -> None:
-    """A v5 id must never fall back to a ``default`` entry: every task is listed, and there is no default."""
-    config = load(name)
-    assert "default" not in config
-    assert sorted(config) == sorted(ENV_IDS)
+def test_every_env_has_an_entry_its_own_or_its_tasks(name: str) -> None:
+    assert entry_problems(load(name), SIMPLE_IDS) == []
+
+
+def test_a_task_variant_without_entries_takes_its_tasks_in_every_file(monkeypatch: pytest.MonkeyPatch) -> None:
+    """CONTRIBUTING's "a task variant": a configuration added to ``TASKS`` alone passes the entry check."""
+    entry_point, configurations = simplepol_envs.TASKS["Hopper"]
+    monkeypatch.setitem(simplepol_envs.TASKS, "Hopper", (entry_point, {**configurations, "Lying": {}}))
+    variant = simplepol_envs.env_id("Hopper", "Lying")
+    assert variant in simple_ids()
+    for name in FILES:
+        assert variant not in load(name)
+        assert entry_problems(load(name), simple_ids()) == [], name
+    assert entry_problems({}, [variant])  # and the check does fail on a file without entries
 
 
 @pytest.mark.parametrize("name", FILES)
@@ -53,25 +100,23 @@ def test_files_start_with_their_provenance(name: str) -> None:
     assert "Expected return" in header
 
 
-#: The entries that leave the paper's discount and GAE lambda, each for a measured reason its file's comment gives:
-#: the Ant's advantages were mostly noise with 0.995 / 0.97 (1M steps, seeds 0-2, 1955-2029 against 1489-1597); the
-#: RFF Humanoid with 0.99 / 0.95 and log-std -1.9 reached 992-2533 (seeds 0-2, 1250 samples) against the linear
-#: policy's 573.
+#: The entries that leave the paper's discount and GAE lambda, each for a measured reason its file's comment gives
+#: (the Ant's advantages were mostly noise with the paper's; the RFF Humanoid learnt more with the shorter horizon).
 MEASURED_HORIZONS = {("npg_rff.yml", "Ant-v5"): (0.99, 0.95), ("npg_rff.yml", "Humanoid-v5"): (0.99, 0.95)}
 
 #: The one entry with fewer than 4000 samples per iteration: the RFF Humanoid's worst seed rose with each halving of
-#: its batch (1M steps, seeds 0-2: 20k 582, 10k 596, 5000 710, 2500 804, 1250 992; see its comment).
+#: its batch (see its comment).
 MEASURED_BATCHES = {("npg_rff.yml", "Humanoid-v5"): 1250}
 
-#: The one entry with a step larger than the paper's 0.05: the RFF Humanoid's worst seed at 1M steps rose from 808 to
-#: 1903 with delta 0.1 (seeds 0-4, the same machine; see its comment).
+#: The one entry with a step larger than the paper's 0.05: the RFF Humanoid's worst seed rose with it (see its
+#: comment).
 MEASURED_DELTAS = {("npg_rff.yml", "Humanoid-v5"): 0.1}
 
 #: NPG's value-fit epochs per iteration, which an entry without ``n_critic_updates`` trains with.
 DEFAULT_CRITIC_EPOCHS = inspect.signature(NPG).parameters["n_critic_updates"].default
 
-#: The one entry that fits its value function longer than NPG's default (5 epochs per iteration): the RFF Walker2d's
-#: worst seed at 1M steps rose from 3032 to 3902 with 20 (seeds 0-4, the same machine; see its comment).
+#: The one entry that fits its value function longer than NPG's default: the RFF Walker2d's worst seed rose with it
+#: (see its comment).
 MEASURED_CRITIC_EPOCHS = {("npg_rff.yml", "Walker2d-v5"): 20}
 
 
@@ -93,36 +138,75 @@ def test_npg_entries_use_the_papers_settings(name: str) -> None:
             assert 4_000 <= samples <= 20_000, env_id
 
 
-def make_manager(algo: str, env_id: str, config: str, log_folder: Path, **custom: Any) -> ExperimentManager:
-    """The zoo's experiment manager, as ``train`` builds it, with a tiny budget."""
-    return ExperimentManager(
+#: What each entry trains with here: its own hyperparameters with a tiny batch, two iterations of 16 steps.
+TINY = {"n_envs": 1, "n_steps": 16, "batch_size": 16}
+
+
+@dataclass
+class Built:
+    """One entry's experiment, built as ``train`` builds it and trained, or the error that stopped it."""
+
+    model: BaseAlgorithm | None = None
+    saved: dict[str, Any] = field(default_factory=dict)
+    error: BaseException | None = None
+
+
+def build_and_train(algo: str, env_id: str, config: str, log_folder: Path) -> Built:
+    """
+    The zoo's experiment for one entry of a shipped config, with the :data:`TINY` batch, trained for two iterations.
+
+    :param algo: the zoo's algorithm
+    :param env_id: the env to train
+    :param config: the shipped config's file name
+    :param log_folder: where the zoo writes the run
+    :return: the trained model and the hyperparameters the zoo saved, or the error
+    """
+    manager = ExperimentManager(
         argparse.Namespace(),
         algo,
         env_id,
         str(log_folder),
         n_timesteps=32,
         eval_freq=-1,
-        hyperparams=custom or None,
+        hyperparams=dict(TINY),
         verbose=0,
         device="cpu",
         config=str(config_file(config)),
         seed=0,
         log_interval=-1,
     )
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):  # the zoo prints every entry's hyperparameters
+            model, saved = manager.setup_experiment()
+            manager.learn(model)
+    except Exception as error:
+        return Built(error=error)
+    model.env.close()
+    return Built(model=model, saved=dict(saved))
+
+
+@pytest.fixture(scope="module", params=FILES)
+def built(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[str, dict[str, Built]]:
+    """A config file's entries, each built and trained once: ``(file name, env id -> Built)``."""
+    name = request.param
+    logs = tmp_path_factory.mktemp(name.removesuffix(".yml"))
+    return name, {env_id: build_and_train(FILES[name], env_id, name, logs / env_id) for env_id in ENV_IDS}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id", ENV_IDS)
-@pytest.mark.parametrize("name", FILES)
-def test_every_entry_builds_and_trains(name: str, env_id: str, tmp_path: Path) -> None:
+def test_every_entry_builds_and_trains(built: tuple[str, dict[str, Built]], env_id: str) -> None:
+    """The entry as the zoo reads it (preprocessing, ``policy_kwargs``, ``env_kwargs``), in the model it trains."""
+    name, experiments = built
+    if experiments[env_id].error is not None:
+        raise experiments[env_id].error
+    model, saved = experiments[env_id].model, experiments[env_id].saved
+    config = load(name)
+    entry = config[entry_source(config, env_id)]
     algo = FILES[name]
-    entry = load(name)[env_id]
-    # The entry as shipped: zoo preprocessing (normalization, policy_kwargs, ...) and the model's constructor.
-    model, _ = make_manager(algo, env_id, name, tmp_path).setup_experiment()
+    assert saved == {**entry, **TINY}
     assert isinstance(model, MODEL_CLASSES[algo])
-    assert model.n_steps == entry["n_steps"]
-    assert model.env.num_envs == entry["n_envs"]
-    assert model.gamma == entry["gamma"]
+    assert (model.n_steps, model.env.num_envs, model.gamma) == (TINY["n_steps"], TINY["n_envs"], entry["gamma"])
     # An entry's env_kwargs (Ant-v5's observation without contact forces) make the env it trains on.
     made = simplepol_envs.make(env_id, **entry.get("env_kwargs", {}))
     assert model.observation_space == made.observation_space
@@ -131,9 +215,4 @@ def test_every_entry_builds_and_trains(name: str, env_id: str, tmp_path: Path) -
         assert isinstance(model.policy, RFFPolicy if entry["policy"] == "RFFPolicy" else LinearPolicy)
         assert model.delta == entry["delta"]
         assert model.n_critic_updates == entry.get("n_critic_updates", DEFAULT_CRITIC_EPOCHS)
-    model.env.close()
-    # The same entry with a tiny batch, trained for two iterations.
-    manager = make_manager(algo, env_id, name, tmp_path, n_envs=1, n_steps=16, batch_size=16)
-    model, _ = manager.setup_experiment()
-    manager.learn(model)
     assert model.num_timesteps == 32
