@@ -1,7 +1,8 @@
 """
 Shared test set-up: one torch thread (2-core machines), headless MuJoCo rendering, MuJoCo's warnings on stderr only
-(not also appended to a MUJOCO_LOG.TXT in the working directory, the checkout), the tiny table1 results, and a local
-Ray head (for the runner's and the sampler's Ray paths).
+(not also appended to a MUJOCO_LOG.TXT in the working directory, the checkout), the tiny table1 results, a local
+Ray head (for the runner's and the sampler's Ray paths), and, for pytest-xdist's ``--dist loadgroup``, one group per
+set of tests that share a fixture built once per process (so that it is built on one worker, not on each).
 """
 
 import os
@@ -17,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import mujoco
@@ -33,6 +35,56 @@ def _mujoco_warning(message: str) -> None:
 
 
 mujoco.set_mju_user_warning(_mujoco_warning)
+
+#: The scopes of fixtures that a process builds once and its tests then share.
+SHARED_SCOPES = ("session", "package", "module", "class")
+
+
+def _shared_fixtures(item: pytest.Item) -> set[str]:
+    """
+    :param item: a collected test
+    :return: the suite's own fixtures of a :data:`SHARED_SCOPES` scope that it uses, as an argument or by name (a
+        parameter naming one, for ``request.getfixturevalue``), each as a key that tells the instances apart: the
+        module of a module's fixture, the parameter of a parametrized one
+    """
+    callspec = getattr(item, "callspec", None)
+    params = callspec.params if callspec is not None else {}
+    names = {*getattr(item, "fixturenames", ()), *(value for value in params.values() if isinstance(value, str))}
+    keys = set()
+    for name in names:
+        for fixture in item.session._fixturemanager.getfixturedefs(name, item) or ():
+            if fixture.scope not in SHARED_SCOPES or not fixture.baseid:  # a plugin's (tmp_path_factory, ...)
+                continue
+            owner = {"module": item.path.name, "class": item.parent.nodeid if item.parent else ""}.get(fixture.scope)
+            key = f"{owner}::{name}" if owner else name
+            keys.add(f"{key}[{params[name]}]" if name in params else key)
+    return keys
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """
+    Put the tests that share a fixture of a :data:`SHARED_SCOPES` scope, directly or through each other, in one
+    ``xdist_group``, named after the first such fixture: with ``-n N --dist loadgroup`` each group runs on one
+    worker, so a run's zoo trainings and its Ray head are each built once. Without xdist the marks change nothing.
+    """
+    owner: dict[str, str] = {}  # union-find over the fixture keys
+
+    def root(key: str) -> str:
+        while owner[key] != key:
+            key = owner[key] = owner[owner[key]]
+        return key
+
+    shared = {item: sorted(_shared_fixtures(item)) for item in items}
+    for keys in shared.values():
+        for key in keys:
+            owner.setdefault(key, key)
+        for key in keys[1:]:
+            first, other = root(keys[0]), root(key)
+            owner[max(first, other)] = min(first, other)
+    for item, keys in shared.items():
+        if keys and not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(root(keys[0])))
 
 
 @pytest.fixture(scope="session")
@@ -54,14 +106,15 @@ def _free_port() -> int:
 
 
 @pytest.fixture(scope="session")
-def ray_head() -> tuple[str, dict[str, str]]:
-    """A local Ray head (2 CPUs, its own temp folder and token), stopped by its process group at the end."""
+def ray_head() -> Iterator[tuple[str, dict[str, str]]]:
+    """A local Ray head (2 CPUs, its own temp folder, token and ports), stopped by its process group at the end."""
     temp = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # short: Ray's socket paths have a length limit
     env = {**os.environ, "RAY_AUTH_TOKEN": secrets.token_hex(32)}
     port = _free_port()
     command = [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--block", "--num-cpus", "2"]
     command += ["--port", str(port), "--temp-dir", str(temp), "--include-dashboard", "false", "--disable-usage-stats"]
     command += ["--dashboard-agent-listen-port", str(_free_port()), "--runtime-env-agent-port", str(_free_port())]
+    command += ["--ray-client-server-port", str(_free_port())]  # not the fixed 10001 that another head may hold
     log = open(temp / "head.log", "w")  # noqa: SIM115  (closed at teardown)
     head = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:

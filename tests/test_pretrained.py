@@ -90,6 +90,7 @@ def test_every_shipped_policy_loads_in_a_fresh_process_and_scores_its_check(env_
     assert check.accepts(measured), (measured, check)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("env_id", "kind"), SHIPPED)
 def test_every_shipped_check_is_tight_and_fails_a_slightly_changed_policy(env_id, kind):
     check = pretrained.find(env_id, kind).check
@@ -462,6 +463,7 @@ def usage_error(argv, capsys) -> str:
     return capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_add_folds_a_zoo_runs_statistics_into_one_measured_zip(tmp_path, zoo_models, capsys):
     run = zoo_run(tmp_path, zoo_models)
     folder = tmp_path / "catalog"
@@ -525,6 +527,7 @@ def expected_turn_back(path, episodes):
     return distances[0].mean(), (distances[1].mean() + distances[2].mean()) / 2
 
 
+@pytest.mark.slow
 def test_add_measures_the_turn_back_of_a_diverse_swimmer(tmp_path, swimmer_zip, capsys):
     folder = tmp_path / "catalog"
     argv = ["add", "--dir", str(folder), "--model", str(swimmer_zip), "--env", "SimpleSwimmerDiverse-v0", *TRAINING]

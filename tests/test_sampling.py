@@ -63,6 +63,7 @@ def trained(n_workers: int, seed: int = 0, **kwargs) -> tuple[dict[str, th.Tenso
     return parameters(model), statistics, model
 
 
+@pytest.mark.slow
 def test_same_seed_and_worker_count_give_the_same_parameters():
     first, first_statistics, model = trained(n_workers=2)
     second, second_statistics, _ = trained(n_workers=2)
@@ -93,6 +94,7 @@ def clock_model(n_workers: int) -> NPG:
     return model
 
 
+@pytest.mark.slow
 def test_workers_give_the_statistics_of_one_process_on_the_same_transitions():
     models = {}
     for n_workers in (1, 2):
@@ -331,6 +333,7 @@ class CountSteps(BaseCallback):
         self.rollouts += 1
 
 
+@pytest.mark.slow
 def test_callbacks_count_env_steps(tmp_path):
     model = pendulum_model(n_workers=2)
     counter = CountSteps()
@@ -348,6 +351,7 @@ def test_callbacks_count_env_steps(tmp_path):
     assert (tmp_path / "rl_model_vecnormalize_400_steps.pkl").is_file()
 
 
+@pytest.mark.slow
 def test_save_and_load_keep_the_worker_count_without_starting_workers(tmp_path):
     model = pendulum_model(n_workers=2, sampler_kwargs={"timeout": 120})
     model.learn(400)
@@ -363,6 +367,7 @@ def test_save_and_load_keep_the_worker_count_without_starting_workers(tmp_path):
 # -- the Ray path on a local head --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_ray_workers_give_the_parameters_of_local_workers(ray_head, monkeypatch):
     import ray
 
@@ -382,6 +387,7 @@ def test_ray_workers_give_the_parameters_of_local_workers(ray_head, monkeypatch)
     assert not th.equal(one_actor["actor.action_net.weight"], local["actor.action_net.weight"])
 
 
+@pytest.mark.slow
 def test_a_killed_ray_worker_stops_the_training_with_an_error(ray_head, monkeypatch):
     import ray
 
@@ -419,6 +425,7 @@ def fault_model(**env_kwargs) -> NPG:
     return NPG("LinearPolicy", env, n_steps=50, seed=0, n_workers=2, sampler_kwargs={"timeout": 60})
 
 
+@pytest.mark.slow
 def test_a_killed_worker_stops_the_training_with_an_error():
     model = fault_model()
     model._setup_learn(100, callback=None)
@@ -431,6 +438,7 @@ def test_a_killed_worker_stops_the_training_with_an_error():
     assert model._sampler is None and not any(process.is_alive() for process in sampler.processes)
 
 
+@pytest.mark.slow
 def test_a_worker_that_exits_during_a_batch_is_an_error_not_a_partial_batch():
     model = fault_model(exit_at=30)
     with pytest.raises(SamplingError, match=r"worker \d \(pid \d+\) died .* exit code 3; the batch is discarded"):
@@ -438,6 +446,7 @@ def test_a_worker_that_exits_during_a_batch_is_an_error_not_a_partial_batch():
     assert model.num_timesteps == 0 and model.rollout_buffer.pos == 0
 
 
+@pytest.mark.slow
 def test_a_hung_worker_is_an_error_after_the_timeout():
     model = fault_model(hang_at=30)
     model.sampler_kwargs = {"timeout": 5}
@@ -445,6 +454,7 @@ def test_a_hung_worker_is_an_error_after_the_timeout():
         model.learn(1000)
 
 
+@pytest.mark.slow
 def test_an_exception_in_a_worker_is_reported_with_its_traceback():
     with pytest.raises(SamplingError, match=r"(?s)worker \d raised during its batch.*ValueError: FaultEnv"):
         fault_model(raise_at=10).learn(1000)
@@ -491,6 +501,7 @@ def test_bad_sampler_arguments_are_refused(kwargs, match):
         NPG("LinearPolicy", make_vec_env(PENDULUM, n_envs=2), **kwargs)
 
 
+@pytest.mark.slow
 def test_mlp_policies_sample_in_workers_reproducibly():
     def train() -> dict[str, th.Tensor]:
         model = NPG("MlpPolicy", make_vec_env(PENDULUM, n_envs=2, seed=0), n_steps=64, n_workers=2, seed=0)
@@ -500,6 +511,7 @@ def test_mlp_policies_sample_in_workers_reproducibly():
     assert_same_parameters(train(), train())
 
 
+@pytest.mark.slow
 def test_workers_give_the_policy_statistics_of_one_process_on_the_same_transitions():
     models = {}
     for n_workers in (1, 2):

@@ -223,6 +223,7 @@ def test_optimize_into_sqlite_and_resume(tmp_path: Path, monkeypatch: pytest.Mon
     assert f"n_features: {study.trials[1].params['n_features']}" in config
 
 
+@pytest.mark.slow
 def test_train_with_sampling_workers_spreads_the_env_copies(tmp_path: Path) -> None:
     logs = tmp_path / "logs"
     params = ["-params", "n_envs:1", "n_steps:1000", "batch_size:200", "n_workers:2"]
