@@ -6,6 +6,7 @@ set of tests that share a fixture built once per process (so that it is built on
 """
 
 import os
+import re
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -57,8 +58,8 @@ def _shared_fixtures(item: pytest.Item) -> set[str]:
                 continue
             owner = {"module": item.path.name, "class": item.parent.nodeid if item.parent else ""}.get(fixture.scope)
             key = f"{owner}::{name}" if owner else name
-            keys.add(f"{key}[{params[name]}]" if name in params else key)
-    return keys
+            keys.add(f"{key}={params[name]}" if name in params else key)
+    return {re.sub(r"[@\]]", "_", key) for key in keys}  # xdist reads a group name up to an "@" after the last "]"
 
 
 @pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
