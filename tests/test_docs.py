@@ -275,9 +275,6 @@ def test_the_getting_started_page_runs_as_written(tmp_path):
 
 @pytest.mark.slow
 def test_the_sphinx_site_builds_with_warnings_as_errors(tmp_path):
-    pytest.importorskip("sphinx")
-    pytest.importorskip("myst_parser")
-    pytest.importorskip("sphinxarg")
     command = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", "docs", tmp_path / "html"]
     result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-5000:]
