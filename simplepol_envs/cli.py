@@ -1,6 +1,6 @@
 """
 The command-line convention shared by ``play``, ``getup``, ``filmstrip`` and ``robustness``: one parent parser
-(:func:`common_parser`) with the env id (first, or ``--env``), ``--model`` (or ``--pretrained KIND``: a policy an
+(:func:`common_parser`) with the env id (first, or ``--env``), ``--model`` (or ``--policy KIND``: a policy an
 installed package ships, see :func:`parse_command_line`), ``--algo``, ``--vecnormalize``/``--no-vecnormalize``,
 ``--env-kwargs key:value ...`` (read like rl-zoo's ``StoreDict``), ``--seed``, ``--episodes`` and ``--out DIR``
 (the folder a tool writes its files into, ``<out>/<name>.<suffix>``), and the argparse ``type`` functions that turn
@@ -16,9 +16,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
-import math
 import os
-import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -26,88 +24,21 @@ import gymnasium as gym
 
 from simplepol_envs.loading import EvaluatedModel, load_for_evaluation
 from simplepol_envs.pretrained import pretrained_kinds, pretrained_model
+from simplepol_envs.vocabulary import (  # noqa: F401  (the number types, still importable from here)
+    DeprecatedAlias,
+    add_deprecated_alias,
+    deprecated,
+    finite_float,
+    folder_problem,
+    non_negative_float,
+    non_negative_int,
+    positive_float,
+    positive_int,
+)
 from simplepol_envs.zoo_runs import zoo_run
 
-
-def deprecated(old: str, new: str) -> None:
-    """
-    Say on stderr that a spelling is deprecated.
-
-    :param old: the old spelling, as the user wrote it
-    :param new: what to write instead
-    """
-    print(f"warning: {old} is deprecated and will be removed in the next release; use {new}", file=sys.stderr)
-
-
-def _number(text: str, kind: type[int] | type[float], holds: Callable[[float], bool], rule: str) -> int | float:
-    """
-    :param text: an argument
-    :param kind: ``int`` or ``float`` (a float must also be finite)
-    :param holds: what the number must satisfy
-    :param rule: what that is, for the message (``"an integer >= 1"``)
-    :return: the number
-    :raise argparse.ArgumentTypeError: for text that is not such a number, or a number outside the rule
-    """
-    try:
-        value = kind(text)
-    except ValueError:
-        article = "an integer" if kind is int else "a number"
-        raise argparse.ArgumentTypeError(f"expected {article}, got {text!r}") from None
-    if kind is float and not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-    if not holds(value):
-        raise argparse.ArgumentTypeError(f"must be {rule}, got {text!r}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    """
-    An argparse ``type``: an integer >= 1.
-
-    :param text: the argument
-    :return: the number
-    """
-    return int(_number(text, int, lambda value: value >= 1, "an integer >= 1"))
-
-
-def non_negative_int(text: str) -> int:
-    """
-    An argparse ``type``: an integer >= 0 (such as a seed).
-
-    :param text: the argument
-    :return: the number
-    """
-    return int(_number(text, int, lambda value: value >= 0, "an integer >= 0"))
-
-
-def finite_float(text: str) -> float:
-    """
-    An argparse ``type``: a finite number.
-
-    :param text: the argument
-    :return: the number
-    """
-    return float(_number(text, float, lambda value: True, "a finite number"))
-
-
-def non_negative_float(text: str) -> float:
-    """
-    An argparse ``type``: a finite number >= 0.
-
-    :param text: the argument
-    :return: the number
-    """
-    return float(_number(text, float, lambda value: value >= 0, "a finite number >= 0"))
-
-
-def positive_float(text: str) -> float:
-    """
-    An argparse ``type``: a finite number > 0.
-
-    :param text: the argument
-    :return: the number
-    """
-    return float(_number(text, float, lambda value: value > 0, "a finite number > 0"))
+#: The files the tools write in ``--out`` (the old spelling ``--out FILE`` ends in one of them).
+FILE_SUFFIXES = (".csv", ".png", ".mp4", ".md")
 
 
 def parse_pairs(values: Sequence[str]) -> dict[str, Any]:
@@ -163,30 +94,6 @@ class StoreDict(argparse.Action):
         setattr(namespace, self.dest, parsed)
 
 
-class DeprecatedAlias(argparse.Action):
-    """An old option that stores into the new one's ``dest``, with a deprecation warning."""
-
-    def __init__(self, option_strings: list[str], dest: str, new: str, **kwargs: Any) -> None:
-        """
-        :param option_strings: the old option
-        :param dest: the new option's ``dest``
-        :param new: the new option, for the warning
-        :param kwargs: the other arguments of ``add_argument``
-        """
-        self.new = new
-        super().__init__(option_strings, dest, **kwargs)
-
-    def __call__(
-        self,
-        parser: argparse.ArgumentParser,
-        namespace: argparse.Namespace,
-        values: str | Sequence[Any] | None,
-        option_string: str | None = None,
-    ) -> None:
-        deprecated(str(option_string), self.new)
-        setattr(namespace, self.dest, values)
-
-
 def add_model_arguments(
     parser: argparse.ArgumentParser | argparse._ArgumentGroup, vecnormalize: bool = True, many: bool = False
 ) -> None:
@@ -218,9 +125,9 @@ def common_parser(
     """
     The parent parser of the tools (``argparse.ArgumentParser(parents=[common_parser()])``); a new one each call,
     so that a tool's ``set_defaults`` changes only its own. Parse with :func:`parse_command_line`, which settles
-    the env id (given first or as ``--env``) and the model (``--model``, else a shipped one: ``--pretrained``).
+    the env id (given first or as ``--env``) and the model (``--model``, else a shipped one: ``--policy``).
 
-    :param many_models: ``--model`` and ``--pretrained`` take several models, ``--algo`` and ``--vecnormalize`` one
+    :param many_models: ``--model`` and ``--policy`` take several models, ``--algo`` and ``--vecnormalize`` one
         or one per model
     :param vecnormalize: add ``--vecnormalize``
     :param episodes: the default of ``--episodes`` (``None``: no ``--episodes``, for a tool of one episode)
@@ -236,16 +143,20 @@ def common_parser(
         "--model",
         nargs="+" if many_models else None,
         help="saved SB3 model" + ("s" if many_models else "") + " (.zip) or rl-zoo run folder(s) holding <env>.zip "
-        "(default: the policy shipped for the env, see --pretrained)",
+        "(default: the policy shipped for the env, see --policy)",
     )
+    kinds = {
+        "nargs": "+" if many_models else None,
+        "choices": pretrained_kinds() or None,
+    }  # none: see parse_command_line
     group.add_argument(
-        "--pretrained",
-        nargs="+" if many_models else None,
-        choices=pretrained_kinds() or None,  # none: pretrained_model says that no package ships any
+        "--policy",
         help="instead of --model, the policy of this kind shipped for the env"
         + (" (several: one each)" if many_models else "")
         + " (default: the best kind shipped)",
+        **kinds,
     )
+    add_deprecated_alias(group, "--pretrained", "--policy", **kinds)
     add_model_arguments(group, vecnormalize=vecnormalize, many=many_models)
     group.add_argument("--env", help="gymnasium id (or given first)")
     group.add_argument(
@@ -272,7 +183,7 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | No
     """
     Parse a tool's command line (a parser built on :func:`common_parser`) and settle what the shared options leave
     open, with a usage error for what does not fit: the env id, given first or as ``--env``; and the model,
-    ``--model`` or else the policy an installed package ships for the env (``--pretrained KIND``, or its best kind;
+    ``--model`` or else the policy an installed package ships for the env (``--policy KIND``, or its best kind;
     see :func:`~simplepol_envs.pretrained.pretrained_model`), whose file becomes ``args.model`` and whose algorithm
     ``args.algo`` (unless given). A shipped policy normalizes its observations itself: ``--vecnormalize`` with it is
     a usage error, and no statistics are looked for.
@@ -286,6 +197,12 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | No
     :return: the parsed arguments; ``args.env`` is the env id
     """
     args = parser.parse_args(argv)
+    if args.out is not None:
+        # The old spelling --out FILE<suffix> names the file: its folder is the one to check.
+        old_file = args.out.lower().endswith(FILE_SUFFIXES) and not os.path.isdir(args.out)
+        problem = folder_problem(os.path.dirname(args.out) or "." if old_file else args.out)
+        if problem is not None:
+            parser.error(f"argument --out: {problem}")
     models = _listed(args.model)
     if args.env_id is not None and args.env is not None and args.env_id != args.env:
         parser.error(f"the env id is given twice, {args.env_id!r} and --env {args.env!r}: give it once")
@@ -294,20 +211,18 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: Sequence[str] | No
         misread = [model for model in models if model in gym.registry]
         hint = f" ({misread[0]!r} after --model is read as a model: give the env id first)" if misread else ""
         parser.error(f"the env id is required: give it first (e.g. SimpleHopperDiverse-v0) or as --env{hint}")
-    if models and args.pretrained:
-        parser.error(
-            "argument --pretrained: not allowed with argument --model (it loads the policy shipped for the env)"
-        )
+    if models and args.policy:
+        parser.error("argument --policy: not allowed with argument --model (it loads the policy shipped for the env)")
     if not models:
         if getattr(args, "vecnormalize", None):
             parser.error(
                 "argument --vecnormalize: not allowed without --model (a shipped policy normalizes its observations)"
             )
-        kinds = args.pretrained if isinstance(args.pretrained, list) else [args.pretrained]
+        kinds = args.policy if isinstance(args.policy, list) else [args.policy]
         try:
             found = [pretrained_model(args.env, kind) for kind in kinds]
         except ValueError as error:
-            parser.error(f"argument --pretrained: {error}" if args.pretrained else f"no --model given, and {error}")
+            parser.error(f"argument --policy: {error}" if args.policy else f"no --model given, and {error}")
         paths, algos = [path for path, _ in found], [algo for _, algo in found]
         args.model = paths if args.many_models else paths[0]
         if args.algo is None:

@@ -174,7 +174,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     :return: the parsed arguments; ``png`` and ``mp4`` are the files to write (``mp4``: ``None`` without ``--video``)
     """
     parser = argparse.ArgumentParser(
-        prog="python -m simplepol_envs.filmstrip",
+        prog="simplepol filmstrip",
         description="A row of frames of one episode from a lying start (the paper's Figure 2), and an mp4 of it.",
         parents=[common_parser(episodes=None, out=".", name="filmstrip")],
     )

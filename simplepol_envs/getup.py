@@ -226,7 +226,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     :return: the parsed arguments; ``csv`` is the table's file (``None``: none)
     """
     parser = argparse.ArgumentParser(
-        prog="python -m simplepol_envs.getup",
+        prog="simplepol getup",
         description="Share of lying starts a policy gets up from, how fast, and its speed then against from standing.",
         parents=[common_parser(many_models=True, episodes=20, name="getup")],
     )

@@ -32,6 +32,7 @@ import numpy as np
 import simplepol_envs
 from simplepol_envs._utils import video_writer
 from simplepol_envs.cli import (
+    add_deprecated_alias,
     common_parser,
     deprecated,
     load_models,
@@ -196,7 +197,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     :return: the parsed arguments; ``mp4`` is the video to record (``None``: the interactive viewer)
     """
     parser = argparse.ArgumentParser(
-        prog="python -m simplepol_envs.play",
+        prog="simplepol play",
         description="Watch a trained policy in the MuJoCo viewer, or record it headless into --out.",
         parents=[common_parser(episodes=1, name="play")],
     )
@@ -211,7 +212,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--push-duration", type=non_negative_float, default=0.5, help="duration of each push (s)")
     parser.add_argument("--no-perturbation", action="store_true", help="record without the default script")
-    parser.add_argument("--steps", type=positive_int, help="steps per episode at most")
+    parser.add_argument("--max-episode-steps", type=positive_int, metavar="STEPS", help="steps per episode at most")
+    add_deprecated_alias(parser, "--steps", "--max-episode-steps", type=positive_int)
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     parser.add_argument("--width", type=positive_int, default=480)
     parser.add_argument("--height", type=positive_int, default=480)
@@ -260,21 +262,22 @@ def main(argv: Sequence[str] | None = None) -> None:
     pushes, turns = args.push, args.turn
     if args.mp4 and not (pushes or turns or args.no_perturbation):
         pushes, turns = ([], [(np.pi / 2, 2.0)]) if can_turn(env) else ([(100.0, 2.0)], [])
-    if args.steps is not None:
-        length = args.steps * env.unwrapped.dt
+    if args.max_episode_steps is not None:
+        length = args.max_episode_steps * env.unwrapped.dt
         events = [("push", when) for _, when in pushes] + [("turn", when) for _, when in turns]
         late = [f"{name} at {when:g} s" for name, when in events if when >= length]
         if late:
             raise ValueError(
-                f"--steps {args.steps} ends an episode after {length:g} s, before the {', '.join(late)}: "
-                "raise --steps or move the perturbation earlier"
+                f"--max-episode-steps {args.max_episode_steps} ends an episode after {length:g} s, before the "
+                f"{', '.join(late)}: "
+                "raise --max-episode-steps or move the perturbation earlier"
             )
     env = scripted_env(env, pushes, turns, args.push_duration)
     if args.mp4:
-        frames = record(env, act, args.mp4, args.steps, args.episodes, args.seed, args.fps)
+        frames = record(env, act, args.mp4, args.max_episode_steps, args.episodes, args.seed, args.fps)
         print(f"wrote {args.mp4} ({frames} frames; pushes {pushes}, turns {turns})")
     else:
-        view(env, act, args.seed, args.steps)
+        view(env, act, args.seed, args.max_episode_steps)
     env.close()
 
 

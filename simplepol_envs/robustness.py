@@ -30,6 +30,7 @@ import simplepol_envs
 from simplepol_envs._utils import forward_direction, is_number, torso_id
 from simplepol_envs.cli import (
     DeprecatedAlias,
+    add_deprecated_alias,
     common_parser,
     finite_float,
     load_models,
@@ -260,7 +261,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     :return: the parsed arguments
     """
     parser = argparse.ArgumentParser(
-        prog="python -m simplepol_envs.robustness",
+        prog="simplepol robustness",
         description="Distance travelled by trained policies under a sweep of pushes or turns (Figure 5).",
         parents=[common_parser(many_models=True, episodes=5, out="results/robustness")],
     )
@@ -269,7 +270,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--magnitudes", nargs="+", type=finite_float, help="push forces (N) or turn angles (rad)")
     parser.add_argument("--time", type=seconds, default=2.0, help="perturbation start (s of simulated time)")
     parser.add_argument("--duration", type=seconds, default=0.5, help="push duration (s)")
-    parser.add_argument("--max-steps", type=positive_int, help="cut episodes after this many steps")
+    parser.add_argument("--max-episode-steps", type=positive_int, metavar="STEPS", help="steps per episode at most")
+    add_deprecated_alias(parser, "--max-steps", "--max-episode-steps", type=positive_int)
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     parser.add_argument(
         "--out-dir", dest="out", action=DeprecatedAlias, new="--out", metavar="DIR", help="deprecated: --out"
@@ -311,7 +313,7 @@ def run(argv: Sequence[str] | None = None) -> pd.DataFrame:
             vec_normalize=loaded.vec_normalize,
             deterministic=not args.stochastic,
             env_kwargs=args.env_kwargs,
-            max_steps=args.max_steps,
+            max_steps=args.max_episode_steps,
         )
         episodes.insert(0, "model", label)
         tables.append(episodes)
