@@ -219,7 +219,8 @@ def vocabulary(**options: dict[str, Any]) -> argparse.ArgumentParser:
     for name, changes in options.items():
         flags, kwargs = OPTIONS[name]
         kwargs = {**kwargs, **changes}
-        if "default" in changes and changes["default"] is not None and not kwargs.get("required"):
+        shown = "default" in changes and changes["default"] is not None and "(default" not in kwargs["help"]
+        if shown and not kwargs.get("required"):
             kwargs["help"] += " (default: %(default)s)"
         parser.add_argument(*flags, **kwargs)
     return parser

@@ -11,13 +11,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 # 1e-4 of the configs' budgets with 1000-step iterations: one or two iterations per run.
-FAST = ["--seeds", "1", "--budget", "1e-4", "--params", "n_steps:1000", "--eval-episodes", "2"]
+FAST = ["--seeds", "0", "--budget", "1e-4", "-params", "n_steps:1000", "--eval-episodes", "2"]
 TABLE1_RUNS = ("linear__Hopper-v5__seed0", "rff__Hopper-v5__seed0")
 TABLE1_ARGS = ["table1", *FAST, "--only", *TABLE1_RUNS]
 # The race's runs: NPG linear (1024-step iterations, a checkpoint after each) and TRPO (2 envs of 1024 steps per
 # iteration, the checkpoint frequency rounded up to it) on Hopper-v5, 3072 steps each (TRPO ends at 4096).
 RACE_RUNS = ("linear__Hopper-v5__seed0", "trpo__Hopper-v5__seed0")
-RACE_ARGS = ["table1", "--seeds", "1", "--steps", "3072", "--params", "n_steps:1024", "--eval-episodes", "2"]
+RACE_ARGS = ["table1", "--seeds", "0", "--steps", "3072", "-params", "n_steps:1024", "--eval-episodes", "2"]
 RACE_ARGS += ["--only", *RACE_RUNS]
 
 #: Imported by every Python process started with the hold folder first on PYTHONPATH: a zoo training then writes

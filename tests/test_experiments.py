@@ -5,6 +5,7 @@ the Ray path against a local head, and both notebooks.
 """
 
 import ast
+import configparser
 import dataclasses
 import hashlib
 import json
@@ -16,7 +17,6 @@ import signal
 import socket
 import subprocess
 import zipfile
-from importlib import metadata
 from pathlib import Path
 
 import nbclient
@@ -37,6 +37,7 @@ from runner_helpers import (
 from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
 
 from sb3_npg import NPG
+from sb3_npg import cli as sb3_npg_cli
 from sb3_npg.configs import config_file, read_config
 from sb3_npg.experiments import EXPERIMENTS, Experiment, Variant, build_grid, paper, results, tables
 from sb3_npg.experiments.__main__ import main
@@ -65,7 +66,7 @@ def scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
 def robustness_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The robustness experiment for the linear Swimmer (Peaked and Diverse), tiny, reported."""
     out = tmp_path_factory.mktemp("robustness")
-    assert main(["run", *ROBUSTNESS_ARGS, "--workers", "2", "--out", str(out)]) == 0
+    assert main(["run", *ROBUSTNESS_ARGS, "--parallel-runs", "2", "--out", str(out)]) == 0
     assert main(["report", "robustness", "--out", str(out)]) == 0
     return out
 
@@ -162,7 +163,7 @@ def test_an_unknown_algorithm_is_named_before_any_training(
 ) -> None:
     bogus = Experiment("bogus", "an unknown algorithm", ("Hopper-v5",), (Variant("x", "ppo2", "ppo.yml"),))
     monkeypatch.setitem(EXPERIMENTS, "bogus", bogus)
-    assert main(["run", "bogus", "--seeds", "1", "--out", str(tmp_path)]) == 2
+    assert main(["run", "bogus", "--seeds", "0", "--out", str(tmp_path)]) == 2
     assert "error: x__Hopper-v5__seed0: unknown algorithm 'ppo2': the zoo trains one of " in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
 
@@ -178,15 +179,16 @@ def test_printed_commands_name_the_installed_config_files(tmp_path: Path) -> Non
 def test_list_without_an_experiment_lists_the_experiments(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["list"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[0] == "experiments (`python -m sb3_npg.experiments list NAME` prints the runs of one):"
+    assert out[0] == "experiments (`sb3-npg experiments list NAME` prints the runs of one):"
     assert out[1:] == [f"  {name:<11} {experiment.description}" for name, experiment in EXPERIMENTS.items()]
 
 
-def test_the_runner_has_a_console_script() -> None:
-    (script,) = [
-        entry for entry in metadata.entry_points(group="console_scripts") if entry.name == "sb3-npg-experiments"
-    ]
-    assert script.value == "sb3_npg.experiments.__main__:main" and script.load() is main
+def test_the_runner_is_the_experiments_command_of_sb3_npg_and_its_old_script_an_alias() -> None:
+    config = configparser.ConfigParser()
+    config.read(Path(__file__).parents[1] / "setup.cfg")
+    scripts = config["options.entry_points"]["console_scripts"]
+    assert "sb3-npg = sb3_npg.cli:main" in scripts and "sb3-npg-experiments = sb3_npg.cli:experiments" in scripts
+    assert sb3_npg_cli.COMMANDS["experiments"].module == main.__module__
 
 
 def test_a_negative_save_freq_is_a_usage_error(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
@@ -200,15 +202,15 @@ def test_a_negative_save_freq_is_a_usage_error(capsys: pytest.CaptureFixture[str
 def test_n_workers_that_do_not_divide_a_batch_are_refused_before_training(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    args = ["table1", "--seeds", "1", "--budget", "1e-4", "--only", TABLE1_RUNS[0], "--out", str(tmp_path)]
-    assert main(["run", *args, "--params", "n_steps:1000", "n_workers:3"]) == 2
+    args = ["table1", "--seeds", "0", "--budget", "1e-4", "--only", TABLE1_RUNS[0], "--out", str(tmp_path)]
+    assert main(["run", *args, "-params", "n_steps:1000", "n_workers:3"]) == 2
     assert (
         "error: linear__Hopper-v5__seed0: n_workers=3 with n_envs=1 and n_steps=1000: each sampling worker steps "
         "whole env copies, so the batch of 1000 samples would be 3 copies of 333.333 steps, not an integer; choose "
         "n_workers dividing 1000, or set n_envs >= n_workers (and n_steps) yourself"
     ) in capsys.readouterr().err
     assert not tmp_path.joinpath("table1").exists()
-    assert main(["list", *args, "--params", "n_steps:1000", "n_workers:4"]) == 0  # 4 copies of 250 steps
+    assert main(["list", *args, "-params", "n_steps:1000", "n_workers:4"]) == 0  # 4 copies of 250 steps
 
 
 def test_a_ray_address_with_no_cluster_is_named(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
@@ -371,8 +373,8 @@ def test_a_ppo_variant_trains_and_is_evaluated(tmp_path: Path, monkeypatch: pyte
     variant = Variant("ppo", "ppo", "ppo.yml", label="PPO MLP")
     monkeypatch.setitem(EXPERIMENTS, "ppo", Experiment("ppo", "PPO on the Hopper", ("Hopper-v5",), (variant,)))
     # 1e-4 of the config's 1e6 steps: one iteration of 256 steps (minibatches of 32).
-    args = ["ppo", "--seeds", "1", "--budget", "1e-4", "--params", "n_steps:256", "--eval-episodes", "2"]
-    assert main(["run", *args, "--workers", "1", "--out", str(tmp_path)]) == 0
+    args = ["ppo", "--seeds", "0", "--budget", "1e-4", "-params", "n_steps:256", "--eval-episodes", "2"]
+    assert main(["run", *args, "--parallel-runs", "1", "--out", str(tmp_path)]) == 0
     run_dir = tmp_path / "ppo" / "ppo__Hopper-v5__seed0"
     evaluation = json.loads((run_dir / "evaluation.json").read_text())
     assert evaluation["num_timesteps"] == 256 and evaluation["vecnormalize"]
@@ -435,7 +437,7 @@ def test_interrupted_grid_resumes_and_finishes_only_the_rest(table1_out: Path, t
     # Interrupt (Ctrl-C) the grid while the second run trains: it is left half-written. Its training blocks
     # until signalled and says when it started, so the interrupt always arrives while it runs.
     hold = tmp_path / "hold"
-    runner = start_runner("run", *TABLE1_ARGS, "--workers", "1", "--out", str(out), env=hold_env(hold))
+    runner = start_runner("run", *TABLE1_ARGS, "--parallel-runs", "1", "--out", str(out), env=hold_env(hold))
     training = wait_for_held_training(hold, runner)
     runner.send_signal(signal.SIGINT)
     output, _ = runner.communicate(timeout=120)
@@ -445,7 +447,7 @@ def test_interrupted_grid_resumes_and_finishes_only_the_rest(table1_out: Path, t
     assert redo.is_dir() and not (redo / MARKER_FILE).exists()
     assert not (redo / "npg" / "Hopper-v5_1" / "Hopper-v5.zip").exists()
 
-    rerun = cli("run", *TABLE1_ARGS, "--workers", "2", "--out", str(out))
+    rerun = cli("run", *TABLE1_ARGS, "--parallel-runs", "2", "--out", str(out))
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     assert "1 done, 1 to run" in rerun.stdout and f"done {redo.name}" in rerun.stdout
     assert {path: path.stat().st_mtime_ns for path in done.rglob("*") if path.is_file()} == kept
@@ -471,7 +473,7 @@ def test_a_finished_run_with_other_evaluation_settings_is_evaluated_again_with_i
     run_dir = out / "table1" / TABLE1_RUNS[0]
     trained = _digests(run_dir / "npg")
     before = {name: (run_dir / name).read_bytes() for name in ("run.json", "evaluation.json", SPEC_FILE)}
-    args = [*TABLE1_ARGS[:-2], TABLE1_RUNS[0], "--eval-episodes", "3", "--out", str(out)]  # was 2
+    args = [*ONE_RUN, TABLE1_RUNS[0], "--eval-episodes", "3", "--out", str(out)]  # was 2
     (spec,) = build_grid("table1", budget=1e-4, seeds=1, only=TABLE1_RUNS[:1], extra_params={"n_steps": "1000"})
     assert run_state(dataclasses.replace(spec, eval_episodes=3), out) == "unevaluated"
     assert cli("list", *args).stdout.startswith(f"unevaluated {TABLE1_RUNS[0]}:")
@@ -546,8 +548,8 @@ def _interrupted_run(out: Path, args: list[str]) -> Path:
 @pytest.mark.parametrize(
     ("settings", "differs"),
     [
-        (["--steps", "300000", "--params", "n_steps:512"], "n_timesteps 200000 in the folder, 300000 here"),
-        (["--steps", "200000", "--params", "n_steps:1024"], "params n_steps:512 in the folder, n_steps:1024 here"),
+        (["--steps", "300000", "-params", "n_steps:512"], "n_timesteps 200000 in the folder, 300000 here"),
+        (["--steps", "200000", "-params", "n_steps:1024"], "params n_steps:512 in the folder, n_steps:1024 here"),
     ],
 )
 def test_an_interrupted_run_is_refused_never_overwritten_when_rerun_with_other_settings(
@@ -555,10 +557,10 @@ def test_an_interrupted_run_is_refused_never_overwritten_when_rerun_with_other_s
 ) -> None:
     run_dir = _interrupted_run(tmp_path, ["n_steps:512"])
     before = _digests(run_dir)
-    grid = ["table1", "--seeds", "1", "--only", "linear__Swimmer-v5__seed0", *settings, "--eval-episodes", "1"]
+    grid = ["table1", "--seeds", "0", "--only", "linear__Swimmer-v5__seed0", *settings, "--eval-episodes", "1"]
     assert main(["list", *grid, "--out", str(tmp_path)]) == 0
     assert capsys.readouterr().out.startswith("different  linear__Swimmer-v5__seed0:")
-    assert main(["run", *grid, "--save-freq", "2048", "--workers", "1", "--out", str(tmp_path)]) == 2
+    assert main(["run", *grid, "--save-freq", "2048", "--parallel-runs", "1", "--out", str(tmp_path)]) == 2
     error = capsys.readouterr().err
     assert "made with other settings; they are kept" in error and f"{run_dir}: {differs}" in error
     assert "use another --out, or delete them" in error
@@ -579,7 +581,7 @@ def test_an_interrupted_run_is_refused_never_overwritten_when_rerun_with_other_s
 @pytest.mark.slow
 def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: Path) -> None:
     # NPG linear on Hopper-v5, iterations of 1000 steps, a 4000-step budget (4e-3 of the config's 1e6).
-    args = ["table1", "--seeds", "1", "--budget", "4e-3", "--params", "n_steps:1000", "--eval-episodes", "2"]
+    args = ["table1", "--seeds", "0", "--budget", "4e-3", "-params", "n_steps:1000", "--eval-episodes", "2"]
     args += ["--only", TABLE1_RUNS[0], "--out", str(tmp_path), "--save-freq", "1000"]
     (spec,) = build_grid("table1", budget=4e-3, seeds=1, only=TABLE1_RUNS[:1], extra_params={"n_steps": "1000"})
     spec = dataclasses.replace(spec, eval_episodes=2)
@@ -696,7 +698,7 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
         "1",
         "--budget",
         "2e-4",
-        "--params",
+        "-params",
         "n_steps:1000",
         "--eval-episodes",
         "2",
@@ -775,7 +777,7 @@ def test_a_killed_runner_takes_its_training_with_it(tmp_path: Path) -> None:
     out, hold = tmp_path / "results", tmp_path / "hold"
     env = hold_env(hold)
     (hold / "sitecustomize.py").write_text(HOLD_WATCHING_SITECUSTOMIZE)
-    runner = start_runner("run", *TABLE1_ARGS, "--workers", "1", "--out", str(out), env=env)
+    runner = start_runner("run", *TABLE1_ARGS, "--parallel-runs", "1", "--out", str(out), env=env)
     training = None
     try:
         training = wait_for_held_training(hold, runner)  # it watches the pipe, and blocks
@@ -839,3 +841,59 @@ def test_notebook_executes(notebook: str, fixture: str, request: pytest.FixtureR
     assert f"2 finished runs in {out}" in text if notebook == "learning_curves" else "2 finished runs" in text
     markdown = [output["data"]["text/markdown"] for output in outputs if "text/markdown" in output.get("data", {})]
     assert markdown and all("| --- |" in table or "|---|" in table for table in markdown)
+
+
+# -- the shared vocabulary: --seeds a list, -params checked before launching, --parallel-runs, --out a folder --------
+
+ONE_RUN = ["table1", "--seeds", "0", "--budget", "1e-4", "--only", TABLE1_RUNS[0]]
+
+
+def test_seeds_is_a_list_of_seeds(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert main(["list", "table1", "--seeds", "0", "3", "--only", "linear__Swimmer-v5__*", "--out", str(tmp_path)]) == 0
+    listed = [line.split()[1] for line in capsys.readouterr().out.splitlines()]
+    assert listed == ["linear__Swimmer-v5__seed0:", "linear__Swimmer-v5__seed3:"]
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ("n_steps:abc", "-params n_steps:abc: the value 'abc' is not a Python expression that evaluates"),
+        ("delta:-1", "-params delta:-1: delta must be a positive number or a schedule"),
+    ],
+)
+def test_params_the_zoo_or_npg_would_refuse_are_a_usage_error_before_launching(
+    params: str, message: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    assert main(["run", *ONE_RUN, "-params", params, "--out", str(tmp_path)]) == 2
+    assert message in capsys.readouterr().err
+    assert not tmp_path.joinpath("table1").exists()  # nothing launched
+
+
+def test_a_linear_delta_schedule_in_params_is_accepted(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert main(["list", *ONE_RUN, "-params", "delta:'lin_0.1'", "--out", str(tmp_path)]) == 0
+
+
+def test_old_runner_spellings_work_with_one_deprecation_line(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    old = ["list", *ONE_RUN, "--params", "n_steps:500", "--out", str(tmp_path)]
+    assert main(old) == 0
+    captured = capsys.readouterr()
+    assert captured.err.count("deprecated") == 1 and "use --hyperparams" in captured.err
+    assert "-params n_steps:500" in captured.out
+    with pytest.raises(SystemExit) as stopped:  # --workers still reads its number, with the new name's check
+        main(["run", *TABLE1_ARGS, "--workers", "0", "--out", str(tmp_path)])
+    assert stopped.value.code == 2 and "--workers: must be an integer >= 1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["run", "report"])
+def test_out_that_is_a_file_is_a_usage_error_naming_it(
+    command: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    file = tmp_path / "results.txt"
+    file.write_text("")
+    args = TABLE1_ARGS if command == "run" else ["table1"]
+    for out in (file, file / "below"):
+        with pytest.raises(SystemExit) as stopped:
+            main([command, *args, "--out", str(out)])
+        assert stopped.value.code == 2 and f"argument --out: {out} is" in capsys.readouterr().err

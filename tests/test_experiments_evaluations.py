@@ -65,7 +65,7 @@ def test_an_unknown_evaluation_is_named_before_any_training(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setitem(EXPERIMENTS, "gae", dataclasses.replace(EXPERIMENTS["gae"], evaluations=("returns", "x")))
-    assert main(["run", "gae", "--seeds", "1", "--out", str(tmp_path)]) == 2
+    assert main(["run", "gae", "--seeds", "0", "--out", str(tmp_path)]) == 2
     assert "error: Unknown evaluation 'x': expected one of returns, robustness, getup, race" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
 
@@ -199,7 +199,7 @@ def test_getup_writes_its_episodes_and_a_report_table(tmp_path: Path, monkeypatc
     named = dataclasses.replace(EXPERIMENTS["robustness"], evaluations=("returns", "getup"))
     monkeypatch.setitem(EXPERIMENTS, "robustness", named)
     args = ["robustness", *FAST, "--only", "linear__SimpleHopperDiverse-v0__*", "linear__SimpleHopperPeaked-v0__*"]
-    assert main(["run", *args, "--workers", "2", "--out", str(tmp_path)]) == 0
+    assert main(["run", *args, "--parallel-runs", "2", "--out", str(tmp_path)]) == 0
     diverse, peaked = (
         tmp_path / "robustness" / f"linear__SimpleHopper{name}-v0__seed0" for name in ("Diverse", "Peaked")
     )
@@ -331,7 +331,7 @@ def test_the_race_table_names_the_worst_seed_first_and_the_seeds_reaching_of_the
 def race_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The race's NPG linear and TRPO Hopper runs (see ``RACE_ARGS``), a checkpoint after each iteration."""
     out = tmp_path_factory.mktemp("race")
-    assert main(["run", *RACE_ARGS, "--save-freq", "1024", "--workers", "2", "--out", str(out)]) == 0
+    assert main(["run", *RACE_ARGS, "--save-freq", "1024", "--parallel-runs", "2", "--out", str(out)]) == 0
     return out
 
 
@@ -523,7 +523,7 @@ def test_a_run_trained_with_env_kwargs_is_evaluated_and_raced_on_the_env_they_ma
 
     # Hopper-v5 with its x position observed: 12 observations instead of 11, so the default env would not fit.
     kwargs = "env_kwargs:dict(exclude_current_positions_from_observation=False)"
-    args = ["table1", "--seeds", "1", "--steps", "2048", "--params", "n_steps:1024", kwargs, "--eval-episodes", "2"]
+    args = ["table1", "--seeds", "0", "--steps", "2048", "-params", "n_steps:1024", kwargs, "--eval-episodes", "2"]
     assert main(["run", *args, "--save-freq", "1024", "--only", RACE_RUNS[0], "--out", str(tmp_path)]) == 0
     run_dir = tmp_path / "table1" / RACE_RUNS[0]
     model = NPG.load(run_dir / "npg" / "Hopper-v5_1" / "Hopper-v5.zip", device="cpu")

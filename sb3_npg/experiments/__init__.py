@@ -2,7 +2,7 @@
 The paper's experiments (Rajeswaran et al. 2017) as grids of ordinary rl-zoo trainings, with resumable local or
 Ray execution and reports beside the paper's numbers::
 
-    python -m sb3_npg.experiments run table1 --seeds 3 --budget 0.1 --out results/
+    sb3-npg experiments run table1 --seeds 0 1 2 --budget 0.1 --out results/
     python -m sb3_npg.experiments report table1 --out results/
 
 Modules, from the bottom layer up (each imports only from the layers below it):

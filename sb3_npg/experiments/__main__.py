@@ -1,12 +1,11 @@
 """
-Command line: ``sb3-npg-experiments {list,run,report,evaluate} ...`` or ``python -m sb3_npg.experiments ...``; see
-``--help``.
+Command line: ``sb3-npg experiments {list,run,report,evaluate} ...`` or ``python -m sb3_npg.experiments ...``;
+see ``--help``. The old script ``sb3-npg-experiments`` is a deprecated alias.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 from collections.abc import Sequence
@@ -19,50 +18,27 @@ from sb3_npg.experiments.execution import SAVE_FREQ, RayUnreachable, Stopped, ru
 from sb3_npg.experiments.grid import EXPERIMENTS, build_grid, get_experiment, parse_params
 from sb3_npg.experiments.resume import RunnerBusy, lock_runs, move_aside, run_damage, run_state, training_differences
 from sb3_npg.experiments.spec import RunSpec
+from sb3_npg.hyperparameters import HYPERPARAMETER_RULES
+from simplepol_envs.vocabulary import (
+    add_deprecated_alias,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    vocabulary,
+)
 
-#: The console script (setup.cfg); ``python -m sb3_npg.experiments`` is the same program.
-SCRIPT = "sb3-npg-experiments"
-
-
-def _prog() -> str:
-    """:return: the program's name as it was called"""
-    return SCRIPT if Path(sys.argv[0]).name == SCRIPT else "python -m sb3_npg.experiments"
-
+#: The command (``sb3-npg experiments``); ``python -m sb3_npg.experiments`` is the same program.
+PROGRAM = "sb3-npg experiments"
 
 EPILOG = "experiments:\n" + "\n".join(f"  {name:<11} {e.description}" for name, e in EXPERIMENTS.items())
 
 
-def positive_int(text: str) -> int:
-    """:return: ``text`` as an integer >= 1 (for argparse)"""
+def save_freq(text: str) -> str | int:
+    """:return: ``text`` as an integer >= 0 (for argparse; 0: no checkpoints)"""
     try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    """:return: ``text`` as an integer >= 0 (for argparse)"""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (0: no checkpoints), got {text!r}")
-    return value
-
-
-def positive_float(text: str) -> float:
-    """:return: ``text`` as a finite number > 0 (for argparse)"""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
+        return non_negative_int(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (0: no checkpoints), got {text!r}") from None
 
 
 def _grid_arguments(parser: argparse.ArgumentParser, optional_name: bool = False) -> None:
@@ -72,7 +48,6 @@ def _grid_arguments(parser: argparse.ArgumentParser, optional_name: bool = False
         )
     else:
         parser.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
-    parser.add_argument("--seeds", type=positive_int, default=3, help="seeds 0 .. N-1 (default: 3, as the paper)")
     budget = parser.add_mutually_exclusive_group()
     budget.add_argument(
         "--budget", type=positive_float, default=1.0, help="fraction of each config's n_timesteps to train (default: 1)"
@@ -80,19 +55,53 @@ def _grid_arguments(parser: argparse.ArgumentParser, optional_name: bool = False
     budget.add_argument(
         "--steps", type=positive_int, help="env steps per run, the same for every task (e.g. 1000000 for a 1M table)"
     )
-    parser.add_argument("--out", default="results", help="results folder (default: results/)")
     parser.add_argument("--only", nargs="+", default=[], metavar="PATTERN", help="run ids to keep (shell patterns)")
-    parser.add_argument(
-        "--params",
-        nargs="+",
-        default=[],
-        metavar="KEY:VALUE",
-        help="extra zoo -params for every run (e.g. n_steps:500; n_workers:2 samples each run with 2 workers)",
-    )
+    add_deprecated_alias(parser, "--params", "--hyperparams", nargs="+")
     parser.add_argument(
         "--eval-episodes", type=positive_int, default=10, help="final evaluation episodes per action mode"
     )
     parser.add_argument("--robustness-episodes", type=positive_int, default=5, help="robustness episodes per magnitude")
+
+
+def _vocabulary(writes: bool) -> argparse.ArgumentParser:
+    """:return: the parent parser of the runner's options of the shared vocabulary"""
+    return vocabulary(
+        seeds={"default": [0, 1, 2], "help": "the seeds of each run (default: 0 1 2, as the paper)"},
+        out={"default": "results", "help": "results folder (default: results/)", **({} if writes else {"type": str})},
+        hyperparams={
+            "help": "extra zoo -params for every run, each value a Python expression as the zoo reads it (e.g. "
+            "n_steps:500; n_workers:2 samples each run with 2 workers)"
+        },
+    )
+
+
+def _checked_params(items: Sequence[str]) -> dict[str, str]:
+    """
+    The ``-params`` of every run, checked before anything is launched: each value must evaluate as the zoo
+    evaluates it (Python, in the namespace of ``rl_zoo3.utils``), and a value of a hyperparameter of NPG must keep
+    its rule (:data:`~sb3_npg.hyperparameters.HYPERPARAMETER_RULES`; ``lin_X`` is a schedule).
+
+    :param items: the ``key:value`` items
+    :return: key -> value expression, as :func:`~sb3_npg.experiments.grid.parse_params`
+    :raise ValueError: naming the item and what is wrong
+    """
+    import rl_zoo3.utils  # the zoo's namespace for its values (torch and SB3: imported only when params are given)
+
+    params = parse_params(items)
+    for key, text in params.items():
+        try:
+            value = eval(text, dict(vars(rl_zoo3.utils)))  # what the zoo does with it
+        except Exception as error:
+            raise ValueError(
+                f"-params {key}:{text}: the value {text!r} is not a Python expression that evaluates "
+                f"({type(error).__name__}: {error}); the zoo evaluates each value as Python, so a string needs "
+                f"quotes: {key}:\"'{text}'\""
+            ) from None
+        schedule = isinstance(value, str) and value.startswith("lin_")
+        rule = HYPERPARAMETER_RULES.get(key)
+        if rule is not None and not schedule and not rule.holds(value):
+            raise ValueError(f"-params {key}:{text}: {key} must be {rule.expected}, got {value!r}")
+    return params
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -101,26 +110,33 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     :return: the parsed arguments
     """
     parser = argparse.ArgumentParser(
-        prog=_prog(),
+        prog=PROGRAM,
         description="Run and report the paper's experiments as rl-zoo trainings.",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     commands = parser.add_subparsers(dest="command", required=True)
-    run = commands.add_parser("run", help="train (and evaluate) every run of an experiment that is not done yet")
+    run = commands.add_parser(
+        "run",
+        parents=[
+            _vocabulary(writes=True),
+            vocabulary(
+                parallel_runs={"default": os.cpu_count() or 1, "help": "trainings side by side (default: the cores)"}
+            ),
+        ],
+        help="train (and evaluate) every run of an experiment that is not done yet",
+    )
     _grid_arguments(run)
     run.add_argument(
         "--redo-damaged",
         action="store_true",
         help="move damaged finished runs to <out>/<experiment>/damaged/ and train them again (default: refuse)",
     )
-    run.add_argument(
-        "--workers", type=positive_int, default=os.cpu_count() or 1, help="local runs in parallel (default: cores)"
-    )
+    add_deprecated_alias(run, "--workers", "--parallel-runs", type=positive_int)
     run.add_argument("--ray-address", help="run as Ray tasks on this cluster ('host:port' or 'auto')")
     run.add_argument(
         "--save-freq",
-        type=non_negative_int,
+        type=save_freq,
         default=None,
         metavar="STEPS",
         help="checkpoint every STEPS environment steps (rounded up to whole iterations), so that an interrupted "
@@ -129,12 +145,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "0: no checkpoints, the race has the final point only (default: 500000)",
     )
     show = commands.add_parser(
-        "list", help="print the runs of an experiment, their state and commands (no experiment: the experiments)"
+        "list",
+        parents=[_vocabulary(writes=False)],
+        help="print the runs of an experiment, their state and commands (no experiment: the experiments)",
     )
     _grid_arguments(show, optional_name=True)
-    report = commands.add_parser("report", help="write tables and plots of the finished runs under OUT/report/")
+    report = commands.add_parser(
+        "report",
+        parents=[vocabulary(out={"default": "results", "help": "results folder (default: results/)"})],
+        help="write tables and plots of the finished runs under OUT/report/",
+    )
     report.add_argument("name", choices=list(EXPERIMENTS), help="the experiment")
-    report.add_argument("--out", default="results", help="results folder (default: results/)")
     evaluate = commands.add_parser("evaluate", help="evaluate one trained run folder (done by `run`)")
     evaluate.add_argument("run_dir", help="the run's folder")
     evaluate.add_argument(
@@ -156,7 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     lifeline.watch_parent()  # started by a runner: end with it
     args = parse_args(argv)
     if args.command == "list" and args.name is None:
-        print(f"experiments (`{_prog()} list NAME` prints the runs of one):")
+        print(f"experiments (`{PROGRAM} list NAME` prints the runs of one):")
         print("\n".join(f"  {name:<11} {experiment.description}" for name, experiment in EXPERIMENTS.items()))
         return 0
     if args.command == "evaluate":
@@ -197,7 +218,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             budget=args.budget,
             steps=args.steps,
             only=args.only,
-            extra_params=parse_params(args.params),
+            extra_params=_checked_params(args.hyperparams),
             eval_episodes=args.eval_episodes,
             robustness_episodes=args.robustness_episodes,
         )
@@ -263,7 +284,7 @@ def _run(args: argparse.Namespace, specs: list[RunSpec]) -> int:
         if args.ray_address:
             results = run_ray(pending, args.out, args.ray_address, save_freq=save_freq)
         else:
-            results = run_local(pending, args.out, args.workers, save_freq=save_freq)
+            results = run_local(pending, args.out, args.parallel_runs, save_freq=save_freq)
     failed = [result for result in results if result.status not in ("done", "skipped")]
     for result in failed:
         print(f"{result.status}: {result.run_id} {result.message}", file=sys.stderr)

@@ -276,7 +276,7 @@ def make_spec(
 
 def build_grid(
     name: str,
-    seeds: int = 3,
+    seeds: int | Sequence[int] = 3,
     budget: float = 1.0,
     only: Sequence[str] = (),
     extra_params: dict[str, str] | None = None,
@@ -288,7 +288,7 @@ def build_grid(
     All runs of an experiment.
 
     :param name: a key of :data:`EXPERIMENTS`
-    :param seeds: seeds 0 .. seeds-1
+    :param seeds: the seeds, or a number ``N`` of them: 0 .. N-1
     :param budget: fraction of each config's ``n_timesteps``
     :param only: keep runs whose id matches one of these shell patterns (e.g. ``"linear__Hopper-v5__*"``)
     :param extra_params: ``-params`` overrides for every run
@@ -301,8 +301,12 @@ def build_grid(
         that do not divide a run's batch
     """
     experiment = get_experiment(name)
+    if not is_int(seeds):
+        if not (seeds and all(is_int(seed) and seed >= 0 for seed in seeds)):
+            raise ValueError(f"seeds must be integers >= 0, got {seeds!r}")
+        seeds = list(dict.fromkeys(seeds))  # each once, in the order given
     for argument, value in (
-        ("seeds", seeds),
+        ("seeds", seeds if is_int(seeds) else 1),
         ("eval_episodes", eval_episodes),
         ("robustness_episodes", robustness_episodes),
     ):
@@ -312,7 +316,7 @@ def build_grid(
         make_spec(experiment, variant, env_id, seed, budget, extra_params, eval_episodes, robustness_episodes, steps)
         for env_id in experiment.envs
         for variant in experiment.variants
-        for seed in range(seeds)
+        for seed in (range(seeds) if is_int(seeds) else seeds)
     ]
     if only:
         unmatched = [p for p in only if not any(fnmatch.fnmatchcase(spec.run_id, p) for spec in specs)]
