@@ -1,5 +1,5 @@
 """
-rl-baselines3-zoo with NPG: ``sb3-npg-zoo <command> [zoo flags]`` or ``python -m sb3_npg.zoo <command> ...``.
+rl-baselines3-zoo with NPG: ``sb3-npg zoo <command> [zoo flags]`` or ``python -m sb3_npg.zoo <command> ...``.
 
 Each command runs rl_zoo3's own entry point, with every one of its flags, after adding the algorithm ``npg``
 to ``rl_zoo3.ALGOS`` (``trpo``, the paper's neural-network baseline, is already there), NPG's Optuna sampler
@@ -47,45 +47,31 @@ import os
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import argparse
+import re
 import runpy
 import sys
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
 
 import rl_zoo3.enjoy
 import rl_zoo3.train
 
 from sb3_npg import lifeline
-from sb3_npg.configs import DEFAULT_CONFIG, ConfigError, check_config_file, config_file
+from sb3_npg.configs import DEFAULT_CONFIG, ConfigError, check_config_file, config_file, config_names
+from sb3_npg.zoo_args import PROGRAM, known_options, note, option_value, usage_error, zoo_argv
 from sb3_npg.zoo_patches import (
     ALGO,
     no_download,
     npg_record_training,
     npg_train,
-    patched,
     usage_errors,
 )
+from sb3_npg.zoo_plots import PLOT_COMMANDS
 from simplepol_envs.extras import import_extra
+from simplepol_envs.vocabulary import folder_problem
 
 #: Where ``enjoy``/``record_video``/``record_training`` look for agents unless ``-f/--folder`` says otherwise.
 DEFAULT_FOLDER = "logs"
-
-
-@contextmanager
-def _argv(command: str, args: Sequence[str]) -> Iterator[None]:
-    """Run a zoo entry point (which parses ``sys.argv``) on ``args``."""
-    with patched(sys, "argv", [f"sb3-npg-zoo {command}", *args]):
-        yield
-
-
-def _option_value(args: Sequence[str], *names: str) -> str | None:
-    """:return: the value given to option ``names`` in ``args`` (abbreviations included, as argparse reads it)."""
-    parser = argparse.ArgumentParser(add_help=False)
-    parser.add_argument(*names, dest="value", default=None)
-    known, _ = parser.parse_known_args(list(args))
-    return known.value
 
 
 def _with_default_folder(args: Sequence[str]) -> list[str]:
@@ -93,26 +79,44 @@ def _with_default_folder(args: Sequence[str]) -> list[str]:
     return ["--folder", DEFAULT_FOLDER, *args]
 
 
-def _usage_error(command: str, message: str) -> NoReturn:
-    """Exit as argparse does on a usage error: the message on stderr, status 2."""
-    print(f"sb3-npg-zoo {command}: error: {message}", file=sys.stderr)
-    raise SystemExit(2)
-
-
-def _check_n_timesteps(args: Sequence[str]) -> None:
-    """Exit with a usage error when ``-n`` is given but not a positive integer (the zoo would train its config's)."""
-    value = _option_value(args, "-n", "--n-timesteps")
+def _check_integer(
+    command: str, args: Sequence[str], names: tuple[str, ...], rule: str, holds: Callable[[int], bool], hint: str = ""
+) -> None:
+    """Exit with a usage error when option ``names`` is given a value that is not an integer keeping ``holds``."""
+    value = option_value(args, *names)
     if value is None:
         return
     try:
-        valid = int(value) >= 1
+        valid = holds(int(value))
     except ValueError:
         valid = False
     if not valid:
-        _usage_error(
-            "train",
-            f"-n/--n-timesteps must be an integer >= 1, got {value!r} (leave it out to train the config's n_timesteps)",
-        )
+        usage_error(command, f"{'/'.join(names)} must be {rule}, got {value!r}{hint}")
+
+
+def _check_folders(command: str, args: Sequence[str], *options: tuple[str, ...]) -> None:
+    """Exit with a usage error naming the option when a folder to write into is a file, or cannot be written."""
+    for names in options:
+        value = option_value(args, *names)
+        problem = folder_problem(value) if value else None  # the zoo's "" (no TensorBoard) writes nothing
+        if problem is not None:
+            usage_error(command, f"argument {'/'.join(names)}: {problem}")
+
+
+def shipped_config(conf: str) -> str:
+    """
+    The ``-conf`` to hand the zoo: a path that exists, as given; else a config sb3-npg ships, named by its file name
+    with or without ``.yml`` (``npg_rff.yml``, ``npg_rff``; also ``zoo_configs/npg_rff.yml``, the checkout's path,
+    from any install).
+
+    :param conf: the ``-conf`` value
+    :return: the file to read
+    """
+    path = Path(conf)
+    if path.exists() or path.parent not in (Path("."), Path("zoo_configs")):
+        return conf
+    name = path.name if path.suffix in (".yml", ".yaml") else f"{path.name}.yml"
+    return str(config_file(name)) if name in config_names() else conf
 
 
 def train(args: Sequence[str]) -> None:
@@ -122,33 +126,101 @@ def train(args: Sequence[str]) -> None:
     :param args: the zoo's ``train`` flags
     """
     args = list(args)
-    _check_n_timesteps(args)
-    algo = _option_value(args, "--algo")
-    conf = _option_value(args, "-conf", "--conf-file")
+    keep = " (leave it out to train the config's n_timesteps)"
+    _check_integer("train", args, ("-n", "--n-timesteps"), "an integer >= 1", lambda n: n >= 1, keep)
+    checkpoints = "an integer >= 1, or -1 (the default: no checkpoints)"
+    _check_integer("train", args, ("--save-freq",), checkpoints, lambda n: n >= 1 or n == -1)
+    _check_folders("train", args, ("-f", "--log-folder"), ("-tb", "--tensorboard-log"))
+    algo = option_value(args, "--algo")
+    conf = option_value(args, "-conf", "--conf-file")
+    if conf is not None and shipped_config(conf) != conf:
+        conf = shipped_config(conf)
+        args = [*args, "-conf", conf]  # argparse keeps the last value
     if algo == ALGO and conf is None:
         args = ["-conf", str(config_file(DEFAULT_CONFIG)), *args]
     try:
         if conf is not None and conf.endswith((".yml", ".yaml")):
-            check_config_file(conf, _option_value(args, "--env"))
-        with _argv("train", args), npg_train():
+            check_config_file(conf, option_value(args, "--env"))
+        with zoo_argv("train", args), npg_train():
             rl_zoo3.train.train()
     except ConfigError as error:
-        _usage_error("train", str(error))
+        usage_error("train", str(error))
+
+
+def _model_file(folder: Path, env: str, known: argparse.Namespace) -> Path | None:
+    """:return: the model the zoo's ``get_model_path`` loads from a run folder, ``None`` when there is none"""
+    if known.load_best:
+        candidates = [folder / "best_model.zip"]
+    elif known.load_checkpoint is not None:
+        candidates = [folder / f"rl_model_{known.load_checkpoint}_steps.zip"]
+    elif known.load_last_checkpoint:
+        candidates = sorted(folder.glob("rl_model_*_steps.zip"))
+    else:
+        candidates = [folder / f"{env}.zip"]
+    return next((path for path in candidates if path.is_file()), None)
+
+
+def newest_run_with_a_model(command: str, args: Sequence[str]) -> list[str]:
+    """
+    The flags of ``enjoy`` or ``record_video`` to run the newest run that has a model: the zoo picks the newest run
+    folder (``--exp-id 0``), which has none when its training failed or was stopped, though an older one may have.
+
+    :param command: the command, for the note
+    :param args: its flags
+    :return: the flags, with ``--exp-id N`` added (and a note) when the newest run has no model but an older one has
+    """
+    known = known_options(
+        args,
+        (("--algo",), {}),
+        (("--env",), {}),
+        (("-f", "--folder"), {}),
+        (("--exp-id",), {"type": int, "default": 0}),
+        (("--load-best",), {"action": "store_true"}),
+        (("--load-checkpoint",), {}),
+        (("--load-last-checkpoint",), {"action": "store_true"}),
+    )
+    if known is None or not (known.algo and known.env and known.folder) or known.exp_id != 0:
+        return list(args)
+    log_path = Path(known.folder) / known.algo
+    pattern = re.compile(rf"{re.escape(known.env)}_(\d+)")
+    found = [
+        (int(match[1]), entry)
+        for entry in (log_path.iterdir() if log_path.is_dir() else ())
+        if (match := pattern.fullmatch(entry.name)) and entry.is_dir()
+    ]
+    runs = sorted(found, reverse=True)
+    if not runs or _model_file(runs[0][1], known.env, known) is not None:
+        return list(args)
+    older = next(((run_id, folder) for run_id, folder in runs if _model_file(folder, known.env, known)), None)
+    if older is None:
+        note(
+            command, f"no run folder of {known.env} in {log_path} has a model (a training that failed or was stopped?)"
+        )
+        return list(args)
+    note(
+        command,
+        f"the newest run folder, {runs[0][1]}, has no model (a training that failed or was stopped?): "
+        f"using {older[1]}, the newest that has one (--exp-id {older[0]} says so; give --exp-id to choose)",
+    )
+    return [*args, "--exp-id", str(older[0])]
 
 
 def enjoy(args: Sequence[str]) -> None:
     """
-    ``rl_zoo3.enjoy``: run a trained agent, reading ``logs/`` by default and never downloading.
+    ``rl_zoo3.enjoy``: run a trained agent, reading ``logs/`` by default, never downloading, and from the newest run
+    that has a model (see :func:`newest_run_with_a_model`).
 
     :param args: the zoo's ``enjoy`` flags
     """
-    with _argv("enjoy", _with_default_folder(args)), no_download(DEFAULT_FOLDER):
+    _check_integer("enjoy", args, ("-n", "--n-timesteps"), "an integer >= 1", lambda n: n >= 1)
+    args = newest_run_with_a_model("enjoy", _with_default_folder(args))
+    with zoo_argv("enjoy", args), no_download(DEFAULT_FOLDER):
         rl_zoo3.enjoy.enjoy()
 
 
 def _require_moviepy(command: str) -> None:
     """Fail with the extra to install when moviepy (with which SB3's ``VecVideoRecorder`` writes) is missing."""
-    import_extra("moviepy", "video", f"sb3-npg-zoo {command}")
+    import_extra("moviepy", "video", f"sb3-npg zoo {command}")
 
 
 def record_video(args: Sequence[str]) -> None:
@@ -158,7 +230,7 @@ def record_video(args: Sequence[str]) -> None:
     :param args: the zoo's ``record_video`` flags
     """
     _require_moviepy("record_video")
-    with _argv("record_video", _with_default_folder(args)):
+    with zoo_argv("record_video", newest_run_with_a_model("record_video", _with_default_folder(args))):
         runpy.run_module("rl_zoo3.record_video", run_name="__main__")
 
 
@@ -169,132 +241,8 @@ def record_training(args: Sequence[str]) -> None:
     :param args: the zoo's ``record_training`` flags
     """
     _require_moviepy("record_training")
-    with _argv("record_training", _with_default_folder(args)), npg_record_training():
+    with zoo_argv("record_training", _with_default_folder(args)), npg_record_training():
         runpy.run_module("rl_zoo3.record_training", run_name="__main__")
-
-
-def _known(args: Sequence[str], *options: tuple[tuple[str, ...], dict[str, Any]]) -> argparse.Namespace | None:
-    """:return: the values of ``options`` in ``args`` as the zoo's parser reads them, ``None`` for -h or a bad value"""
-    if "-h" in args or "--help" in args:
-        return None
-    parser = argparse.ArgumentParser(add_help=False, exit_on_error=False)
-    for names, kwargs in options:
-        parser.add_argument(*names, **kwargs)
-    try:
-        return parser.parse_known_args(list(args))[0]
-    except argparse.ArgumentError:
-        return None  # the zoo's parser says what is wrong
-
-
-def _note(command: str, message: str) -> None:
-    print(f"sb3-npg-zoo {command}: {message}", file=sys.stderr)
-
-
-def _run_folders(log_path: Path, envs: Sequence[str]) -> list[Path]:
-    """:return: the zoo's run folders of ``envs`` in ``<folder>/<algo>`` (a name containing the env id, as the zoo)"""
-    return [entry for entry in sorted(log_path.iterdir()) if entry.is_dir() and any(env in entry.name for env in envs)]
-
-
-def _check_plot_train(args: Sequence[str]) -> None:
-    """
-    Say which run folders ``plot_train`` leaves out and why (it skips them silently): no Monitor files, or fewer
-    finished episodes than its rolling window (``-w``, 100 by default).
-    """
-    known = _known(
-        args,
-        (("-a", "--algo"), {}),
-        (("-e", "--env"), {"nargs": "+"}),
-        (("-f", "--exp-folder"), {}),
-        (("-max", "--max-timesteps"), {"type": int}),
-        (("-w", "--episode-window"), {"type": int, "default": 100}),
-    )
-    if known is None or known.algo is None or not known.env or known.exp_folder is None:
-        return
-    from stable_baselines3.common.monitor import LoadMonitorResultsError, load_results
-
-    log_path = Path(known.exp_folder) / known.algo
-    if not log_path.is_dir():
-        _usage_error("plot_train", f"no folder {log_path}: -f is a zoo log folder, with <algo>/<env>_<n>/ run folders")
-    folders = _run_folders(log_path, known.env)
-    if not folders:
-        _usage_error("plot_train", f"no run folder of {' '.join(known.env)} in {log_path}")
-    for folder in folders:
-        try:
-            episodes = load_results(str(folder))
-        except LoadMonitorResultsError:
-            _note("plot_train", f"{folder} has no Monitor files (*.monitor.csv): not drawn")
-            continue
-        if known.max_timesteps is not None:
-            episodes = episodes[episodes.l.cumsum() <= known.max_timesteps]
-        if len(episodes) < known.episode_window:
-            fix = f"-w {len(episodes)} draws it" if len(episodes) else "it has no finished episode"
-            _note(
-                "plot_train",
-                f"{folder}: {len(episodes)} finished episodes, fewer than the rolling window of {known.episode_window} "
-                f"(-w/--episode-window): not drawn; {fix}",
-            )
-
-
-def _check_all_plots(args: Sequence[str]) -> None:
-    """
-    Say why ``all_plots`` draws nothing for a run: it reads the evaluations made during training
-    (``<run>/evaluations.npz``, written by the zoo's ``EvalCallback`` every ``--eval-freq`` steps), which a run
-    trained with ``--eval-freq -1`` does not have. Exit with an error when no run has them.
-    """
-    known = _known(
-        args,
-        (("-a", "--algos"), {"nargs": "+"}),
-        (("-e", "--env"), {"nargs": "+"}),
-        (("-f", "--exp-folders"), {"nargs": "+"}),
-    )
-    if known is None:
-        return
-    if not (known.algos and known.env and known.exp_folders):
-        _usage_error("all_plots", "-a/--algos, -e/--env and -f/--exp-folders are required")
-    evaluated, missing = [], []
-    for algo in known.algos:
-        for exp_folder in known.exp_folders:
-            log_path = Path(exp_folder) / algo.lower()
-            if log_path.is_dir():
-                for folder in _run_folders(log_path, known.env):
-                    (evaluated if (folder / "evaluations.npz").is_file() else missing).append(folder)
-    searched = f"{' '.join(known.env)} ({' '.join(known.algos)}) in {' '.join(known.exp_folders)}"
-    if not evaluated and not missing:
-        _usage_error("all_plots", f"no run folder of {searched}: -f is a zoo log folder, with <algo>/<env>_<n>/ runs")
-    why = (
-        "all_plots draws the evaluations made during training, which the zoo writes only with --eval-freq N > 0 "
-        "(every N steps; --eval-freq -1 turns them off)"
-    )
-    if not evaluated:
-        _usage_error(
-            "all_plots",
-            f"no evaluations.npz in any run folder of {searched}: {why}. Train with --eval-freq, or draw the "
-            "training episodes (Monitor files) with `sb3-npg-zoo plot_train`",
-        )
-    for folder in missing:
-        _note("all_plots", f"no evaluations.npz in {folder}: left out ({why})")
-
-
-#: What each plot command checks before the zoo's runs.
-_PLOT_CHECKS: dict[str, Callable[[Sequence[str]], None]] = {
-    "plot_train": _check_plot_train,
-    "all_plots": _check_all_plots,
-}
-
-
-def _plot(command: str) -> Callable[[Sequence[str]], None]:
-    """A plot command of ``rl_zoo3.plots``, imported when run (it needs ``rl_zoo3[plots]``: seaborn, ...)."""
-
-    def run(args: Sequence[str]) -> None:
-        import rl_zoo3.plots
-
-        _PLOT_CHECKS.get(command, lambda _: None)(args)
-        with _argv(command, args):
-            getattr(rl_zoo3.plots, command)()
-
-    checked = " (run folders it leaves out are named, with why)" if command in _PLOT_CHECKS else ""
-    run.__doc__ = f"``rl_zoo3.{command}``{checked}.\n\n:param args: the zoo's ``{command}`` flags"
-    return run
 
 
 COMMANDS: dict[str, Callable[[Sequence[str]], None]] = {
@@ -302,18 +250,16 @@ COMMANDS: dict[str, Callable[[Sequence[str]], None]] = {
     "enjoy": enjoy,
     "record_video": record_video,
     "record_training": record_training,
-    "plot_train": _plot("plot_train"),
-    "plot_from_file": _plot("plot_from_file"),
-    "all_plots": _plot("all_plots"),
+    **PLOT_COMMANDS,
 }
 
 
-USAGE = f"""usage: sb3-npg-zoo {{{",".join(COMMANDS)}}} [zoo flags]
+USAGE = f"""usage: sb3-npg zoo {{{",".join(COMMANDS)}}} [zoo flags]
 
 rl-baselines3-zoo with the algorithm npg (and the Simple*-v0 tasks). Every command takes the flags of
-`python -m rl_zoo3.<command>`; see `sb3-npg-zoo <command> -h`.
+`python -m rl_zoo3.<command>`; see `sb3-npg zoo <command> -h`.
 
-example: sb3-npg-zoo train --algo npg --env Hopper-v5 -conf zoo_configs/npg_linear.yml -tb runs
+example: sb3-npg zoo train --algo npg --env Hopper-v5 -conf npg_rff.yml -tb runs
 """
 
 
@@ -330,7 +276,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     command, *args = argv
     if command not in COMMANDS:
         print(USAGE, end="", file=sys.stderr)
-        print(f"sb3-npg-zoo: error: unknown command {command!r}, expected one of {list(COMMANDS)}", file=sys.stderr)
+        print(f"{PROGRAM}: error: unknown command {command!r}, expected one of {list(COMMANDS)}", file=sys.stderr)
         raise SystemExit(2)
     lifeline.watch_parent()  # started by the experiment runner: end with it
     with usage_errors():

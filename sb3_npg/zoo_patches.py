@@ -318,7 +318,7 @@ def no_download(folder: str) -> Iterator[None]:
 
     def refuse(*args: Any, **kwargs: Any) -> None:
         raise ValueError(
-            "sb3_npg.zoo does not download pretrained agents: train one first (`sb3-npg-zoo train ...`) "
+            "sb3_npg.zoo does not download pretrained agents: train one first (`sb3-npg zoo train ...`) "
             f"and point -f/--folder at its log folder (default: {folder}/)"
         )
 
@@ -343,7 +343,7 @@ def _ffmpeg_on_path() -> Iterator[None]:
     if shutil.which("ffmpeg") is not None:
         yield
         return
-    needed_by = "sb3-npg-zoo record_training (without an ffmpeg)"
+    needed_by = "sb3-npg zoo record_training (without an ffmpeg)"
     imageio_ffmpeg = import_extra("imageio_ffmpeg", "video", needed_by, package="imageio-ffmpeg")
 
     path = os.environ.get("PATH")

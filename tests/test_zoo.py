@@ -282,7 +282,7 @@ def test_n_workers_that_do_not_divide_the_batch_is_a_usage_error(
         zoo.main([*RFF_HOPPER, "-n", "1000", "-params", "n_steps:1000", "n_workers:3", "-f", str(logs)])
     assert excinfo.value.code == 2
     assert (
-        "sb3-npg-zoo train: error: n_workers=3 with n_envs=1 and n_steps=1000: each sampling worker steps whole env "
+        "sb3-npg zoo train: error: n_workers=3 with n_envs=1 and n_steps=1000: each sampling worker steps whole env "
         "copies, so the batch of 1000 samples would be 3 copies of 333.333 steps, not an integer; choose n_workers "
         "dividing 1000, or set n_envs >= n_workers (and n_steps) yourself"
     ) in capsys.readouterr().err
@@ -322,7 +322,7 @@ def test_a_params_value_that_does_not_evaluate_is_a_usage_error(
         zoo.main([*RFF_HOPPER, "-params", "n_steps:1000", "delta:abc", "-f", str(tmp_path / "logs")])
     assert excinfo.value.code == 2
     assert (
-        "sb3-npg-zoo train: error: argument -params: 'delta:abc': the value 'abc' is not a Python "
+        "sb3-npg zoo train: error: argument -params: 'delta:abc': the value 'abc' is not a Python "
         "expression that evaluates (NameError: name 'abc' is not defined); the zoo evaluates each value as Python, so "
         "a string needs quotes: delta:\"'abc'\""
     ) in capsys.readouterr().err
@@ -348,7 +348,7 @@ def test_an_empty_or_malformed_conf_is_a_usage_error(
     with pytest.raises(SystemExit) as excinfo:
         zoo.main(["train", "--algo", "npg", "--env", "Hopper-v5", "-conf", str(conf), "-f", str(tmp_path / "logs")])
     assert excinfo.value.code == 2
-    assert f"sb3-npg-zoo train: error: -conf {conf} {message}" in capsys.readouterr().err
+    assert f"sb3-npg zoo train: error: -conf {conf} {message}" in capsys.readouterr().err
 
 
 def test_continuing_a_normalized_model_needs_its_vecnormalize_statistics(
@@ -366,7 +366,7 @@ def test_continuing_a_normalized_model_needs_its_vecnormalize_statistics(
     assert excinfo.value.code == 2
     missing = agent.parent / "Hopper-v5" / "vecnormalize.pkl"
     assert (
-        f"sb3-npg-zoo train: error: -i {agent}: the config normalizes the env (normalize: \"{{'norm_obs': True, "
+        f"sb3-npg zoo train: error: -i {agent}: the config normalizes the env (normalize: \"{{'norm_obs': True, "
         f"'norm_reward': False}}\") but there is no {missing}, where the zoo reads the statistics the model was "
         "trained with; without it the training would go on with fresh statistics. Copy the run's "
         "<env>/vecnormalize.pkl there"
@@ -411,10 +411,10 @@ def test_plot_train_names_the_runs_it_does_not_draw(tmp_path: Path, capsys: pyte
     err = capsys.readouterr().err
     assert f"{logs / 'npg' / 'Hopper-v5_1'}" not in err  # drawn
     assert (
-        f"sb3-npg-zoo plot_train: {logs / 'npg' / 'Hopper-v5_2'}: 40 finished episodes, fewer than the rolling "
+        f"sb3-npg zoo plot_train: {logs / 'npg' / 'Hopper-v5_2'}: 40 finished episodes, fewer than the rolling "
         "window of 100 (-w/--episode-window): not drawn; -w 40 draws it"
     ) in err
-    assert f"sb3-npg-zoo plot_train: {logs / 'npg' / 'Hopper-v5_3'} has no Monitor files (*.monitor.csv)" in err
+    assert f"sb3-npg zoo plot_train: {logs / 'npg' / 'Hopper-v5_3'} has no Monitor files (*.monitor.csv)" in err
     (axes,) = plt.gcf().axes
     assert len(axes.lines) == 1
     plt.close("all")
@@ -430,10 +430,10 @@ def test_all_plots_says_that_it_needs_evaluations(tmp_path: Path, capsys: pytest
         zoo.main(["all_plots", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "--no-display"])
     assert excinfo.value.code == 2
     assert (
-        f"sb3-npg-zoo all_plots: error: no evaluations.npz in any run folder of Hopper-v5 (npg) in {logs}: all_plots "
+        f"sb3-npg zoo all_plots: error: no evaluations.npz in any run folder of Hopper-v5 (npg) in {logs}: all_plots "
         "draws the evaluations made during training, which the zoo writes only with --eval-freq N > 0 (every N "
         "steps; --eval-freq -1 turns them off). Train with --eval-freq, or draw the training episodes (Monitor "
-        "files) with `sb3-npg-zoo plot_train`"
+        "files) with `sb3-npg zoo plot_train`"
     ) in capsys.readouterr().err
 
 
