@@ -146,7 +146,6 @@ def _figures_to_files(command: str, stem: Path | None) -> Callable[..., None]:
             return
         for path in save_figures(stem):
             note(command, f"wrote {path}")
-        plt.close("all")
 
     return save_or_show
 

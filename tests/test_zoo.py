@@ -12,8 +12,11 @@ import matplotlib
 matplotlib.use("Agg")
 
 import gymnasium as gym
+import numpy as np
 import optuna
 import pytest
+import rl_zoo3.enjoy
+import rl_zoo3.train
 import yaml
 from matplotlib import pyplot as plt
 from stable_baselines3.common.env_util import make_vec_env
@@ -479,3 +482,131 @@ def test_the_searched_normalization_is_vec_normalize_or_the_policys_own(normaliz
     assert converted["normalize"] == normalize
     # the policy's own normalization is on unless turned off; NPG turns it off itself under VecNormalize
     assert converted["policy_kwargs"].get("normalize_observations", True) is policy_normalizes
+
+
+# -- the front door: shipped configs by name, usage errors for bad values and folders, plots that reach files ---------
+
+
+def _evaluated_folder(folder: Path) -> None:
+    """A run folder with the evaluations ``all_plots`` reads: two evaluations of two episodes."""
+    folder.mkdir(parents=True)
+    results = [[10.0, 12.0], [20.0, 22.0]]
+    np.savez(folder / "evaluations.npz", timesteps=[1000, 2000], results=results, ep_lengths=[[1000] * 2] * 2)
+
+
+@pytest.mark.parametrize("conf", ["npg_rff.yml", "npg_rff", "zoo_configs/npg_rff.yml"])
+def test_conf_names_a_shipped_config_by_its_file_name_from_any_folder(
+    conf: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)  # not the checkout: no zoo_configs/ here
+    assert zoo.shipped_config(conf) == str(config_file("npg_rff.yml"))
+    (tmp_path / "npg_rff.yml").write_text("Hopper-v5: {n_timesteps: 1000}\n")
+    assert zoo.shipped_config("npg_rff.yml") == "npg_rff.yml"  # a path that exists wins
+    assert zoo.shipped_config("elsewhere/npg_rff.yml") == "elsewhere/npg_rff.yml"  # a path is not a name
+
+
+def test_train_with_a_shipped_config_named_by_file_name_trains_its_entry(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    zoo.main(["train", "--algo", "npg", "--env", "Hopper-v5", "-conf", "npg_rff", *FAST, "--eval-freq", "-1"])
+    (run,) = (tmp_path / "logs" / "npg").iterdir()
+    saved = yaml.load((run / "Hopper-v5" / "config.yml").read_text(), Loader=yaml.UnsafeLoader)
+    assert "RFFPolicy" in str(dict(saved)["policy"])
+
+
+@pytest.mark.parametrize(("value", "valid"), [("-5", False), ("0", False), ("abc", False), ("-1", True)])
+def test_train_save_freq_that_is_not_positive_or_minus_one_is_a_usage_error(
+    value: str, valid: bool, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(rl_zoo3.train, "train", lambda: None)  # a valid value reaches the zoo's train
+    command = ["train", "--algo", "npg", "--env", "Hopper-v5", "--save-freq", value]
+    if valid:
+        zoo.main(command)
+        return
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main(command)
+    assert excinfo.value.code == 2
+    message = f"--save-freq must be an integer >= 1, or -1 (the default: no checkpoints), got {value!r}"
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("value", ["-5", "0", "x"])
+def test_enjoy_n_that_is_not_positive_is_a_usage_error(value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main(["enjoy", "--algo", "npg", "--env", "Hopper-v5", "-n", value])
+    assert excinfo.value.code == 2
+    assert f"-n/--n-timesteps must be an integer >= 1, got {value!r}" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("option", ["-f", "-tb"])
+def test_train_folder_that_is_a_file_is_a_usage_error_naming_the_option(
+    option: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    file = tmp_path / "file"
+    file.write_text("")
+    for path in (file, file / "below"):
+        with pytest.raises(SystemExit) as excinfo:
+            zoo.main(["train", "--algo", "npg", "--env", "Hopper-v5", option, str(path)])
+        assert excinfo.value.code == 2
+        assert f"argument {option}/" in capsys.readouterr().err
+
+
+def test_enjoy_runs_the_newest_run_that_has_a_model(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    logs = tmp_path / "logs" / "npg"
+    (logs / "Hopper-v5_1").mkdir(parents=True)
+    (logs / "Hopper-v5_1" / "Hopper-v5.zip").write_bytes(b"")
+    (logs / "Hopper-v5_2").mkdir()  # a training that failed: no model
+    argv = []
+    monkeypatch.setattr(rl_zoo3.enjoy, "enjoy", lambda: argv.extend(sys.argv))
+    zoo.main(["enjoy", "--algo", "npg", "--env", "Hopper-v5", "-f", str(tmp_path / "logs")])
+    assert argv[-2:] == ["--exp-id", "1"]
+    err = capsys.readouterr().err
+    assert f"the newest run folder, {logs / 'Hopper-v5_2'}, has no model" in err and str(logs / "Hopper-v5_1") in err
+    argv.clear()
+    zoo.main(["enjoy", "--algo", "npg", "--env", "Hopper-v5", "-f", str(tmp_path / "logs"), "--exp-id", "2"])
+    assert "--exp-id" not in argv[:-2]  # a chosen run is the user's
+
+
+def test_plot_train_writes_its_figure_headless(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    logs = tmp_path / "logs"
+    _monitor_folder(logs / "npg" / "Hopper-v5_1", 5)
+    plt.close("all")
+    zoo.main(["plot_train", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "-w", "1"])
+    assert (logs / "npg" / "plot_train.png").read_bytes().startswith(b"\x89PNG")
+    assert f"sb3-npg zoo plot_train: wrote {logs / 'npg' / 'plot_train.png'}" in capsys.readouterr().err
+    output = tmp_path / "figures" / "train.png"
+    zoo.main(["plot_train", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "-w", "1", "-o", str(output)])
+    assert output.read_bytes().startswith(b"\x89PNG")
+    plt.close("all")
+
+
+def test_all_plots_then_plot_from_file_write_the_format_the_file_name_asks_for(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    logs = tmp_path / "logs"
+    for run in (1, 2):
+        _evaluated_folder(logs / "npg" / f"Hopper-v5_{run}")
+    results, plot = tmp_path / "results", tmp_path / "plot.png"
+    plt.close("all")
+    zoo.main(["all_plots", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "-o", str(results)])
+    assert results.with_suffix(".pkl").is_file() and results.with_suffix(".png").is_file()  # headless: saved
+    zoo.main(["plot_from_file", "-i", str(results.with_suffix(".pkl")), "-o", str(plot)])
+    assert plot.read_bytes().startswith(b"\x89PNG")  # not an SVG named plot.png
+    plt.close("all")
+
+
+def test_plot_from_file_of_single_runs_is_a_clear_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    logs = tmp_path / "logs"
+    _evaluated_folder(logs / "npg" / "Hopper-v5_1")
+    results = tmp_path / "results"
+    zoo.main(["all_plots", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "--no-display", "-o", str(results)])
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main(["plot_from_file", "-i", f"{results}.pkl", "-o", str(tmp_path / "plot.png")])
+    assert excinfo.value.code == 2
+    assert "has one final score per env, not one per run" in capsys.readouterr().err
+    plt.close("all")
