@@ -7,6 +7,7 @@ folder (:func:`find_vecnormalize`), loading them for evaluation, and what to say
 from __future__ import annotations
 
 import os
+import pickle
 import re
 import sys
 import zipfile
@@ -64,6 +65,16 @@ def load_vecnormalize(path: str, make_env: Callable[[], gym.Env]) -> VecNormaliz
     """
     if not os.path.isfile(path):
         raise ValueError(f"VecNormalize file {path!r} does not exist")
+    try:
+        with open(path, "rb") as file:
+            statistics = pickle.load(file)
+    except Exception as error:  # any garbage: pickle raises many kinds
+        raise ValueError(
+            f"VecNormalize file {path!r} cannot be read ({type(error).__name__}: {error}): expected the .pkl that "
+            "VecNormalize.save writes (the zoo's <run>/<env>/vecnormalize.pkl)"
+        ) from error
+    if not isinstance(statistics, VecNormalize):
+        raise ValueError(f"VecNormalize file {path!r} holds a {type(statistics).__name__}, not VecNormalize statistics")
     try:
         vec_normalize = VecNormalize.load(path, DummyVecEnv([make_env]))
     except (AssertionError, ValueError) as error:

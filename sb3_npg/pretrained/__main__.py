@@ -1,5 +1,6 @@
 """
-``python -m sb3_npg.pretrained`` (also ``sb3-npg-pretrained``): the shipped policies' catalog.
+``sb3-npg pretrained`` (also ``python -m sb3_npg.pretrained``; the old script ``sb3-npg-pretrained`` is a
+deprecated alias): the shipped policies' catalog.
 
 - ``list``: the shipped policies and their figures.
 - ``check [--env ENV] [--policy KIND]``: repeat their checks on the shipped zips (exit status 1 when one is out of
@@ -20,6 +21,7 @@ the measurements (default 20, 3, 200, 20, 5).
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 from collections.abc import Sequence
@@ -39,7 +41,7 @@ from sb3_npg.pretrained.measure import (
     SHORT_CHECK_STEPS,
     TURN_EPISODES,
 )
-from simplepol_envs.cli import non_negative_int, positive_int
+from simplepol_envs.vocabulary import non_negative_int, output_folder, positive_int, vocabulary
 
 #: The package's own catalog folder (in a source checkout: the repository's ``sb3_npg/pretrained``).
 PACKAGE_FOLDER = Path(__file__).resolve().parent
@@ -74,20 +76,30 @@ def _env_id(text: str) -> str:
     return text
 
 
+def _catalog_folder(text: str) -> str:
+    if not os.path.exists(text):
+        raise argparse.ArgumentTypeError(
+            f"no folder {text}: --dir names a catalog folder (catalog.json and models/; default: the package's)"
+        )
+    if not os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"{text} is a file, not a catalog folder")
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """:return: the parser of ``python -m sb3_npg.pretrained``"""
+    """:return: the parser of ``sb3-npg pretrained``"""
     parser = argparse.ArgumentParser(
-        prog="python -m sb3_npg.pretrained",
+        prog="sb3-npg pretrained",
         description="The policies shipped with sb3-npg: list, check, add one, rebuild the gallery.",
     )
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument(
-        "--dir", default=str(PACKAGE_FOLDER), help="the catalog folder (default: the package's, %(default)s)"
+        "--dir",
+        type=_catalog_folder,
+        default=str(PACKAGE_FOLDER),
+        help="the catalog folder (default: the package's, %(default)s)",
     )
-    measuring = argparse.ArgumentParser(add_help=False)
-    measuring.add_argument(
-        "--episodes", type=positive_int, default=EVALUATION_EPISODES, help="episodes of the return (default: 20)"
-    )
+    measuring = vocabulary(episodes={"default": EVALUATION_EPISODES, "help": "episodes of the return"})
     measuring.add_argument(
         "--check-episodes", type=positive_int, default=CHECK_EPISODES, help="episodes of the check (default: 3)"
     )
@@ -113,9 +125,11 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="action", required=True, metavar="{list,check,add,gallery}")
     listing = commands.add_parser("list", parents=[common], help="the shipped policies and their figures")
     listing.set_defaults(run=list_entries, parser=listing)
-    checking = commands.add_parser("check", parents=[common], help="repeat the shipped policies' checks")
-    checking.add_argument("--env", type=_env_id, help="only this env's policies")
-    checking.add_argument("--policy", type=_kind, help=f"only this kind ({', '.join(KINDS)})")
+    chosen = vocabulary(
+        env={"type": _env_id, "help": "only this env's policies"},
+        policy={"type": _kind, "help": f"only this kind ({', '.join(KINDS)})"},
+    )
+    checking = commands.add_parser("check", parents=[common, chosen], help="repeat the shipped policies' checks")
     checking.set_defaults(run=check, parser=checking)
     adding = commands.add_parser("add", parents=[common, measuring], help="add a trained NPG model to the catalog")
     adding.add_argument("--model", required=True, help="the model .zip, or an rl-zoo run folder")
@@ -139,7 +153,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     building.add_argument("--readme", default="README.md", help="the README with the markers (default: README.md)")
     building.add_argument(
-        "--out", default="docs/pretrained", help="folder of the filmstrips (default: docs/pretrained)"
+        "--out",
+        type=output_folder,
+        metavar="DIR",
+        default="docs/pretrained",
+        help="folder of the filmstrips (default: docs/pretrained)",
     )
     building.set_defaults(run=gallery, parser=building)
     return parser
