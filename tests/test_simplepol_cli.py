@@ -6,10 +6,13 @@ import importlib
 import importlib.metadata
 import re
 import shlex
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
+from simplepol_envs import __main__ as simplepol_main
 from simplepol_envs import cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -170,7 +173,7 @@ def test_cli_every_tool_builds_on_the_shared_parser(tool, tmp_path, capsys):
     assert stopped.value.code == 2 and "argument --seed: must be an integer >= 0" in capsys.readouterr().err
 
 
-def test_cli_every_tool_has_a_console_script():
+def test_cli_every_tool_is_a_simplepol_command_and_its_old_script_an_alias():
     config = configparser.ConfigParser()
     config.read(ROOT / "setup.cfg")
     scripts = dict(
@@ -178,18 +181,20 @@ def test_cli_every_tool_has_a_console_script():
         for line in config["options.entry_points"]["console_scripts"].splitlines()
         if line.strip()
     )
+    assert scripts["simplepol"] == "simplepol_envs.__main__:main"
     for tool in TOOLS:
-        assert scripts[f"simplepol-{tool}"] == f"simplepol_envs.{tool}:main"
+        assert scripts[f"simplepol-{tool}"] == f"simplepol_envs.__main__:{tool}"
+        assert simplepol_main.COMMANDS[tool].module == f"simplepol_envs.{tool}"
 
 
 def example_commands() -> list[tuple[str, list[str]]]:
-    """:return: the ``python -m simplepol_envs.<tool>`` commands of the README and of the tools' docstrings"""
+    """:return: the ``simplepol <tool>`` (or ``python -m simplepol_envs.<tool>``) commands of the README, docstrings"""
     texts = [(ROOT / "simplepol_envs" / "README.md").read_text()]
     texts += [importlib.import_module(f"simplepol_envs.{tool}").__doc__ or "" for tool in TOOLS]
     commands = []
     for text in texts:
         joined = re.sub(r"\\{1,2}\n\s*", " ", text)  # continuation lines (a docstring writes the backslash twice)
-        for match in re.finditer(rf"python -m simplepol_envs\.({'|'.join(TOOLS)}) ([^\n`#]*)", joined):
+        for match in re.finditer(rf"(?:python -m simplepol_envs\.|simplepol )({'|'.join(TOOLS)}) ([^\n`#]*)", joined):
             commands.append((match[1], shlex.split(match[2])))
     return commands
 
@@ -236,26 +241,26 @@ def test_cli_without_model_every_tool_loads_the_shipped_policy(tool, capsys):
     algos = [args.algo] if isinstance(args.algo, str) else args.algo
     assert models == [shipped("SimpleHopperDiverse-v0")] == [shipped("SimpleHopperDiverse-v0", "rff")]
     assert algos == ["sb3_npg:NPG"] and args.no_vecnormalize  # its statistics are inside: nothing to look for
-    args = module.parse_args(["--env", "SimpleHopperDiverse-v0", "--pretrained", "linear"])
+    args = module.parse_args(["--env", "SimpleHopperDiverse-v0", "--policy", "linear"])
     assert (args.model if isinstance(args.model, str) else args.model[0]) == shipped("SimpleHopperDiverse-v0", "linear")
     assert capsys.readouterr().err == ""
 
 
 def test_cli_pretrained_takes_one_kind_per_model_where_a_tool_takes_several():
     getup = importlib.import_module("simplepol_envs.getup")
-    args = getup.parse_args(["SimpleHopperDiverse-v0", "--pretrained", "linear", "rff"])
+    args = getup.parse_args(["SimpleHopperDiverse-v0", "--policy", "linear", "rff"])
     assert args.model == [shipped("SimpleHopperDiverse-v0", "linear"), shipped("SimpleHopperDiverse-v0", "rff")]
     assert args.algo == ["sb3_npg:NPG"] * 2
-    args = getup.parse_args(["SimpleHopperDiverse-v0", "--pretrained", "rff", "--algo", "sb3_npg:NPG"])
+    args = getup.parse_args(["SimpleHopperDiverse-v0", "--policy", "rff", "--algo", "sb3_npg:NPG"])
     assert args.algo == ["sb3_npg:NPG"]
 
 
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--model", "m.zip", "--pretrained", "rff"], "argument --pretrained: not allowed with argument --model"),
+        (["--model", "m.zip", "--policy", "rff"], "argument --policy: not allowed with argument --model"),
         (["--vecnormalize", "v.pkl"], "argument --vecnormalize: not allowed without --model"),
-        (["--pretrained", "mlp"], "argument --pretrained: invalid choice: 'mlp'"),
+        (["--policy", "mlp"], "argument --policy: invalid choice: 'mlp'"),
     ],
 )
 def test_cli_pretrained_with_model_or_vecnormalize_or_an_unknown_kind_is_a_usage_error(argv, message, capsys):
@@ -266,8 +271,8 @@ def test_cli_an_env_without_a_shipped_policy_is_a_usage_error_naming_the_shipped
     message = usage_error_of(["SimpleAntPeaked-v0"], capsys)
     assert "no --model given, and sb3-npg ships no policy for 'SimpleAntPeaked-v0'" in message
     assert "SimpleHopperDiverse-v0 (linear, rff)" in message
-    assert "argument --pretrained: sb3-npg ships no policy" in usage_error_of(
-        ["SimpleAntPeaked-v0", "--pretrained", "rff"], capsys
+    assert "argument --policy: sb3-npg ships no policy" in usage_error_of(
+        ["SimpleAntPeaked-v0", "--policy", "rff"], capsys
     )
 
 
@@ -291,7 +296,7 @@ def test_cli_sb3_npg_registers_its_shipped_policies_and_their_console_script():
     config.read(ROOT / "setup.cfg")
     entry_points = config["options.entry_points"]
     assert entry_points["simplepol_envs.pretrained"].split() == ["sb3_npg", "=", "sb3_npg.pretrained:shipped_model"]
-    assert "sb3-npg-pretrained = sb3_npg.pretrained.__main__:main" in entry_points["console_scripts"]
+    assert "sb3-npg-pretrained = sb3_npg.cli:pretrained" in entry_points["console_scripts"]
 
 
 def usage_error_of(argv, capsys) -> str:
@@ -311,7 +316,7 @@ def test_cli_play_records_the_shipped_policy_from_the_env_id_alone(tmp_path, cap
             "SimpleHopperDiverse-v0",
             "--out",
             str(tmp_path),
-            "--steps",
+            "--max-episode-steps",
             "40",
             "--no-perturbation",
             "--width",
@@ -350,3 +355,70 @@ def test_cli_a_zoo_runs_model_plays_on_the_env_its_run_made_updated_by_env_kwarg
         "frame_skip": 2,
         "reset_noise_scale": 0.1,
     }
+
+
+# -- one program, simplepol COMMAND, and the old names --------------------------------------------------------------
+
+
+def test_cli_simplepol_help_lists_its_commands(capsys):
+    assert simplepol_main.run(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: simplepol {play,getup,robustness,filmstrip} ...")
+    assert all(f"\n  {tool} " in out for tool in TOOLS)
+    assert simplepol_main.run([]) == 2  # nothing: the usage, on stderr
+    assert simplepol_main.run(["plya"]) == 2 and "unknown command 'plya'" in capsys.readouterr().err
+
+
+def test_cli_python_m_simplepol_envs_is_the_simplepol_program():
+    result = subprocess.run(
+        [sys.executable, "-m", "simplepol_envs", "--help"], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert "usage: simplepol {play,getup,robustness,filmstrip}" in result.stdout
+
+
+@pytest.mark.parametrize("tool", TOOLS)
+def test_cli_simplepol_command_hands_its_flags_to_the_tool(tool, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        simplepol_main.run([tool, "--help"])
+    assert stopped.value.code == 0 and capsys.readouterr().out.startswith(f"usage: simplepol {tool} ")
+
+
+@pytest.mark.parametrize("tool", TOOLS)
+def test_cli_old_script_names_say_the_new_form_once_then_work(tool, capsys, monkeypatch):
+    monkeypatch.setattr(sys, "argv", [f"simplepol-{tool}", "--help"])
+    with pytest.raises(SystemExit) as stopped:
+        getattr(simplepol_main, tool)()
+    assert stopped.value.code == 0
+    captured = capsys.readouterr()
+    assert captured.err == (
+        f"warning: simplepol-{tool} is deprecated and will be removed in the next release; use simplepol {tool}\n"
+    )
+    assert captured.out.startswith(f"usage: simplepol {tool} ")
+
+
+@pytest.mark.parametrize(
+    ("tool", "old", "new", "dest"),
+    [
+        ("play", ["--pretrained", "linear"], "--policy", "policy"),
+        ("play", ["--steps", "7"], "--max-episode-steps", "max_episode_steps"),
+        ("robustness", ["--max-steps", "7"], "--max-episode-steps", "max_episode_steps"),
+        ("getup", ["--pretrained", "linear"], "--policy", "policy"),
+    ],
+)
+def test_cli_old_option_spellings_work_with_one_deprecation_line(tool, old, new, dest, capsys):
+    module = importlib.import_module(f"simplepol_envs.{tool}")
+    args = module.parse_args(["SimpleHopperDiverse-v0", *old])
+    assert getattr(args, dest) in (7, "linear", ["linear"])
+    err = capsys.readouterr().err
+    assert err == f"warning: {old[0]} is deprecated and will be removed in the next release; use {new}\n"
+
+
+@pytest.mark.parametrize("tool", TOOLS)
+def test_cli_out_that_is_a_file_or_below_one_is_a_usage_error_naming_it(tool, tmp_path, capsys):
+    file = tmp_path / "notes.txt"
+    file.write_text("")
+    module = importlib.import_module(f"simplepol_envs.{tool}")
+    for out in (file, file / "below"):
+        with pytest.raises(SystemExit) as stopped:
+            module.parse_args(["SimpleHopperDiverse-v0", "--out", str(out)])
+        assert stopped.value.code == 2 and f"argument --out: {out} is" in capsys.readouterr().err

@@ -30,7 +30,7 @@ def swimmer_model(tmp_path_factory):
 def test_record_command_writes_a_playable_mp4(swimmer_model, tmp_path):
     video = tmp_path / "videos" / "play.mp4"
     command = [sys.executable, "-m", "simplepol_envs.play", "--model", swimmer_model]
-    command += ["--env", "SimpleSwimmerPeaked-v0", "--out", str(video.parent), "--steps", "40"]
+    command += ["--env", "SimpleSwimmerPeaked-v0", "--out", str(video.parent), "--max-episode-steps", "40"]
     command += ["--width", "96", "--height", "64", "--turn", "1.5@0.4", "--push", "20@0.2"]
     result = subprocess.run(
         command, capture_output=True, text=True, timeout=300, env={**os.environ, "MUJOCO_GL": "egl"}, cwd=tmp_path
@@ -46,7 +46,7 @@ def test_record_command_writes_a_playable_mp4(swimmer_model, tmp_path):
 def test_record_in_process_with_default_script(swimmer_model, tmp_path, capsys):
     video = tmp_path / "default.mp4"
     args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--out", str(tmp_path), "--name", "default"]
-    play.main([*args, "--steps", "60", "--width", "32", "--height", "32"])  # 2.4 s: the default turn at 2 s happens
+    play.main([*args, "--max-episode-steps", "60", "--width", "32", "--height", "32"])  # 2.4 s: the default turn at 2 s happens
     assert "turns [(1.5707963267948966, 2.0)]" in capsys.readouterr().out  # a body that turns gets a turn
     assert iio.imread(video).shape[0] == 61  # first frame + 60 steps (25 fps render, no frame dropped)
 
@@ -80,7 +80,7 @@ def test_bad_arguments(swimmer_model, tmp_path):
         (["--turn", "1@inf"], "argument --turn: the time must be a finite number of seconds >= 0, got '1@inf'"),
         (["--push-duration", "-0.5"], "argument --push-duration: must be a finite number >= 0, got '-0.5'"),
         (["--fps", "0"], "argument --fps: must be a finite number > 0, got '0'"),
-        (["--steps", "0"], "argument --steps: must be an integer >= 1, got '0'"),
+        (["--max-episode-steps", "0"], "argument --max-episode-steps: must be an integer >= 1, got '0'"),
         (["--episodes", "0"], "argument --episodes: must be an integer >= 1, got '0'"),
         (["--width", "-16"], "argument --width: must be an integer >= 1, got '-16'"),
         (["--record", "a.mp4", "--out", "videos"], "argument --record: give --out DIR alone"),
@@ -104,7 +104,7 @@ def test_out_is_the_folder_of_the_video(tmp_path, capsys):
 
 def test_the_old_record_option_still_records_that_file_with_a_deprecation_warning(swimmer_model, tmp_path, capsys):
     video = tmp_path / "old.mp4"
-    args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--record", str(video), "--steps", "3"]
+    args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--record", str(video), "--max-episode-steps", "3"]
     play.main([*args, "--no-perturbation", "--width", "16", "--height", "16"])
     printed = capsys.readouterr()
     assert f"--record {video} is deprecated" in printed.err and f"wrote {video}" in printed.out
@@ -129,7 +129,7 @@ def test_record_films_with_the_tracking_camera_or_the_one_named(swimmer_model, t
         return env
 
     monkeypatch.setattr(play, "make_render_env", spy)
-    args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--steps", "2", "--no-perturbation"]
+    args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--max-episode-steps", "2", "--no-perturbation"]
     play.main([*args, "--out", str(tmp_path), "--width", "16", "--height", "16"])
     assert cameras == [0]  # the model's "track" camera, not gymnasium's fixed default view (-1)
     with pytest.raises(ValueError, match="no camera 'side'"):
@@ -149,7 +149,7 @@ def test_record_a_zoo_run_folder_with_a_backward_push(swimmer_model, tmp_path, c
     (run / "SimpleSwimmerPeaked-v0").mkdir(parents=True)
     shutil.copy(swimmer_model, run / "SimpleSwimmerPeaked-v0.zip")
     video = tmp_path / "play.mp4"
-    args = ["--model", str(run), "--env", "SimpleSwimmerPeaked-v0", "--out", str(tmp_path), "--steps", "5"]
+    args = ["--model", str(run), "--env", "SimpleSwimmerPeaked-v0", "--out", str(tmp_path), "--max-episode-steps", "5"]
     play.main([*args, "--push", "-150@0.1", "--width", "16", "--height", "16", "--env-kwargs", "max_episode_steps:50"])
     assert "pushes [(-150.0, 0.1)]" in capsys.readouterr().out
     assert iio.imread(video).shape[0] == 6

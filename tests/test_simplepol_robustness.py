@@ -43,7 +43,7 @@ def hopper_model(tmp_path_factory):
 def test_cli_writes_csv_and_png(hopper_model, tmp_path):
     out = tmp_path / "out"
     args = ["--model", hopper_model, hopper_model, "--label", "first", "second", "--env", "SimpleHopperPeaked-v0"]
-    args += ["--magnitudes", "-300", "0", "300", "--episodes", "2", "--time", "0.2", "--max-steps", "150"]
+    args += ["--magnitudes", "-300", "0", "300", "--episodes", "2", "--time", "0.2", "--max-episode-steps", "150"]
     summary = robustness.run([*args, "--out", str(out), "--name", "hopper"])
 
     table = pd.read_csv(out / "hopper.csv")
@@ -65,7 +65,7 @@ def test_cli_writes_csv_and_png(hopper_model, tmp_path):
 @pytest.mark.slow
 def test_module_command_exits_cleanly(hopper_model, tmp_path):
     command = [sys.executable, "-m", "simplepol_envs.robustness", "--model", hopper_model]
-    command += ["--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "50", "--episodes", "1", "--max-steps", "10"]
+    command += ["--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "50", "--episodes", "1", "--max-episode-steps", "10"]
     result = subprocess.run(
         [*command, "--out", str(tmp_path)], capture_output=True, text=True, timeout=300, cwd=tmp_path
     )
@@ -171,7 +171,7 @@ def test_vecnormalize_from_zoo_layout(hopper_model, tmp_path):
 
     # The CLI finds and uses the statistics by itself.
     args = ["--model", str(model_path), "--env", env_id, "--magnitudes", "0", "--episodes", "1"]
-    summary = robustness.run([*args, "--max-steps", "20", "--out", str(tmp_path / "out")])
+    summary = robustness.run([*args, "--max-episode-steps", "20", "--out", str(tmp_path / "out")])
     assert len(summary) == 1 and os.path.exists(tmp_path / "out" / f"{env_id}.png")
 
 
@@ -211,7 +211,7 @@ def test_zoo_run_folders_as_models(hopper_model, tmp_path, capsys):
             "!!python/object/apply:collections.OrderedDict\n- - - normalize\n    - false\n"
         )
         runs.append(str(run))
-    args = ["--model", *runs, "--env", env_id, "--magnitudes", "0", "--episodes", "1", "--max-steps", "5"]
+    args = ["--model", *runs, "--env", env_id, "--magnitudes", "0", "--episodes", "1", "--max-episode-steps", "5"]
     summary = robustness.run([*args, "--out", str(tmp_path / "out")])
     assert list(summary["model"]) == [f"ppo/{env_id}_1", f"a2c/{env_id}_1"]
     printed = capsys.readouterr()
@@ -237,14 +237,14 @@ def test_models_with_the_same_default_label_need_labels(hopper_model, tmp_path):
 
 def test_a_bare_zip_without_statistics_is_evaluated_with_a_warning(hopper_model, tmp_path, capsys):
     args = ["--model", hopper_model, "--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "--episodes", "1"]
-    robustness.run([*args, "--max-steps", "5", "--out", str(tmp_path)])
+    robustness.run([*args, "--max-episode-steps", "5", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert f"warning: no VecNormalize statistics for {hopper_model!r}" in err and "raw observations" in err
 
 
 def test_the_old_out_dir_still_names_the_folder_with_a_deprecation_warning(hopper_model, tmp_path, capsys):
     args = ["--model", hopper_model, "--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "--episodes", "1"]
-    robustness.run([*args, "--max-steps", "5", "--no-vecnormalize", "--out-dir", str(tmp_path / "old")])
+    robustness.run([*args, "--max-episode-steps", "5", "--no-vecnormalize", "--out-dir", str(tmp_path / "old")])
     assert (tmp_path / "old" / "SimpleHopperPeaked-v0.csv").exists()
     assert (
         "warning: --out-dir is deprecated and will be removed in the next release; use --out" in capsys.readouterr().err
@@ -256,7 +256,7 @@ def test_the_old_out_dir_still_names_the_folder_with_a_deprecation_warning(hoppe
     [
         ("--magnitudes", "nan", "must be a finite number, got 'nan'"),
         ("--episodes", "0", "must be an integer >= 1, got '0'"),
-        ("--max-steps", "-5", "must be an integer >= 1, got '-5'"),
+        ("--max-episode-steps", "-5", "must be an integer >= 1, got '-5'"),
         ("--seed", "-1", "must be an integer >= 0, got '-1'"),
     ],
 )
