@@ -688,3 +688,16 @@ def test_the_readme_load_example_runs_as_written(capsys):
     exec(compile(block.group(1), "README.md", "exec"), {})
     printed = capsys.readouterr().out
     assert "SimpleHopperDiverse-v0 rff " in printed and str(pretrained.path("SimpleHopperDiverse-v0")) in printed
+
+
+@pytest.mark.parametrize("command", ["list", "check", "gallery"])
+def test_a_catalog_folder_that_is_missing_or_a_file_is_a_usage_error_saying_so(
+    command: str, tmp_path, capsys
+) -> None:
+    file = tmp_path / "file"
+    file.write_text("")
+    missing = tmp_path / "nope"
+    for folder, message in ((missing, f"no folder {missing}"), (file, f"{file} is a file, not a catalog folder")):
+        with pytest.raises(SystemExit) as stopped:
+            main([command, "--dir", str(folder)])
+        assert stopped.value.code == 2 and f"argument --dir: {message}" in capsys.readouterr().err

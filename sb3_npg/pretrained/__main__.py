@@ -131,7 +131,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     checking = commands.add_parser("check", parents=[common, chosen], help="repeat the shipped policies' checks")
     checking.set_defaults(run=check, parser=checking)
-    adding = commands.add_parser("add", parents=[common, measuring], help="add a trained NPG model to the catalog")
+    new_catalog = argparse.ArgumentParser(add_help=False)
+    new_catalog.add_argument(
+        "--dir",
+        type=output_folder,
+        default=str(PACKAGE_FOLDER),
+        help="the catalog folder, made if missing (default: the package's, %(default)s)",
+    )
+    adding = commands.add_parser("add", parents=[new_catalog, measuring], help="add a trained NPG model to the catalog")
     adding.add_argument("--model", required=True, help="the model .zip, or an rl-zoo run folder")
     statistics = adding.add_mutually_exclusive_group()
     statistics.add_argument("--vecnormalize", help="its VecNormalize .pkl (default: found beside the model)")
