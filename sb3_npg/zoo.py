@@ -9,6 +9,12 @@ registry. rl_zoo3 has no plugin mechanism; extending its registries from a wrapp
 
 Differences from ``python -m rl_zoo3.<command>``:
 
+- ``-conf`` names a shipped config by its file name from any install (``-conf npg_rff.yml``, ``-conf npg_rff``, or
+  the checkout's ``zoo_configs/npg_rff.yml``; a path that exists wins; :func:`shipped_config`);
+- ``train`` checks ``--save-freq`` (an integer >= 1, or -1: none), and ``-f``/``-tb`` (a folder it can write), with
+  usage errors naming the option; ``enjoy`` checks ``-n``;
+- ``enjoy`` and ``record_video`` run the newest run folder that has a model (the zoo picks the newest, which has
+  none when its training failed or was stopped), and say so;
 - ``train --algo npg`` without ``-conf`` reads the shipped ``npg_linear.yml`` (:mod:`sb3_npg.configs`; rl_zoo3 has
   no ``npg.yml``);
 - ``train`` of a configuration of a :mod:`simplepol_envs` task that has no entry in the ``-conf`` file (a variant
@@ -37,6 +43,9 @@ Differences from ``python -m rl_zoo3.<command>``:
   malformed ``-conf`` YAML file and for ``-params`` values that do not evaluate (``delta:abc``);
 - ``plot_train`` names the run folders it leaves out (no Monitor files, fewer episodes than its ``-w`` window) and
   ``all_plots`` those without ``evaluations.npz`` (trained with ``--eval-freq -1``), an error when none has one;
+- the plots reach files without a display (:mod:`sb3_npg.zoo_plots`): ``plot_train -o FILE`` (else, headless,
+  ``<-f>/<algo>/plot_train.png``), ``all_plots`` beside its ``-o`` pickle, ``plot_from_file`` in the format its ``-o``
+  name asks for, and a usage error for a results file of single runs;
 - started by the experiment runner, a command ends when the runner does, even by SIGKILL
   (:mod:`sb3_npg.lifeline`).
 """

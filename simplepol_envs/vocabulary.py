@@ -224,15 +224,3 @@ def vocabulary(**options: dict[str, Any]) -> argparse.ArgumentParser:
             kwargs["help"] += " (default: %(default)s)"
         parser.add_argument(*flags, **kwargs)
     return parser
-
-
-def check_choices(parser: argparse.ArgumentParser, option: str, values: Sequence[Any], allowed: Sequence[Any]) -> None:
-    """
-    :param parser: the parser, for the usage error
-    :param option: the option, for the message
-    :param values: the values given
-    :param allowed: the values it takes
-    """
-    wrong = [value for value in values if value not in allowed]
-    if wrong:
-        parser.error(f"argument {option}: {', '.join(map(repr, wrong))} not one of {', '.join(map(str, allowed))}")

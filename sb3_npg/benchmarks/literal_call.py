@@ -8,15 +8,15 @@ one line per seed, the worst seed first, and "seeds meeting / seeds run".
 A stopped run continues from its newest checkpoint (every ``--save-freq`` steps) when the same command is run again;
 a finished one (its ``model.zip`` exists) is only evaluated. Example::
 
-    python benchmarks/literal_call.py --policy RFFPolicy --seeds 0 1 2 3 4 --steps 2000000 --out results/literal
+    sb3-npg bench literal_call --policy RFFPolicy --seeds 0 1 2 3 4 --steps 2000000 --out results/literal
 
-``--npg-kwargs delta:0.05`` (rl-zoo's ``k:v`` syntax) tries another default: the call becomes
+``-params delta:0.05`` (rl-zoo's ``k:v`` syntax) tries another default: the call becomes
 ``NPG(policy, env_id, seed=s, delta=0.05)``, everything else unchanged. What NPG's defaults cost on a stock task,
 against the previous ones::
 
-    python benchmarks/literal_call.py --env Hopper-v5 --seeds 0 1 2 --steps 1000000 --out results/defaults/new
-    python benchmarks/literal_call.py --env Hopper-v5 --seeds 0 1 2 --steps 1000000 --out results/defaults/old \
-        --npg-kwargs n_steps:4096 gamma:0.995 gae_lambda:0.97 delta:0.05 \
+    sb3-npg bench literal_call --env Hopper-v5 --seeds 0 1 2 --steps 1000000 --out results/defaults/new
+    sb3-npg bench literal_call --env Hopper-v5 --seeds 0 1 2 --steps 1000000 --out results/defaults/old \
+        -params n_steps:4096 gamma:0.995 gae_lambda:0.97 delta:0.05 \
         "policy_kwargs:dict(normalize_observations=False)"
 """
 

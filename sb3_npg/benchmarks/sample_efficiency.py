@@ -14,10 +14,10 @@ from the runner's race evaluation (``python -m sb3_npg.experiments run table1 --
 --only 'rff__HalfCheetah-v5__*'``); this script is for the training wall-clock, side by side.
 Hyperparameters are read and preprocessed by rl_zoo3's own ``ExperimentManager`` from the config file, so a race
 entry trains exactly what ``sb3-npg-zoo train --algo A --env E -conf zoo_configs/F.yml`` trains. Runs go
-``--workers`` at a time in separate processes, one torch thread each.
+``--parallel-runs`` at a time in separate processes, one torch thread each.
 
-    python benchmarks/sample_efficiency.py --env Hopper-v5 --threshold 3120 --seeds 0 1 2 \\
-        --entries npg_linear npg_rff trpo --max-steps 1000000 --out results/race/Hopper-v5
+    sb3-npg bench sample_efficiency --env Hopper-v5 --threshold 3120 --seeds 0 1 2 \\
+        --entries npg_linear npg_rff trpo --steps 1000000 --out results/race/Hopper-v5
 
 Prints, per entry, the median over seeds of steps, episodes and seconds to the threshold and their ratio to the
 ``--baseline`` entry (default ``trpo``); writes ``race.csv`` (one row per run), ``race.md`` (the table),

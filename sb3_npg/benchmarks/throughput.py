@@ -19,15 +19,15 @@ worker owning one of ``N`` env copies (``ray:N`` keeps two copies for any ``N``,
 same batch): (e) the rollout only (the update switched off) and (f) the whole ``learn()``; steps per second and the
 ratio to (a). The workers' start-up (once per ``learn()``) is measured apart and left out of the rates.
 
-    python benchmarks/throughput.py                       # full run, about 15 minutes on 2 cores
-    python benchmarks/throughput.py --steps 4000 --envs Hopper-v5 --setups dummy:1   # quick look
-    python benchmarks/throughput.py --setups dummy:1 --candidates linear rff --worker-setups --update-iterations 0 \
+    sb3-npg bench throughput                       # full run, about 15 minutes on 2 cores
+    sb3-npg bench throughput --steps 4000 --envs Hopper-v5 --setups dummy:1   # quick look
+    sb3-npg bench throughput --setups dummy:1 --candidates linear rff --worker-setups --update-iterations 0 \
         --repeats 3 --clock cpu             # single-process learn() against env.step, with the goals, in CPU time
-    python benchmarks/throughput.py --setups dummy:1 --candidates linear rff --worker-setups --update-iterations 0 \
+    sb3-npg bench throughput --setups dummy:1 --candidates linear rff --worker-setups --update-iterations 0 \
         --repeats 3 --one-call --steps 49152   # the same, learn() as one call (quiet machine, wall clock)
-    python benchmarks/throughput.py --setups --worker-setups workers:2 --update-iterations 0   # parallel sampling only
-    python benchmarks/throughput.py --setups --worker-setups ray:1 ray:2 --ray-address local  # Ray scaling, local head
-    python benchmarks/throughput.py --setups --update-iterations 0 --steps 65536 --repeats 3  # median of 3, each
+    sb3-npg bench throughput --setups --worker-setups workers:2 --update-iterations 0   # parallel sampling only
+    sb3-npg bench throughput --setups --worker-setups ray:1 ray:2 --ray-address local  # Ray scaling, local head
+    sb3-npg bench throughput --setups --update-iterations 0 --steps 65536 --repeats 3  # median of 3, each
                                                                           # against the bare loop measured before it
 
 Absolute numbers drift on shared machines; compare the ratios, which are measured side by side.

@@ -14,8 +14,8 @@ Why a thread: PyTorch and MuJoCo release the GIL inside their kernels, so the fi
 second core while the env steps; what the thread cannot avoid is the GIL for the Python around each minibatch and
 each step, which this measures.
 
-    python benchmarks/value_fit_cost.py                          # Hopper-v5 and Humanoid-v5, 3 repeats
-    python benchmarks/value_fit_cost.py --envs Hopper-v5 --repeats 1
+    sb3-npg bench value_fit_cost                          # Hopper-v5 and Humanoid-v5, 3 repeats
+    sb3-npg bench value_fit_cost --envs Hopper-v5 --repeats 1
 """
 
 import argparse

@@ -4,7 +4,7 @@ Compare the value-function baselines (MLP regression vs the paper's quadratic le
 Trains NPG-linear on one task with each value function, same seeds and budget, and prints the mean-action
 return every ``--eval-every`` steps and at the end, and the mean explained variance.
 
-    python benchmarks/value_function.py --env Hopper-v5 --steps 500000 --seeds 0
+    sb3-npg bench value_function --env Hopper-v5 --steps 500000 --seeds 0
 """
 
 import argparse
