@@ -15,9 +15,15 @@ PROGRAM = "simplepol"
 DESCRIPTION = "The Simple*-v0 tasks: watch, measure and draw a policy (a shipped one, or any SB3 model)."
 COMMANDS = {
     "play": Command("simplepol_envs.play", "watch a trained policy in the MuJoCo viewer, or record it headless"),
-    "getup": Command("simplepol_envs.getup", "share of lying starts a policy gets up from, how fast, and its speed then"),
-    "robustness": Command("simplepol_envs.robustness", "distance travelled under a sweep of pushes or turns (Figure 5)"),
-    "filmstrip": Command("simplepol_envs.filmstrip", "a row of frames of one episode from a lying start (Figure 2), and an mp4"),
+    "getup": Command(
+        "simplepol_envs.getup", "share of lying starts a policy gets up from, how fast, and its speed then"
+    ),
+    "robustness": Command(
+        "simplepol_envs.robustness", "distance travelled under a sweep of pushes or turns (Figure 5)"
+    ),
+    "filmstrip": Command(
+        "simplepol_envs.filmstrip", "a row of frames of one episode from a lying start (Figure 2), and an mp4"
+    ),
 }
 
 
