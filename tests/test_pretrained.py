@@ -691,9 +691,7 @@ def test_the_readme_load_example_runs_as_written(capsys):
 
 
 @pytest.mark.parametrize("command", ["list", "check", "gallery"])
-def test_a_catalog_folder_that_is_missing_or_a_file_is_a_usage_error_saying_so(
-    command: str, tmp_path, capsys
-) -> None:
+def test_a_catalog_folder_that_is_missing_or_a_file_is_a_usage_error_saying_so(command: str, tmp_path, capsys) -> None:
     file = tmp_path / "file"
     file.write_text("")
     missing = tmp_path / "nope"

@@ -46,7 +46,9 @@ def test_record_command_writes_a_playable_mp4(swimmer_model, tmp_path):
 def test_record_in_process_with_default_script(swimmer_model, tmp_path, capsys):
     video = tmp_path / "default.mp4"
     args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--out", str(tmp_path), "--name", "default"]
-    play.main([*args, "--max-episode-steps", "60", "--width", "32", "--height", "32"])  # 2.4 s: the default turn at 2 s happens
+    play.main(
+        [*args, "--max-episode-steps", "60", "--width", "32", "--height", "32"]
+    )  # 2.4 s: the default turn at 2 s happens
     assert "turns [(1.5707963267948966, 2.0)]" in capsys.readouterr().out  # a body that turns gets a turn
     assert iio.imread(video).shape[0] == 61  # first frame + 60 steps (25 fps render, no frame dropped)
 
@@ -104,7 +106,16 @@ def test_out_is_the_folder_of_the_video(tmp_path, capsys):
 
 def test_the_old_record_option_still_records_that_file_with_a_deprecation_warning(swimmer_model, tmp_path, capsys):
     video = tmp_path / "old.mp4"
-    args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--record", str(video), "--max-episode-steps", "3"]
+    args = [
+        "--model",
+        swimmer_model,
+        "--env",
+        "SimpleSwimmerPeaked-v0",
+        "--record",
+        str(video),
+        "--max-episode-steps",
+        "3",
+    ]
     play.main([*args, "--no-perturbation", "--width", "16", "--height", "16"])
     printed = capsys.readouterr()
     assert f"--record {video} is deprecated" in printed.err and f"wrote {video}" in printed.out
@@ -129,7 +140,15 @@ def test_record_films_with_the_tracking_camera_or_the_one_named(swimmer_model, t
         return env
 
     monkeypatch.setattr(play, "make_render_env", spy)
-    args = ["--model", swimmer_model, "--env", "SimpleSwimmerPeaked-v0", "--max-episode-steps", "2", "--no-perturbation"]
+    args = [
+        "--model",
+        swimmer_model,
+        "--env",
+        "SimpleSwimmerPeaked-v0",
+        "--max-episode-steps",
+        "2",
+        "--no-perturbation",
+    ]
     play.main([*args, "--out", str(tmp_path), "--width", "16", "--height", "16"])
     assert cameras == [0]  # the model's "track" camera, not gymnasium's fixed default view (-1)
     with pytest.raises(ValueError, match="no camera 'side'"):

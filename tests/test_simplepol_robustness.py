@@ -65,7 +65,17 @@ def test_cli_writes_csv_and_png(hopper_model, tmp_path):
 @pytest.mark.slow
 def test_module_command_exits_cleanly(hopper_model, tmp_path):
     command = [sys.executable, "-m", "simplepol_envs.robustness", "--model", hopper_model]
-    command += ["--env", "SimpleHopperPeaked-v0", "--magnitudes", "0", "50", "--episodes", "1", "--max-episode-steps", "10"]
+    command += [
+        "--env",
+        "SimpleHopperPeaked-v0",
+        "--magnitudes",
+        "0",
+        "50",
+        "--episodes",
+        "1",
+        "--max-episode-steps",
+        "10",
+    ]
     result = subprocess.run(
         [*command, "--out", str(tmp_path)], capture_output=True, text=True, timeout=300, cwd=tmp_path
     )
