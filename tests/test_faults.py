@@ -396,7 +396,7 @@ def test_play_numbers_are_checked(tmp_path: Path, capsys: pytest.CaptureFixture[
     base = ["--model", str(model), "--algo", "sb3_npg:NPG", "--env", "SimpleSwimmerPeaked-v0", "--out", str(tmp_path)]
     for extra, message in (
         (("--fps", "0"), "--fps: must be a finite number > 0"),
-        (("--steps", "0"), "--steps: must be an integer >= 1"),
+        (("--max-episode-steps", "0"), "--max-episode-steps: must be an integer >= 1"),
         (("--push", "nan@1"), "magnitude must be finite"),
     ):
         with pytest.raises(SystemExit) as stopped:
@@ -407,8 +407,8 @@ def test_play_numbers_are_checked(tmp_path: Path, capsys: pytest.CaptureFixture[
     with pytest.raises(ValueError, match="not an intact SB3 model zip"):
         play.main([*base[:1], str(truncated), *base[2:]])
     # 10 steps of 0.04 s end before the default turn at 2 s: said, not recorded.
-    with pytest.raises(ValueError, match=r"--steps 10 ends an episode after 0.4 s, before the turn at 2 s"):
-        play.main([*base, "--steps", "10"])
+    with pytest.raises(ValueError, match=r"--max-episode-steps 10 ends an episode after 0.4 s, before the turn at 2 s"):
+        play.main([*base, "--max-episode-steps", "10"])
     assert not Path(video).exists()
 
 
