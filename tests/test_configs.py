@@ -83,7 +83,7 @@ def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> No
     target = tmp_path / "site"
     _run([sys.executable, "-m", "pip", "install", "--no-deps", "--target", target, wheel], tmp_path, env)
     env["PYTHONPATH"] = str(target)
-    zoo, experiments = target / "bin" / "sb3-npg-zoo", target / "bin" / "sb3-npg-experiments"
+    program = target / "bin" / "sb3-npg"
     work = tmp_path / "work"
     work.mkdir()
     imported = _run(
@@ -108,7 +108,7 @@ def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> No
     assert str(target / "sb3_npg" / "pretrained" / "models") in getup
 
     # train --algo npg without -conf reads the shipped npg_linear.yml.
-    _run([zoo, "train", "--algo", "npg", "--env", "Hopper-v5", "-n", "8192"], work, env)
+    _run([program, "zoo", "train", "--algo", "npg", "--env", "Hopper-v5", "-n", "8192"], work, env)
     saved = work / "logs" / "npg" / "Hopper-v5_1" / "Hopper-v5"
     args = dict(yaml.load((saved / "args.yml").read_text(), Loader=yaml.UnsafeLoader))
     assert Path(args["conf_file"]).is_relative_to(target) and Path(args["conf_file"]).name == DEFAULT_CONFIG
@@ -116,8 +116,21 @@ def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> No
     shipped = read_config(DEFAULT_CONFIG)["Hopper-v5"]
     assert config["n_steps"] == shipped["n_steps"] and config["policy"] == shipped["policy"]
 
-    # The runner's console script; the commands it prints name the installed configs, which run from anywhere.
-    listed = _run([experiments, "list", "table1"], work, env)
+    # A shipped config named by its file name, from outside the checkout.
+    _run(
+        [program, "zoo", "train", "--algo", "npg", "--env", "Hopper-v5", "-conf", "npg_rff.yml", "-n", "8192"],
+        work,
+        env,
+    )
+    config = dict(
+        yaml.load(
+            (saved.parent.parent / "Hopper-v5_2" / "Hopper-v5" / "config.yml").read_text(), Loader=yaml.UnsafeLoader
+        )
+    )
+    assert config["policy"] == read_config("npg_rff.yml")["Hopper-v5"]["policy"]
+
+    # The runner; the commands it prints name the installed configs, which run from anywhere.
+    listed = _run([program, "experiments", "list", "table1"], work, env)
     assert len(listed.splitlines()) == 6 * 3 * 3 and "linear__Hopper-v5__seed0" in listed
     conf = listed.splitlines()[0].split(" -conf ")[1].split()[0]
     assert Path(conf).is_relative_to(target) and Path(conf).is_file(), listed
