@@ -166,13 +166,8 @@ def save_filmstrip(strip: Filmstrip, path: str, title: str | None = None, dpi: i
     plt.close(figure)
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """
-    Command-line arguments of ``python -m simplepol_envs.filmstrip`` (the shared ones: see :mod:`simplepol_envs.cli`).
-
-    :param argv: arguments (``None``: ``sys.argv``)
-    :return: the parsed arguments; ``png`` and ``mp4`` are the files to write (``mp4``: ``None`` without ``--video``)
-    """
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``simplepol filmstrip`` (the shared options: see :mod:`simplepol_envs.cli`)"""
     parser = argparse.ArgumentParser(
         prog="simplepol filmstrip",
         description="A row of frames of one episode from a lying start (the paper's Figure 2), and an mp4 of it.",
@@ -205,6 +200,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help=f"MuJoCo camera to film with (default: the model's {TRACKING_CAMERA!r} camera, which follows the body, "
         "where it has one, else the env's default view)",
     )
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    Command-line arguments of ``python -m simplepol_envs.filmstrip`` (the shared ones: see :mod:`simplepol_envs.cli`).
+
+    :param argv: arguments (``None``: ``sys.argv``)
+    :return: the parsed arguments; ``png`` and ``mp4`` are the files to write (``mp4``: ``None`` without ``--video``)
+    """
+    parser = build_parser()
     args = parse_command_line(parser, argv)
     args.png = output_file(args.out, args.name, ".png")
     args.mp4 = None

@@ -218,13 +218,8 @@ def format_table(table: pd.DataFrame) -> str:
             return table.round(3).to_string(index=False)
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """
-    Command-line arguments of ``python -m simplepol_envs.getup`` (the shared ones: see :mod:`simplepol_envs.cli`).
-
-    :param argv: arguments (``None``: ``sys.argv``)
-    :return: the parsed arguments; ``csv`` is the table's file (``None``: none)
-    """
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``simplepol getup`` (the shared options: see :mod:`simplepol_envs.cli`)"""
     parser = argparse.ArgumentParser(
         prog="simplepol getup",
         description="Share of lying starts a policy gets up from, how fast, and its speed then against from standing.",
@@ -233,6 +228,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--within", type=positive_float, default=2.0, help="seconds to get up (default: 2)")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     parser.add_argument("--max-episode-steps", type=positive_int, help="time limit (default: the registered one)")
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    Command-line arguments of ``python -m simplepol_envs.getup`` (the shared ones: see :mod:`simplepol_envs.cli`).
+
+    :param argv: arguments (``None``: ``sys.argv``)
+    :return: the parsed arguments; ``csv`` is the table's file (``None``: none)
+    """
+    parser = build_parser()
     args = parse_command_line(parser, argv)
     args.csv = output_file(args.out, args.name, ".csv")
     return args

@@ -189,13 +189,8 @@ def view(env: gym.Env, act: Callable[[Any], Any], seed: int = 0, n_steps: int | 
             time.sleep(max(0.0, unwrapped.dt - (time.perf_counter() - started)))
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """
-    Command-line arguments of ``python -m simplepol_envs.play`` (the shared ones: see :mod:`simplepol_envs.cli`).
-
-    :param argv: arguments (``None``: ``sys.argv``)
-    :return: the parsed arguments; ``mp4`` is the video to record (``None``: the interactive viewer)
-    """
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``simplepol play`` (the shared options: see :mod:`simplepol_envs.cli`)"""
     parser = argparse.ArgumentParser(
         prog="simplepol play",
         description="Watch a trained policy in the MuJoCo viewer, or record it headless into --out.",
@@ -224,6 +219,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help=f"MuJoCo camera of the recording (default: the model's {TRACKING_CAMERA!r} camera, which follows the "
         "body, where it has one, else the env's default view)",
     )
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    Command-line arguments of ``python -m simplepol_envs.play`` (the shared ones: see :mod:`simplepol_envs.cli`).
+
+    :param argv: arguments (``None``: ``sys.argv``)
+    :return: the parsed arguments; ``mp4`` is the video to record (``None``: the interactive viewer)
+    """
+    parser = build_parser()
     args = parse_command_line(parser, attach_negative_events(sys.argv[1:] if argv is None else argv))
     try:
         args.turn = [(checked_turn_angle(angle), when) for angle, when in args.turn]

@@ -253,13 +253,8 @@ def seconds(text: str) -> float:
     return value
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """
-    Command-line arguments of ``python -m simplepol_envs.robustness`` (the shared ones: see :mod:`simplepol_envs.cli`).
-
-    :param argv: arguments (``None``: ``sys.argv``)
-    :return: the parsed arguments
-    """
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``simplepol robustness`` (the shared options: see :mod:`simplepol_envs.cli`)"""
     parser = argparse.ArgumentParser(
         prog="simplepol robustness",
         description="Distance travelled by trained policies under a sweep of pushes or turns (Figure 5).",
@@ -276,6 +271,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--out-dir", dest="out", action=DeprecatedAlias, new="--out", metavar="DIR", help="deprecated: --out"
     )
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    Command-line arguments of ``python -m simplepol_envs.robustness`` (the shared ones: see :mod:`simplepol_envs.cli`).
+
+    :param argv: arguments (``None``: ``sys.argv``)
+    :return: the parsed arguments
+    """
+    parser = build_parser()
     return parse_command_line(parser, argv)
 
 

@@ -1,6 +1,7 @@
 """``sb3-npg COMMAND``: one program of the zoo, the runner, the catalog and the benchmarks, and its old script names."""
 
 import configparser
+import importlib
 import subprocess
 import sys
 from pathlib import Path
@@ -8,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from sb3_npg import cli
+from sb3_npg.benchmarks.__main__ import COMMANDS as BENCHMARKS
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMANDS = ("zoo", "experiments", "pretrained", "bench")
@@ -71,3 +73,16 @@ def test_old_script_names_say_the_new_form_once_then_work(
         f"warning: sb3-npg-{old} is deprecated and will be removed in the next release; use sb3-npg {old}\n"
     )
     assert captured.out.startswith(f"usage: sb3-npg {old}")
+
+
+@pytest.mark.parametrize(
+    ("module", "prog"),
+    [
+        ("sb3_npg.experiments.__main__", "sb3-npg experiments"),
+        ("sb3_npg.pretrained.__main__", "sb3-npg pretrained"),
+        *[(f"sb3_npg.benchmarks.{name}", f"sb3-npg bench {name}") for name in BENCHMARKS],
+        *[(f"simplepol_envs.{tool}", f"simplepol {tool}") for tool in ("play", "getup", "robustness", "filmstrip")],
+    ],
+)
+def test_every_command_builds_its_parser_for_the_cli_reference(module: str, prog: str) -> None:
+    assert importlib.import_module(module).build_parser().prog == prog

@@ -109,7 +109,8 @@ def one_seed(
     return {"policy": policy, "seed": seed, **figures}
 
 
-def main(argv: Sequence[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``sb3-npg bench literal_call``"""
     common = vocabulary(
         policy={"nargs": "+", "default": ["rff"], "help": "policy kinds (LinearPolicy, RFFPolicy: the same)"},
         env={"default": "SimpleHopperDiverse-v0"},
@@ -134,6 +135,16 @@ def main(argv: Sequence[str] | None = None) -> None:
         default=None,
         help="goal on an env without lying starts: mean-action return (default: the paper's Table 2 threshold)",
     )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """
+    Run the benchmark.
+
+    :param argv: its flags (``None``: ``sys.argv[1:]``)
+    """
+    parser = build_parser()
     args = parser.parse_args(argv)
     args.out = Path(args.out)
     npg_kwargs = argparse.Namespace()

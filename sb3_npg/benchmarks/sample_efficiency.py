@@ -287,7 +287,8 @@ def write_outputs(rows: list[dict[str, Any]], out: Path, table: str, threshold: 
     plt.close(figure)
 
 
-def main(argv: Sequence[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``sb3-npg bench sample_efficiency``"""
     common = vocabulary(
         env={"default": "Hopper-v5"},
         seeds={"default": [0, 1, 2]},
@@ -308,6 +309,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--after", type=non_negative_int, default=100_000, help="env steps trained after the threshold")
     add_deprecated_alias(parser, "--max-steps", "--steps", type=positive_int)
     add_deprecated_alias(parser, "--workers", "--parallel-runs", type=positive_int)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """
+    Run the benchmark.
+
+    :param argv: its flags (``None``: ``sys.argv[1:]``)
+    """
+    parser = build_parser()
     args = parser.parse_args(argv)
     for entry in args.entries:
         try:

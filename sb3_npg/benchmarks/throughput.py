@@ -353,7 +353,8 @@ def update_memory(env_id: str, policy: str, n_samples: int) -> tuple[float, floa
     return seconds, (peak_after - peak_before) / 1024
 
 
-def main(argv: Sequence[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``sb3-npg bench throughput``"""
     common = vocabulary(
         envs={"default": ["Hopper-v5", "Humanoid-v5"]}, steps={"default": 16384, "help": "env steps per measurement"}
     )
@@ -393,6 +394,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--repeats", type=positive_int, default=1, help="repeat every measurement, print median ratios (min-max)"
     )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """
+    Run the benchmark.
+
+    :param argv: its flags (``None``: ``sys.argv[1:]``)
+    """
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.clock == "cpu" and any(setup.startswith("subproc:") for setup in args.setups):
         parser.error("--clock cpu counts this process only: not for subproc:N set-ups, whose envs step elsewhere")

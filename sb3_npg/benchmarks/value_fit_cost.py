@@ -70,7 +70,8 @@ def measure(env_id: str, repeats: int) -> dict[str, float]:
     return {"samples": samples, **{key: statistics.median(values) for key, values in seconds.items()}}
 
 
-def main(argv: Sequence[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``sb3-npg bench value_fit_cost``"""
     parser = argparse.ArgumentParser(
         prog="sb3-npg bench value_fit_cost",
         description=__doc__,
@@ -80,6 +81,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--repeats", type=positive_int, default=3, help="measurements of each quantity (median printed)"
     )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """
+    Run the benchmark.
+
+    :param argv: its flags (``None``: ``sys.argv[1:]``)
+    """
+    parser = build_parser()
     args = parser.parse_args(argv)
     th.set_num_threads(1)
     print(

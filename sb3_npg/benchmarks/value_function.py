@@ -33,7 +33,8 @@ def train_and_evaluate(env_id: str, value_function: str, steps: int, seed: int, 
     return {"return": mean_return, "std": std_return, "wall_s": wall, "episodes": model.n_episodes}
 
 
-def main(argv: Sequence[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``sb3-npg bench value_function``"""
     common = vocabulary(env={"default": "Hopper-v5"}, steps={"default": 500_000}, seeds={"default": [0]})
     parser = argparse.ArgumentParser(
         prog="sb3-npg bench value_function",
@@ -42,6 +43,16 @@ def main(argv: Sequence[str] | None = None) -> None:
         parents=[common],
     )
     parser.add_argument("--n-steps", type=positive_int, default=4096, help="NPG's n_steps (default: %(default)s)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """
+    Run the benchmark.
+
+    :param argv: its flags (``None``: ``sys.argv[1:]``)
+    """
+    parser = build_parser()
     args = parser.parse_args(argv)
     th.set_num_threads(1)
     for value_function in ("mlp", "quadratic"):

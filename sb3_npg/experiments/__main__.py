@@ -104,11 +104,8 @@ def _checked_params(items: Sequence[str]) -> dict[str, str]:
     return params
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """
-    :param argv: the arguments (``None``: ``sys.argv[1:]``)
-    :return: the parsed arguments
-    """
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``sb3-npg experiments``"""
     parser = argparse.ArgumentParser(
         prog=PROGRAM,
         description="Run and report the paper's experiments as rl-zoo trainings.",
@@ -166,7 +163,15 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "(e.g. race for a run trained before table1 named it); the others' entries in evaluation.json and their "
         "files are kept (default: every evaluation of spec.json, anew)",
     )
-    return parser.parse_args(argv)
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    :param argv: the arguments (``None``: ``sys.argv[1:]``)
+    :return: the parsed arguments
+    """
+    return build_parser().parse_args(argv)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
