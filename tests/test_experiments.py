@@ -473,7 +473,7 @@ def test_a_finished_run_with_other_evaluation_settings_is_evaluated_again_with_i
     run_dir = out / "table1" / TABLE1_RUNS[0]
     trained = _digests(run_dir / "npg")
     before = {name: (run_dir / name).read_bytes() for name in ("run.json", "evaluation.json", SPEC_FILE)}
-    args = [*ONE_RUN, TABLE1_RUNS[0], "--eval-episodes", "3", "--out", str(out)]  # was 2
+    args = [*TABLE1_ARGS[:-2], TABLE1_RUNS[0], "--eval-episodes", "3", "--out", str(out)]  # was 2
     (spec,) = build_grid("table1", budget=1e-4, seeds=1, only=TABLE1_RUNS[:1], extra_params={"n_steps": "1000"})
     assert run_state(dataclasses.replace(spec, eval_episodes=3), out) == "unevaluated"
     assert cli("list", *args).stdout.startswith(f"unevaluated {TABLE1_RUNS[0]}:")
@@ -695,7 +695,7 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
         "run",
         "table1",
         "--seeds",
-        "1",
+        "0",
         "--budget",
         "2e-4",
         "-params",
