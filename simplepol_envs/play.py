@@ -32,6 +32,7 @@ import numpy as np
 import simplepol_envs
 from simplepol_envs._utils import video_writer
 from simplepol_envs.cli import (
+    add_deprecated_alias,
     common_parser,
     deprecated,
     load_models,
@@ -188,15 +189,10 @@ def view(env: gym.Env, act: Callable[[Any], Any], seed: int = 0, n_steps: int | 
             time.sleep(max(0.0, unwrapped.dt - (time.perf_counter() - started)))
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    """
-    Command-line arguments of ``python -m simplepol_envs.play`` (the shared ones: see :mod:`simplepol_envs.cli`).
-
-    :param argv: arguments (``None``: ``sys.argv``)
-    :return: the parsed arguments; ``mp4`` is the video to record (``None``: the interactive viewer)
-    """
+def build_parser() -> argparse.ArgumentParser:
+    """:return: the parser of ``simplepol play`` (the shared options: see :mod:`simplepol_envs.cli`)"""
     parser = argparse.ArgumentParser(
-        prog="python -m simplepol_envs.play",
+        prog="simplepol play",
         description="Watch a trained policy in the MuJoCo viewer, or record it headless into --out.",
         parents=[common_parser(episodes=1, name="play")],
     )
@@ -211,7 +207,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--push-duration", type=non_negative_float, default=0.5, help="duration of each push (s)")
     parser.add_argument("--no-perturbation", action="store_true", help="record without the default script")
-    parser.add_argument("--steps", type=positive_int, help="steps per episode at most")
+    parser.add_argument("--max-episode-steps", type=positive_int, metavar="STEPS", help="steps per episode at most")
+    add_deprecated_alias(parser, "--steps", "--max-episode-steps", type=positive_int)
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     parser.add_argument("--width", type=positive_int, default=480)
     parser.add_argument("--height", type=positive_int, default=480)
@@ -222,6 +219,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help=f"MuJoCo camera of the recording (default: the model's {TRACKING_CAMERA!r} camera, which follows the "
         "body, where it has one, else the env's default view)",
     )
+    return parser
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """
+    Command-line arguments of ``python -m simplepol_envs.play`` (the shared ones: see :mod:`simplepol_envs.cli`).
+
+    :param argv: arguments (``None``: ``sys.argv``)
+    :return: the parsed arguments; ``mp4`` is the video to record (``None``: the interactive viewer)
+    """
+    parser = build_parser()
     args = parse_command_line(parser, attach_negative_events(sys.argv[1:] if argv is None else argv))
     try:
         args.turn = [(checked_turn_angle(angle), when) for angle, when in args.turn]
@@ -260,21 +268,22 @@ def main(argv: Sequence[str] | None = None) -> None:
     pushes, turns = args.push, args.turn
     if args.mp4 and not (pushes or turns or args.no_perturbation):
         pushes, turns = ([], [(np.pi / 2, 2.0)]) if can_turn(env) else ([(100.0, 2.0)], [])
-    if args.steps is not None:
-        length = args.steps * env.unwrapped.dt
+    if args.max_episode_steps is not None:
+        length = args.max_episode_steps * env.unwrapped.dt
         events = [("push", when) for _, when in pushes] + [("turn", when) for _, when in turns]
         late = [f"{name} at {when:g} s" for name, when in events if when >= length]
         if late:
             raise ValueError(
-                f"--steps {args.steps} ends an episode after {length:g} s, before the {', '.join(late)}: "
-                "raise --steps or move the perturbation earlier"
+                f"--max-episode-steps {args.max_episode_steps} ends an episode after {length:g} s, before the "
+                f"{', '.join(late)}: "
+                "raise --max-episode-steps or move the perturbation earlier"
             )
     env = scripted_env(env, pushes, turns, args.push_duration)
     if args.mp4:
-        frames = record(env, act, args.mp4, args.steps, args.episodes, args.seed, args.fps)
+        frames = record(env, act, args.mp4, args.max_episode_steps, args.episodes, args.seed, args.fps)
         print(f"wrote {args.mp4} ({frames} frames; pushes {pushes}, turns {turns})")
     else:
-        view(env, act, args.seed, args.steps)
+        view(env, act, args.seed, args.max_episode_steps)
     env.close()
 
 
