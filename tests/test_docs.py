@@ -184,7 +184,8 @@ def test_every_documented_command_parses(capsys):
 def test_the_readme_keeps_its_two_set_up_commands_and_its_extras_exist():
     section = README.read_text().split("\n## Set-up on a fresh machine\n")[1].split("\n## ")[0]
     train, test = [block_commands(block)[0] for block in re.findall(r"```bash\n(.*?)```", section, re.DOTALL)]
-    assert test.endswith(" && MUJOCO_GL=egl python -m pytest -q tests")
+    assert test.split(" && ")[-1].startswith("MUJOCO_GL=egl python -m pytest -q ")
+    assert test in (ROOT / ".ci" / "run").read_text().splitlines()  # CI runs exactly the README's test command
     for command in (train, test):
         install_torch, install_self, _ = command.split(" && ")
         assert install_torch == "python -m pip install torch==2.13.0"

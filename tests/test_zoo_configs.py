@@ -22,7 +22,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 import simplepol_envs
 from sb3_npg import NPG, LinearPolicy, RFFPolicy
 from sb3_npg.configs import config_file, entry_source, read_config
-from sb3_npg.zoo import ExperimentManager
+from sb3_npg.zoo_patches import ExperimentManager
 
 FILES = {"npg_linear.yml": "npg", "npg_rff.yml": "npg", "trpo.yml": "trpo", "ppo.yml": "ppo"}
 MODEL_CLASSES = {"npg": NPG, "trpo": TRPO, "ppo": PPO}
