@@ -273,10 +273,21 @@ class SegmentOnPolicyAlgorithm(OnPolicyAlgorithm):
             target, callback = super()._setup_learn(
                 total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
             )
+        except (TypeError, ValueError) as error:  # the env's reset observation may not fit its space
+            explained = rollout.env_error(self.env, error, "reset") if self.env is not None else None
+            if explained is None:
+                raise
+            raise explained from error
         finally:
             if frozen:
                 vec_normalize.training = True
         iteration = self.n_steps * self.n_envs
         iterations = -(-(target - self.num_timesteps) // iteration)
         self._total_timesteps = self.num_timesteps + iterations * iteration
+        if self.verbose >= 1 and self._total_timesteps != target:
+            print(
+                f"total_timesteps {target - self.num_timesteps} is not a multiple of n_steps * n_envs = "
+                f"{self.n_steps} * {self.n_envs} = {iteration}: {type(self).__name__} trains whole iterations, "
+                f"{iterations * iteration} steps ({iterations} iterations)"
+            )
         return self._total_timesteps, callback

@@ -10,8 +10,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import torch as th
 from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import Schedule
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_normalize
 
 #: The Fisher estimators ``NPG(fisher=...)`` takes.
 FISHER_ESTIMATORS = ("empirical", "analytic")
@@ -44,6 +47,34 @@ def check_sampler_kwargs(sampler_kwargs: Any) -> bool:
 
 def _non_negative(value: Any) -> bool:
     return is_number(value) and math.isfinite(value) and value >= 0
+
+
+def device_available(device: Any) -> bool:
+    """
+    :param device: a PyTorch device, or its name
+    :return: whether it is ``"auto"`` or a device of this machine (SB3's ``get_device`` would fall back to the CPU
+        from a CUDA device this machine lacks, with nothing said)
+    """
+    if isinstance(device, str) and device == "auto":
+        return True
+    if not isinstance(device, str | th.device):
+        return False
+    try:
+        device = th.device(device)
+    except RuntimeError:  # not a device name
+        return False
+    if device.type == "cuda":
+        return th.cuda.is_available() and (device.index is None or device.index < th.cuda.device_count())
+    if device.type == "mps":
+        return th.backends.mps.is_available()
+    return device.type == "cpu"
+
+
+def _callback(value: Any) -> bool:
+    """What SB3's ``learn`` makes a callback of: None, a ``BaseCallback``, a list of them or a function."""
+    if isinstance(value, list):
+        return all(isinstance(item, BaseCallback) for item in value)
+    return value is None or isinstance(value, BaseCallback) or callable(value)
 
 
 @dataclass(frozen=True)
@@ -98,6 +129,19 @@ HYPERPARAMETER_RULES: dict[str, Rule] = {
         check_sampler_kwargs,
         "None or a dict with 'ray_address' (a non-empty str or None) and 'timeout' (seconds > 0 or None)",
     ),
+    "rollout_buffer_kwargs": Rule(lambda v: v is None or isinstance(v, dict), "None or a dict"),
+    "stats_window_size": Rule(lambda v: is_int(v) and v >= 1, "an integer >= 1"),
+    "policy_kwargs": Rule(lambda v: v is None or isinstance(v, dict), "None or a dict"),
+    "device": Rule(device_available, "'auto' or a PyTorch device of this machine ('cpu', or 'cuda' where CUDA is)"),
+}
+
+#: Where a model keeps a hyperparameter whose attribute is not its name (what ``NPG.load`` checks).
+SAVED_AS = {"stats_window_size": "_stats_window_size"}
+
+#: The arguments of ``NPG.learn`` besides ``total_timesteps`` -> their rules (SB3's ``learn`` takes the same).
+LEARN_RULES: dict[str, Rule] = {
+    "log_interval": Rule(lambda v: v is None or (is_int(v) and v >= 1), "an integer >= 1 or None (no logs)"),
+    "callback": Rule(_callback, "None, a BaseCallback, a list of BaseCallbacks or a function of (locals, globals)"),
 }
 
 
@@ -109,6 +153,75 @@ def check_hyperparameters(values: dict[str, Any]) -> None:
     for name, rule in HYPERPARAMETER_RULES.items():
         if name in values and not rule.holds(values[name]):
             raise ValueError(f"NPG: {name} must be {rule.expected}, got {values[name]!r}")
+
+
+def saved_hyperparameters(model: Any) -> dict[str, Any]:
+    """
+    :param model: an NPG model
+    :return: its hyperparameters by name, as :func:`check_hyperparameters` takes them
+    """
+    return {name: getattr(model, SAVED_AS.get(name, name)) for name in HYPERPARAMETER_RULES}
+
+
+def check_load_arguments(device: Any, overrides: dict[str, Any]) -> None:
+    """
+    Check what ``NPG.load`` is given besides the zip, before SB3 builds the model with it.
+
+    :param device: the device to load on
+    :param overrides: ``custom_objects`` and the keyword arguments, by the attribute they set
+    :raises ValueError: naming the first invalid one
+    """
+    if not HYPERPARAMETER_RULES["device"].holds(device):
+        raise ValueError(f"NPG.load: device must be {HYPERPARAMETER_RULES['device'].expected}, got {device!r}")
+    names = {SAVED_AS.get(name, name): name for name in HYPERPARAMETER_RULES}
+    for key, value in overrides.items():
+        rule = HYPERPARAMETER_RULES.get(names.get(key, ""))
+        if rule is not None and not rule.holds(value):
+            raise ValueError(
+                f"NPG.load: {key} (in custom_objects or the keyword arguments) must be {rule.expected}, got {value!r}"
+            )
+
+
+def check_learn_arguments(values: dict[str, Any]) -> None:
+    """
+    :param values: arguments of ``NPG.learn`` by name
+    :raises ValueError: naming the first invalid one, as :func:`check_hyperparameters` does
+    """
+    for name, rule in LEARN_RULES.items():
+        if name in values and not rule.holds(values[name]):
+            raise ValueError(f"NPG.learn: {name} must be {rule.expected}, got {values[name]!r}")
+
+
+def check_env_given(env: Any, init_setup_model: bool) -> None:
+    """
+    :param env: NPG's ``env`` argument
+    :param init_setup_model: whether the model is to be built now (SB3's ``load`` builds it without an env first)
+    :raises ValueError: when there is no env to build the model for
+    """
+    if env is None and init_setup_model:
+        raise ValueError(
+            "NPG: env is required (a gymnasium env, a VecEnv or a registered env id); to run a saved model without "
+            "one, use NPG.load(path)"
+        )
+
+
+def check_observation_normalization(policy_normalizes: bool, env: VecEnv | Any) -> None:
+    """
+    Refuse a policy that normalizes its own observations in an env that normalizes them already (they would be
+    normalized twice, and the policy would be trained on, or act on, what no env returns).
+
+    :param policy_normalizes: the policy's ``normalize_observations``
+    :param env: the model's env (a ``VecNormalize`` anywhere in its wrappers counts), or None
+    :raises ValueError: naming both normalizations and what to do
+    """
+    vec_normalize = unwrap_vec_normalize(env) if isinstance(env, VecEnv) else None
+    if policy_normalizes and isinstance(vec_normalize, VecNormalize) and vec_normalize.norm_obs:
+        raise ValueError(
+            "NPG: the policy normalizes its own observations (normalize_observations=True) and the env is a "
+            "VecNormalize with norm_obs=True: observations would be normalized twice. Give the env without "
+            "VecNormalize (or VecNormalize(..., norm_obs=False)), or train with "
+            "policy_kwargs={'normalize_observations': False}"
+        )
 
 
 def scheduled_delta(delta: float | Schedule, progress_remaining: float) -> float:

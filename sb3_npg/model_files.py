@@ -1,7 +1,9 @@
 """The integrity check of a saved model's zip, before SB3 reads it: the one check of sb3_npg (``NPG.load``,
 ``NPG.set_parameters`` and the experiment runner's damaged runs)."""
 
+import base64
 import json
+import pickletools
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -54,3 +56,41 @@ def check_model_file(path: Any, reader: str = "NPG.load") -> None:
     damage = model_damage(file)
     if damage is not None:
         raise ValueError(f"{reader}: {file} is not an intact model zip (truncated?): {damage}")
+
+
+def saved_policy_class(path: Any) -> str | None:
+    """
+    :param path: a model zip
+    :return: the ``module.Class`` of the policy it was saved with, read from its ``data`` without unpickling
+        anything; ``None`` when that cannot be read (a file object, a damaged zip, a class pickled by value)
+    """
+    if not isinstance(path, str | Path):
+        return None
+    file = Path(path) if Path(path).is_file() else Path(f"{path}.zip")
+    try:
+        with zipfile.ZipFile(file) as archive:
+            entry = json.loads(archive.read("data"))["policy_class"]
+        module = entry["__module__"]
+        strings = [arg for _, arg, _ in pickletools.genops(base64.b64decode(entry[":serialized:"])) if isinstance(arg, str)]
+    except Exception:  # anything unreadable: nothing to tell
+        return None
+    if module not in strings[:-1]:
+        return None
+    return f"{module}.{strings[strings.index(module) + 1]}"
+
+
+def check_saved_policy(path: Any, policy_class: type, reader: str) -> None:
+    """
+    :param path: a model zip
+    :param policy_class: the policy class of the model it is to be read into
+    :param reader: who reads the file, named in the error
+    :raises ValueError: when the zip names another policy class (a model of another algorithm, such as PPO's
+        ``ActorCriticPolicy``, or another NPG policy)
+    """
+    saved = saved_policy_class(path)
+    expected = f"{policy_class.__module__}.{policy_class.__qualname__}"
+    if saved is not None and saved != expected:
+        raise ValueError(
+            f"{reader}: {path} was saved with the policy {saved}, not this model's {expected}: it is a model of "
+            "another algorithm or policy; load it with the algorithm and policy that saved it"
+        )

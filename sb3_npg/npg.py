@@ -11,6 +11,7 @@ from typing import Any, ClassVar, TypeVar
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import explained_variance
@@ -18,8 +19,18 @@ from torch.func import functional_call
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from sb3_npg.collection import SegmentOnPolicyAlgorithm
-from sb3_npg.hyperparameters import HYPERPARAMETER_RULES, check_hyperparameters, is_int, scheduled_delta
-from sb3_npg.model_files import check_model_file
+from sb3_npg.hyperparameters import (
+    HYPERPARAMETER_RULES,
+    check_env_given,
+    check_hyperparameters,
+    check_learn_arguments,
+    check_load_arguments,
+    check_observation_normalization,
+    is_int,
+    saved_hyperparameters,
+    scheduled_delta,
+)
+from sb3_npg.model_files import check_model_file, check_saved_policy
 from sb3_npg.natural_gradient import (
     backtracking_line_search,
     gaussian_kl,
@@ -156,6 +167,7 @@ class NPG(SegmentOnPolicyAlgorithm):
             )
         arguments = locals()
         check_hyperparameters({name: arguments[name] for name in HYPERPARAMETER_RULES})
+        check_env_given(env, _init_setup_model)
         super().__init__(
             policy,
             env,
@@ -187,6 +199,7 @@ class NPG(SegmentOnPolicyAlgorithm):
             # The policy normalizes its own inputs (saved with it), unless the env already does (VecNormalize).
             env_normalizes = self._vec_normalize_env is not None and self._vec_normalize_env.norm_obs
             self.policy_kwargs = {**self.policy_kwargs, "normalize_observations": not env_normalizes}
+        check_observation_normalization(self.policy_kwargs.get("normalize_observations") is True, self.env)
         self.delta = delta
         self.cg_max_steps = cg_max_steps
         self.cg_damping = cg_damping
@@ -354,6 +367,7 @@ class NPG(SegmentOnPolicyAlgorithm):
             total_timesteps = int(total_timesteps)
         if not (is_int(total_timesteps) and total_timesteps >= 1):
             raise ValueError(f"NPG.learn: total_timesteps must be a positive integer, got {total_timesteps!r}")
+        check_learn_arguments({"log_interval": log_interval, "callback": callback})
         try:
             return super().learn(
                 total_timesteps=total_timesteps,
@@ -393,7 +407,7 @@ class NPG(SegmentOnPolicyAlgorithm):
         bypass it), with a ``ValueError`` naming a truncated or damaged model file.
 
         :param path: the saved model (zip)
-        :param env: the env to run the model in
+        :param env: the env to run the model in (a registered id is made, as the constructor makes it)
         :param device: PyTorch device
         :param custom_objects: saved attributes to replace
         :param print_system_info: print the system info of the save and of this machine
@@ -406,6 +420,9 @@ class NPG(SegmentOnPolicyAlgorithm):
         unknown = sorted(set(kwargs) - settable)
         if unknown:
             raise ValueError(f"NPG.load: unknown keyword argument(s) {unknown}; known: {sorted(settable)}")
+        check_load_arguments(device, {**(custom_objects or {}), **kwargs})
+        if isinstance(env, str):  # a registered id, made as the constructor makes it
+            env = maybe_make_env(env, verbose=0)
         try:
             model = super().load(
                 path,
@@ -420,7 +437,8 @@ class NPG(SegmentOnPolicyAlgorithm):
             raise
         except Exception as error:  # a damaged member (data, policy.pth) surfaces as any of pickle/json/torch errors
             raise ValueError(f"NPG.load: cannot read the model in {path}: {type(error).__name__}: {error}") from error
-        check_hyperparameters({name: getattr(model, name) for name in HYPERPARAMETER_RULES})
+        check_hyperparameters(saved_hyperparameters(model))
+        check_observation_normalization(model.policy.normalize_observations, model.env)
         return model
 
     def get_parameters(self) -> dict[str, dict]:
@@ -444,7 +462,12 @@ class NPG(SegmentOnPolicyAlgorithm):
         check_model_file(load_path_or_dict)
         self.finish_value_fit()
         previous = copy.deepcopy(self.get_parameters())  # the state dicts share the live tensors
-        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
+        try:
+            super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
+        except (RuntimeError, ValueError, KeyError):  # torch may have copied some tensors before it raised
+            super().set_parameters(previous, exact_match=True, device=device)
+            check_saved_policy(load_path_or_dict, type(self.policy), "NPG.set_parameters")
+            raise
         problems = self.policy.state_problems()
         if problems:
             super().set_parameters(previous, exact_match=True, device=device)

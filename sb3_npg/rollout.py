@@ -107,6 +107,38 @@ class SegmentVecEnv(DummyVecEnv):
         return observations, self.buf_rews, self.buf_dones, list(self.buf_infos)
 
 
+def env_error(env: VecEnv, error: Exception, call: str) -> ValueError | None:
+    """
+    Blame the env for what it returned that its spaces do not hold (NumPy and SB3 only say that an array did not fit).
+
+    :param env: the env
+    :param error: what storing its ``reset`` or ``step`` result raised
+    :param call: ``"reset"`` or ``"step"``
+    :return: the error naming the env, its observation space and what it returned; ``None`` when ``error`` is of
+        another kind
+    """
+    text = str(error)
+    if isinstance(error, ValueError) and "could not broadcast" in text:
+        what = (
+            f"an observation whose shape is not its observation_space's {env.observation_space.shape} "
+            f"({env.observation_space}): {text}"
+        )
+    elif call == "step" and "float" in text:
+        what = f"a reward that is not a number (a float is required): {text}"
+    else:
+        return None
+    return ValueError(f"NPG: the env {env_name(env)} returned, from {call}(), {what}; fix the env")
+
+
+def env_name(env: VecEnv) -> str:
+    """:return: the registered id of ``env``'s first copy, else the class of its innermost env, else the VecEnv's"""
+    try:
+        spec, inner = env.get_attr("spec", indices=[0])[0], env.get_attr("unwrapped", indices=[0])[0]
+    except Exception:  # a VecEnv whose copies cannot tell (in other processes)
+        return type(env).__name__
+    return getattr(spec, "id", None) or type(inner).__name__
+
+
 def draw_noise(n_steps: int, n_envs: int, std: np.ndarray, generator: th.Generator | None = None) -> np.ndarray:
     """
     The exploration noise of a whole segment in one draw, the one place it is drawn: in the training process from
@@ -186,7 +218,13 @@ def rollout_segment(
         action, raw, done = actions[step], observations[step + 1], dones[step]
         np.add(mean_action(acting), noise[step], out=action)
         clipped = np.minimum(np.maximum(action, low), high)  # np.clip costs more per call
-        raw[...], rewards[step], done[...], infos = env.step(clipped)
+        try:
+            raw[...], rewards[step], done[...], infos = env.step(clipped)
+        except (TypeError, ValueError) as error:
+            explained = env_error(env, error, "step")
+            if explained is None:
+                raise
+            raise explained from error
         acting = acting_form(raw)
         # One finiteness test per step, on what the policy acts on: without a normalizer it is non-finite exactly
         # where the observation is (or overflows float32, which is acted on as zeros but not repaired, as before).
