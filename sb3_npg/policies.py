@@ -21,6 +21,7 @@ from torch import nn
 from sb3_npg.actors import ActorMean, GaussianActor, NumpyConstantMean, NumpyLinearHead, NumpyMeanAction
 from sb3_npg.hyperparameters import is_int, is_number
 from sb3_npg.normalization import RunningObservationNormalizer
+from sb3_npg.sanitize import non_finite_entries
 from sb3_npg.torch_layers import (
     FeatureMap,
     IdentityFeatures,
@@ -349,6 +350,11 @@ class NPGPolicy(BasePolicy):
         return self.predict_values(obs), distribution.log_prob(actions), distribution.entropy()
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        if isinstance(observation, th.Tensor) and not bool(th.isfinite(observation).all()):
+            raise ValueError(
+                f"{type(self).__name__}.predict: the observation has "
+                f"{non_finite_entries(observation.detach().cpu().numpy())}; the policy acts on finite observations"
+            )
         return self.get_distribution(observation).get_actions(deterministic=deterministic)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
