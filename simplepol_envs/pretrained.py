@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
+import sys
+
+from simplepol_envs import TASKS, env_id as task_env_id, split_env_id
 
 #: The entry point group in which a package names the function that finds the policies it ships (pretrained, as
 #: package data): called as ``function(env_id, kind)`` (``kind`` one of :func:`pretrained_kinds`, or ``None`` for the
@@ -40,7 +43,8 @@ def pretrained_model(env_id: str, kind: str | None = None) -> tuple[str, str]:
     :param env_id: the env id
     :param kind: one of :func:`pretrained_kinds`; ``None``: the best one shipped for that env
     :return: the model file and its algorithm (``module:Class``, for ``--algo``)
-    :raise ValueError: when no installed package ships one, naming what they ship
+    :raise ValueError: when no installed package ships one, naming what they ship; a configuration of a
+        simplepol_envs task without one of its own gets its task's Diverse one, which is said on stderr
     """
     kinds = pretrained_kinds()
     if kind is not None and kinds and kind not in kinds:
@@ -64,4 +68,32 @@ def pretrained_model(env_id: str, kind: str | None = None) -> tuple[str, str]:
             errors.append(str(error))
             continue
         return str(path), str(algo)
+    fallback = diverse_configuration(env_id)
+    if fallback is not None:
+        try:
+            found = pretrained_model(fallback, kind)
+        except ValueError:
+            pass
+        else:
+            print(
+                f"No policy is shipped for {env_id}: using the one of {fallback}, the same task in its Diverse "
+                "configuration",
+                file=sys.stderr,
+            )
+            return found
     raise ValueError("; ".join(errors))
+
+
+def diverse_configuration(env_id: str) -> str | None:
+    """
+    :param env_id: a gymnasium id
+    :return: the id of the Diverse configuration of its task, when it is another configuration of a simplepol_envs
+        task (whose policies act on the same spaces); else ``None``
+    """
+    try:
+        task, configuration = split_env_id(env_id)
+    except ValueError:
+        return None
+    if configuration == "Diverse" or "Diverse" not in TASKS[task][1]:
+        return None
+    return task_env_id(task, "Diverse")

@@ -23,11 +23,15 @@ from __future__ import annotations
 
 import atexit
 import dataclasses
+import json
+import zipfile
 from contextlib import ExitStack
 from functools import cache
 from importlib.resources import as_file, files
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+import gymnasium as gym
 
 from sb3_npg.pretrained.catalog import (
     KINDS,
@@ -132,6 +136,8 @@ def find(env_id: str, policy: str | None = None) -> PretrainedPolicy:
     :raise ValueError: for an env without a shipped policy, an unknown kind or a kind not shipped for that env, naming
         what is shipped
     """
+    if not isinstance(env_id, str):
+        raise ValueError(f"env_id must be an env id (a str such as 'SimpleHopperDiverse-v0'), got {env_id!r}")
     kind = None if policy is None else policy_kind(policy)
     entries = available(env_id)
     if not entries:
@@ -162,6 +168,35 @@ def path(env_id: str, policy: str | None = None) -> Path:
     return _extracted.enter_context(as_file(resource))
 
 
+def _saved_shapes(file: Path) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+    """:return: the observation and action shapes a model zip was saved with; ``None`` when they cannot be read"""
+    try:
+        with zipfile.ZipFile(file) as archive:
+            data = json.loads(archive.read("data"))
+        return tuple(data["observation_space"]["_shape"]), tuple(data["action_space"]["_shape"])
+    except Exception:  # a damaged zip: NPG.load names what is wrong with it
+        return None
+
+
+def check_zip_env(env_id: str, file: Path) -> None:
+    """
+    :param env_id: the env of a catalog entry
+    :param file: the zip the catalog names for it
+    :raise ValueError: when the zip's observation or action space is not the env's (a zip of another env)
+    """
+    saved = _saved_shapes(file)
+    env = gym.make(env_id)
+    try:
+        shapes = env.observation_space.shape, env.action_space.shape
+    finally:
+        env.close()
+    if saved is not None and saved != shapes:
+        raise ValueError(
+            f"{file.name} is for another env: it takes observations of shape {saved[0]} and gives actions of shape "
+            f"{saved[1]}, {env_id} has {shapes[0]} and {shapes[1]} (a swapped or misnamed zip: reinstall sb3-npg)"
+        )
+
+
 def load(env_id: str, policy: str | None = None, device: str = "cpu") -> NPG:
     """
     Load a shipped policy.
@@ -174,7 +209,9 @@ def load(env_id: str, policy: str | None = None, device: str = "cpu") -> NPG:
     """
     from sb3_npg.npg import NPG
 
-    return NPG.load(path(env_id, policy), device=device)
+    file = path(env_id, policy)
+    check_zip_env(env_id, file)
+    return NPG.load(file, device=device)
 
 
 def measure_check(env_id: str, policy: str | None = None) -> CheckFigures:
@@ -199,9 +236,11 @@ def shipped_model(env_id: str, kind: str | None = None) -> tuple[str, str]:
     :param env_id: the env id
     :param kind: the kind; ``None``: the best one shipped
     :return: the zip's path and the algorithm (``module:Class``)
-    :raise ValueError: see :func:`find`
+    :raise ValueError: see :func:`find`; or when the zip is of another env
     """
-    return str(path(env_id, kind)), ALGO
+    file = path(env_id, kind)
+    check_zip_env(env_id, file)
+    return str(file), ALGO
 
 
 __all__ = [
