@@ -43,7 +43,15 @@ from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.evaluations import robustness_env
 from sb3_npg.experiments.execution import execute_run
 from sb3_npg.experiments.grid import parse_params, parse_policy_kwargs
-from sb3_npg.experiments.layout import MARKER_FILE, SPEC_FILE, model_damage, model_path, write_json
+from sb3_npg.experiments.layout import (
+    MARKER_FILE,
+    SPEC_FILE,
+    event_files,
+    events_damage,
+    model_damage,
+    model_path,
+    write_json,
+)
 from sb3_npg.experiments.markdown import diagnostics_markdown
 from sb3_npg.experiments.report import REPORTS, get_report, write_report
 from sb3_npg.experiments.resume import checkpoint_freq, newest_checkpoint, run_state
@@ -656,6 +664,24 @@ def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: P
     assert sorted(path.name for path in run_dir.glob("train*.log")) == ["train.from2000.log"]
 
 
+def test_an_emptied_or_truncated_events_file_is_damaged_and_a_whole_one_is_not(tmp_path: Path) -> None:
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(tmp_path))
+    for step in range(3):
+        writer.add_scalar("rollout/ep_rew_mean", float(step), step)
+    writer.close()
+    (events,) = tmp_path.glob("events.out.tfevents.*")
+    assert events_damage(events) is None
+    whole = events.read_bytes()
+    events.write_bytes(whole[:-5])
+    assert events_damage(events).startswith("cut short")
+    events.write_bytes(whole[:10])
+    assert events_damage(events).startswith("cut short")
+    events.write_bytes(b"")
+    assert events_damage(events) == "empty"
+
+
 @pytest.mark.slow
 def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
     fast = {"seeds": 1, "only": TABLE1_RUNS[:1], "extra_params": {"n_steps": "1000"}, "eval_episodes": 2}
@@ -676,12 +702,19 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
             path.write_bytes(path.read_bytes()[: path.stat().st_size // 3])
         elif damage == "no-events":
             shutil.rmtree(run_dir / "tb")
+        elif damage == "emptied-events":
+            for events in event_files(run_dir):
+                events.write_bytes(b"")
+        elif damage == "truncated-events":
+            for events in event_files(run_dir):
+                events.write_bytes(events.read_bytes()[:-7])
         elif damage == "no-evaluation":
             (run_dir / "evaluation.json").unlink()
         return run_state(spec, out)
 
     # A finished run with a damaged marker or file is "damaged": kept, never redone without --redo-damaged.
-    for damage in ("truncated-marker", "truncated-model", "model-cut-to-a-third", "no-events"):
+    damages = ("truncated-marker", "truncated-model", "model-cut-to-a-third", "no-events")
+    for damage in (*damages, "emptied-events", "truncated-events"):
         assert damaged(damage) == "damaged", damage
     # Its evaluation is derived from the model: without it the run is evaluated again, not trained.
     assert damaged("no-evaluation") == "unevaluated"

@@ -198,6 +198,41 @@ def event_folder(run_dir: Path) -> Path | None:
     return files[0].parent if files else None
 
 
+def event_files(run_dir: Path) -> list[Path]:
+    """
+    :param run_dir: the run's folder
+    :return: its TensorBoard event files (the training's, and those of its continuations)
+    """
+    return sorted((run_dir / TENSORBOARD_FOLDER).glob("*/*/events.out.tfevents.*"))
+
+
+def events_damage(path: Path) -> str | None:
+    """
+    Check that a TensorBoard event file is whole: a sequence of TFRecords (an 8-byte length, its 4-byte checksum,
+    the record, its 4-byte checksum), at least one, that ends where the file ends. An emptied file, or one cut
+    short inside a record, is damaged (the checksums themselves are not checked).
+
+    :param path: an ``events.out.tfevents.*`` file
+    :return: what is wrong with it, or ``None`` when it is whole
+    """
+    try:
+        size = path.stat().st_size
+        records, offset = 0, 0
+        with path.open("rb") as file:
+            while offset < size:
+                header = file.read(12)
+                if len(header) < 12:
+                    return f"cut short (a record header at byte {offset} of {size})"
+                offset += 12 + int.from_bytes(header[:8], "little") + 4
+                if offset > size:
+                    return f"cut short (a record runs to byte {offset} of {size})"
+                file.seek(offset)
+                records += 1
+    except OSError as error:
+        return f"unreadable ({error})"
+    return None if records else "empty"
+
+
 def monitor_files(zoo_folder: Path) -> list[Path]:
     """
     :param zoo_folder: a zoo folder of the run (see :func:`training_parts`)

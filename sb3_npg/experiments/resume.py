@@ -53,7 +53,9 @@ from sb3_npg.experiments.layout import (
     SPEC_FILE,
     TENSORBOARD_FOLDER,
     checkpoints,
+    event_files,
     event_folder,
+    events_damage,
     model_damage,
     model_path,
     next_zoo_folder,
@@ -265,6 +267,10 @@ def run_damage(run_dir: Path) -> str | None:
         return f"its model {model} is {damage}"
     if event_folder(run_dir) is None:
         return f"it has no TensorBoard events under {run_dir / TENSORBOARD_FOLDER}"
+    for events in event_files(run_dir):
+        damage = events_damage(events)
+        if damage is not None:
+            return f"its TensorBoard events {events} are {damage}"
     try:
         for name in finished.evaluations:
             get_evaluation(name)
