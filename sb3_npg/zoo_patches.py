@@ -73,6 +73,7 @@ from sb3_npg.hyperparameters import is_int
 from sb3_npg.hyperparams_opt import convert_npg_params, current_context, sample_npg_params, search_context
 from sb3_npg.npg import NPG
 from simplepol_envs.extras import import_extra
+from simplepol_envs.vecnormalize import normalizes_inside
 
 #: The zoo's name of the algorithm.
 ALGO = "npg"
@@ -194,13 +195,29 @@ class ExperimentManager(rl_zoo3.exp_manager.ExperimentManager):
     def _check_vecnormalize(self, normalize: Any) -> None:
         """
         Refuse to continue a model trained on normalized observations without its VecNormalize statistics (the zoo
-        would start fresh ones, and the model would see observations scaled unlike the ones it learnt on).
+        would start fresh ones, and the model would see observations scaled unlike the ones it learnt on). A model
+        whose policy normalizes its observations itself needs none: it is refused only where the config normalizes
+        the env's observations too (they would be normalized twice).
 
         :param normalize: the config's ``normalize`` (read as the zoo does: a string or a dict normalizes)
-        :raise ConfigError: when it normalizes and there is no ``<folder of the model>/<env>/vecnormalize.pkl``
+        :raise ConfigError: when it normalizes and there is no ``<folder of the model>/<env>/vecnormalize.pkl``, or
+            when the model normalizes inside its policy and the config normalizes observations
         """
         if not (isinstance(normalize, str | dict) or normalize):
             return
+        if normalizes_inside(self.trained_agent):
+            try:
+                kwargs = eval(normalize) if isinstance(normalize, str) else normalize  # as rl_zoo3 reads it
+            except Exception:  # rl_zoo3 says what is wrong with it
+                return
+            if isinstance(kwargs, dict) and kwargs.get("norm_obs", True) is False:
+                return
+            raise ConfigError(
+                f"-i {self.trained_agent}: the model normalizes its observations inside its policy "
+                f"(normalize_observations=True) and the config normalizes the env's too (normalize: {normalize!r}): "
+                "they would be normalized twice. Continue it with a config entry without normalize, or with "
+                "--hyperparams normalize:\"dict(norm_obs=False)\"; it needs no vecnormalize.pkl"
+            )
         path = os.path.join(os.path.dirname(self.trained_agent), str(self.env_name), "vecnormalize.pkl")
         if not os.path.exists(path):
             raise ConfigError(

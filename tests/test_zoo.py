@@ -358,7 +358,7 @@ def test_continuing_a_normalized_model_needs_its_vecnormalize_statistics(
     agent = tmp_path / "copied" / "Hopper-v5.zip"
     agent.parent.mkdir()
     env = make_vec_env("Hopper-v5", n_envs=1)
-    NPG("RFFPolicy", env, n_steps=1000, device="cpu").save(agent)
+    NPG("RFFPolicy", VecNormalize(env, norm_reward=False), n_steps=1000, device="cpu").save(agent)
     logs = tmp_path / "logs"
     args = [*RFF_HOPPER, "-i", str(agent), "-n", "1500", "--num-threads", "1", "-f", str(logs), "--eval-freq", "-1"]
     with pytest.raises(SystemExit) as excinfo:
@@ -383,6 +383,26 @@ def test_continuing_a_normalized_model_needs_its_vecnormalize_statistics(
         "2000 steps (2 iterations)"
     ) in out
     assert NPG.load(logs / "npg" / "Hopper-v5_1" / "Hopper-v5.zip").num_timesteps == 2000
+
+
+def test_continuing_a_model_that_normalizes_inside_its_policy_asks_for_no_vecnormalize_statistics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Its policy holds its statistics (normalize_observations=True): no vecnormalize.pkl is asked for; the config's
+    # VecNormalize of the observations would normalize them twice, and the error says so and what to do.
+    agent = tmp_path / "copied" / "Hopper-v5.zip"
+    agent.parent.mkdir()
+    NPG("RFFPolicy", make_vec_env("Hopper-v5", n_envs=1), n_steps=1000, device="cpu").save(agent)
+    logs = tmp_path / "logs"
+    args = [*RFF_HOPPER, "-i", str(agent), "-n", "1500", "--num-threads", "1", "-f", str(logs), "--eval-freq", "-1"]
+    with pytest.raises(SystemExit) as excinfo:
+        zoo.main([*args, "-params", "n_steps:1000"])
+    assert excinfo.value.code == 2
+    err = capsys.readouterr().err
+    assert "vecnormalize.pkl, where the zoo reads" not in err
+    assert f"-i {agent}: the model normalizes its observations inside its policy" in err
+    assert "they would be normalized twice" in err and "it needs no vecnormalize.pkl" in err
+    assert not logs.exists()
 
 
 def test_iterations_note_says_what_an_uneven_budget_trains() -> None:
