@@ -73,9 +73,12 @@ def record_episode(
     video: str | None = None,
     video_steps: int | None = None,
     target_fps: float = 30.0,
+    up_height: float | None = None,
 ) -> Filmstrip:
     """
-    Run one episode and keep a frame every ``every`` steps (``env`` must have ``render_mode="rgb_array"``).
+    Run one episode and keep a frame every ``every`` steps (``env`` must have ``render_mode="rgb_array"``), and one
+    at the first step the torso is above ``up_height`` within the strip's span, so that the strip shows the moment
+    :func:`up_time` reports.
 
     :param env: the env
     :param act: ``obs -> action``
@@ -85,7 +88,9 @@ def record_episode(
     :param video: also write the episode to this mp4 (``None``: no video)
     :param video_steps: steps in the video (default: up to the last filmstrip frame)
     :param target_fps: video frames are dropped to approach this rate while keeping real time
-    :return: the frames; fewer than ``n_frames`` when the episode ends first
+    :param up_height: the torso height that counts as up (``None``: no frame added for it)
+    :return: the frames; fewer than ``n_frames`` when the episode ends first, one more when the torso rises above
+        ``up_height`` between two of them
     """
     if n_frames < 1 or every < 1:
         raise ValueError(f"n_frames and every must be at least 1, got {n_frames} and {every}")
@@ -99,9 +104,11 @@ def record_episode(
         writer = video_writer(video, render_fps / video_every)
     try:
         obs, _ = env.reset(seed=seed)
-        step, done = 0, False
+        step, done, risen = 0, False, False
         while True:
-            in_strip = step <= strip_steps and step % every == 0
+            rises = up_height is not None and not risen and bool(strip.heights) and strip.heights[-1] > up_height
+            risen = risen or rises
+            in_strip = step <= strip_steps and (step % every == 0 or rises)
             in_video = writer is not None and step <= (video_steps or strip_steps) and step % video_every == 0
             if in_strip or in_video:
                 frame = env.render()
@@ -240,11 +247,20 @@ def main(argv: Sequence[str] | None = None) -> None:
     ((_, loaded),) = load_models(args, make_env)
     env = loaded.env
     act = loaded.policy(deterministic=not args.stochastic)
+    healthy_z = getattr(env.unwrapped, "_healthy_z_range", None)
+    up_height = None if healthy_z is None else healthy_z[0]
     strip = record_episode(
-        env, act, args.frames, args.every, args.seed, args.mp4, args.video_steps, target_fps=args.fps
+        env,
+        act,
+        args.frames,
+        args.every,
+        args.seed,
+        args.mp4,
+        args.video_steps,
+        target_fps=args.fps,
+        up_height=up_height,
     )
     save_filmstrip(strip, args.png, title=args.title)
-    healthy_z = getattr(env.unwrapped, "_healthy_z_range", None)
     message = f"wrote {args.png} ({len(strip.frames)} frames, every {args.every * strip.dt:.3f} s"
     message += f"; VecNormalize {loaded.statistics})" if loaded.statistics else "; no VecNormalize)"
     if healthy_z is not None:

@@ -50,6 +50,35 @@ def zoo_run(tmp_path_factory):
     return folder
 
 
+class RisingEnv(gym.Env):
+    """A torso that rises 0.1 m per step, rendered as a blank frame."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,))
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,))
+    dt = 0.01
+
+    def reset(self, seed=None, options=None):
+        self.t = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.zeros(1, np.float32), 0.0, False, False, {"z_position": 0.1 * self.t}
+
+    def render(self):
+        return np.zeros((4, 4, 3), np.uint8)
+
+
+def test_the_strip_shows_the_moment_the_torso_first_rises_that_the_command_reports():
+    strip = filmstrip.record_episode(RisingEnv(), lambda obs: np.zeros(1), n_frames=3, every=10, up_height=1.25)
+    assert strip.steps == [0, 10, 13, 20] and len(strip.frames) == 4
+    assert filmstrip.up_time(strip, 1.25) == pytest.approx(strip.times[2])
+    # Without a height, the frames are every `every` steps; a rise after the strip's span adds none.
+    assert filmstrip.record_episode(RisingEnv(), lambda obs: np.zeros(1), n_frames=3, every=10).steps == [0, 10, 20]
+    late = filmstrip.record_episode(RisingEnv(), lambda obs: np.zeros(1), n_frames=3, every=10, up_height=5.0)
+    assert late.steps == [0, 10, 20]
+
+
 @pytest.mark.slow
 def test_record_episode_from_a_lying_start(tmp_path):
     env = simplepol_envs.make(ENV_ID, render_mode="rgb_array", width=64, height=48, **filmstrip.STARTS["lying"])
