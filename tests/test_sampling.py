@@ -6,7 +6,9 @@ raising worker); the one-process loop: a DummyVecEnv stepped without its copies,
 
 import copy
 import os
+import re
 import signal
+import socket
 
 import gymnasium as gym
 import numpy as np
@@ -572,3 +574,13 @@ def test_the_noise_is_drawn_from_pytorchs_generator_in_the_training_process_and_
         worker.close()
     np.testing.assert_array_equal(draws[0], draws[1])
     assert not np.array_equal(draws[0], draws[2]) and not np.array_equal(draws[0], expected)
+
+
+def test_a_ray_address_where_no_cluster_listens_is_named_instead_of_ray_tokens():
+    # A bound socket that does not listen: connections to it are refused at once.
+    with socket.socket() as closed:
+        closed.bind(("127.0.0.1", 0))
+        address = f"127.0.0.1:{closed.getsockname()[1]}"
+        model = NPG("LinearPolicy", "Pendulum-v1", n_steps=8, seed=0, sampler_kwargs={"ray_address": address})
+        with pytest.raises(SamplingError, match=rf"No Ray cluster answers at {re.escape(address)} \(nothing accepts"):
+            model.learn(8)

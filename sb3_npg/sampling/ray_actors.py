@@ -1,11 +1,29 @@
 """Sampling workers as Ray actors (:class:`RaySampler`) on an existing cluster; Ray is imported only here, on use."""
 
+import socket
 from collections.abc import Sequence
 from typing import Any
 
 from sb3_npg.rollout import Segment
 from sb3_npg.sampling.transport import DEFAULT_TIMEOUT, Sampler, SampleRequest, SamplingError
 from sb3_npg.sampling.workers import SegmentWorker, WorkerSetup
+
+
+def answers(address: str, timeout: float = 5.0) -> bool:
+    """
+    :param address: a Ray address, ``"host:port"`` (or ``"ray://host:port"``)
+    :param timeout: seconds to wait for the connection
+    :return: whether something accepts TCP connections there (``True`` when the address names no port, such as
+        ``"auto"``: nothing to tell)
+    """
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        return True
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            return True
+    except OSError:
+        return False
 
 
 class RaySampler(Sampler):
@@ -23,7 +41,15 @@ class RaySampler(Sampler):
         super().__init__(len(setups), timeout)
         self.owns_ray = not ray.is_initialized()
         if self.owns_ray:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+            try:
+                ray.init(address=address, include_dashboard=False, log_to_driver=False)
+            except ConnectionError as error:  # Ray blames its tokens even where no cluster listens
+                if not answers(address):
+                    raise SamplingError(
+                        f"No Ray cluster answers at {address} (nothing accepts connections there): start one there "
+                        "(`ray start --head`) or give the address of one as sampler_kwargs['ray_address']"
+                    ) from error
+                raise
         actor_class = ray.remote(num_cpus=1, max_restarts=0)(SegmentWorker)
         self.references: list[Any] = []
         self.actors = [actor_class.remote(setup.recipes, setup.env_seed, setup.noise_seed) for setup in setups]
