@@ -173,7 +173,7 @@ def check_load_arguments(device: Any, overrides: dict[str, Any]) -> None:
     """
     if not HYPERPARAMETER_RULES["device"].holds(device):
         raise ValueError(f"NPG.load: device must be {HYPERPARAMETER_RULES['device'].expected}, got {device!r}")
-    names = {SAVED_AS.get(name, name): name for name in HYPERPARAMETER_RULES}
+    names = {**{name: name for name in HYPERPARAMETER_RULES}, **{saved: name for name, saved in SAVED_AS.items()}}
     for key, value in overrides.items():
         rule = HYPERPARAMETER_RULES.get(names.get(key, ""))
         if rule is not None and not rule.holds(value):

@@ -71,7 +71,8 @@ def saved_policy_class(path: Any) -> str | None:
         with zipfile.ZipFile(file) as archive:
             entry = json.loads(archive.read("data"))["policy_class"]
         module = entry["__module__"]
-        strings = [arg for _, arg, _ in pickletools.genops(base64.b64decode(entry[":serialized:"])) if isinstance(arg, str)]
+        pickled = base64.b64decode(entry[":serialized:"])
+        strings = [arg for _, arg, _ in pickletools.genops(pickled) if isinstance(arg, str)]
     except Exception:  # anything unreadable: nothing to tell
         return None
     if module not in strings[:-1]:

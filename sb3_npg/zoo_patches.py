@@ -216,7 +216,7 @@ class ExperimentManager(rl_zoo3.exp_manager.ExperimentManager):
                 f"-i {self.trained_agent}: the model normalizes its observations inside its policy "
                 f"(normalize_observations=True) and the config normalizes the env's too (normalize: {normalize!r}): "
                 "they would be normalized twice. Continue it with a config entry without normalize, or with "
-                "--hyperparams normalize:\"dict(norm_obs=False)\"; it needs no vecnormalize.pkl"
+                '--hyperparams normalize:"dict(norm_obs=False)"; it needs no vecnormalize.pkl'
             )
         path = os.path.join(os.path.dirname(self.trained_agent), str(self.env_name), "vecnormalize.pkl")
         if not os.path.exists(path):

@@ -10,7 +10,8 @@ import importlib
 import importlib.metadata
 import sys
 
-from simplepol_envs import TASKS, env_id as task_env_id, split_env_id
+from simplepol_envs import TASKS, split_env_id
+from simplepol_envs import env_id as task_env_id
 
 #: The entry point group in which a package names the function that finds the policies it ships (pretrained, as
 #: package data): called as ``function(env_id, kind)`` (``kind`` one of :func:`pretrained_kinds`, or ``None`` for the

@@ -478,3 +478,59 @@ def test_report_leaves_out_a_marker_with_unexpected_content(table1_out: Path, tm
     with pytest.warns(UserWarning, match=f"{TABLE1_RUNS[1]}/{MARKER_FILE} is damaged"):
         assert main(["report", "table1", "--out", str(out)]) == 0
     assert set(pd.read_csv(out / "report" / "table1.csv")["variant"]) == {"linear"}
+
+
+# -- what an env returns that its spaces do not hold: the env is named -------------------------------------------
+
+
+class MisfitEnv(gym.Env):
+    """Pendulum-like spaces; its observations may have another shape, its reward may not be a number."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self, reset_shape: tuple[int, ...] = (3,), step_shape: tuple[int, ...] = (3,), reward: Any = 0.0):
+        self.reset_shape, self.step_shape, self.reward = reset_shape, step_shape, reward
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        return np.zeros(self.reset_shape, np.float32), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
+        return np.zeros(self.step_shape, np.float32), self.reward, False, False, {}
+
+
+@pytest.mark.parametrize(
+    ("env", "call"), [(MisfitEnv(step_shape=(4,)), "step"), (MisfitEnv(reset_shape=(5,)), "reset")]
+)
+def test_an_observation_of_another_shape_than_the_space_is_blamed_on_the_env(env: MisfitEnv, call: str) -> None:
+    shape = env.step_shape if call == "step" else env.reset_shape
+    with pytest.raises(
+        ValueError,
+        match=rf"NPG: the env MisfitEnv returned, from {call}\(\), an observation whose shape is not its "
+        rf"observation_space's \(3,\) .*from shape \({shape[0]},\) into shape \(3,\)",
+    ):
+        NPG("LinearPolicy", env, n_steps=8).learn(8)
+
+
+@pytest.mark.parametrize("reward", [None, "1.0x"])
+def test_a_reward_that_is_not_a_number_is_blamed_on_the_env(reward: Any) -> None:
+    with pytest.raises(
+        ValueError, match=r"NPG: the env MisfitEnv returned, from step\(\), a reward that is not a number"
+    ):
+        NPG("LinearPolicy", MisfitEnv(reward=reward), n_steps=8).learn(8)
+
+
+def test_a_reward_scale_that_overflows_float32_statistics_drops_the_batch_naming_the_scale() -> None:
+    class HugeReward(gym.Wrapper):
+        def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+            observation, _, terminated, truncated, info = self.env.step(action)
+            return observation, 1e30, terminated, truncated, info
+
+    model = NPG("LinearPolicy", HugeReward(gym.make(PENDULUM)), n_steps=256, seed=0)
+    before = parameters_to_vector(model.policy.parameters()).clone()
+    with pytest.warns(
+        RuntimeWarning, match=r"dropped a batch with rewards \(\|x\| up to 1e\+30\), returns .* too large"
+    ):
+        model.learn(512)
+    assert model.non_finite.dropped_batches == 2
+    assert th.equal(parameters_to_vector(model.policy.parameters()), before)

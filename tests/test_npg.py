@@ -621,3 +621,68 @@ def test_an_error_of_the_value_fit_stops_learn_and_leaves_no_thread(monkeypatch)
     with pytest.raises(FloatingPointError, match="value fit failed"):
         model.learn(256)  # the last iteration's fit, waited for when learn returns
     assert not [thread for thread in threading.enumerate() if thread.name.startswith("npg-value-fit")]
+
+
+def test_an_env_is_required_unless_the_model_is_built_later():
+    with pytest.raises(ValueError, match=r"NPG: env is required .*use NPG.load\(path\)"):
+        NPG("LinearPolicy", None)
+    assert NPG("LinearPolicy", None, _init_setup_model=False).env is None  # what SB3's load builds first
+
+
+def test_a_policy_that_normalizes_itself_is_refused_in_a_vec_normalize_env_and_at_load(tmp_path):
+    def normalized(**kwargs):
+        return VecNormalize(make_vec_env(PENDULUM, n_envs=1, seed=0), **kwargs)
+
+    with pytest.raises(ValueError, match=r"normalize_observations=True\) and the env is a VecNormalize with norm_obs"):
+        NPG("LinearPolicy", normalized(), policy_kwargs={"normalize_observations": True})
+    model = NPG("LinearPolicy", PENDULUM, n_steps=64, seed=0)  # normalizes inside its policy (the default)
+    model.save(tmp_path / "model.zip")
+    with pytest.raises(ValueError, match="observations would be normalized twice"):
+        NPG.load(tmp_path / "model.zip", env=normalized())
+    # Reward normalization alone is no second normalization of the observations.
+    NPG("LinearPolicy", normalized(norm_obs=False), policy_kwargs={"normalize_observations": True})
+    assert NPG.load(tmp_path / "model.zip", env=normalized(norm_obs=False)).policy.normalize_observations
+
+
+def test_load_makes_a_registered_env_id_as_the_constructor_does(tmp_path):
+    NPG("LinearPolicy", PENDULUM, n_steps=64, seed=0).save(tmp_path / "model.zip")
+    loaded = NPG.load(tmp_path / "model.zip", env=PENDULUM)
+    assert loaded.env is not None and loaded.env.num_envs == 1
+    loaded.learn(64)
+    assert loaded.num_timesteps == 64
+
+
+def test_set_parameters_of_another_algorithms_zip_names_its_policy_and_keeps_the_parameters(tmp_path):
+    from stable_baselines3 import PPO
+
+    PPO("MlpPolicy", PENDULUM, n_steps=64, batch_size=64, device="cpu").save(tmp_path / "ppo.zip")
+    model = NPG("LinearPolicy", PENDULUM, n_steps=64, seed=0)
+    before = parameters_to_vector(model.policy.parameters()).clone()
+    with pytest.raises(
+        ValueError, match=r"was saved with the policy stable_baselines3.common.policies.ActorCriticPolicy"
+    ):
+        model.set_parameters(str(tmp_path / "ppo.zip"))
+    assert th.equal(parameters_to_vector(model.policy.parameters()), before)
+
+
+@pytest.mark.parametrize("policy", ["LinearPolicy", "MlpPolicy"])
+def test_predict_refuses_a_nan_or_infinite_observation_naming_its_entries(policy):
+    model = NPG(policy, PENDULUM, n_steps=64, seed=0)
+    with pytest.raises(ValueError, match=rf"{policy}.predict: the observation has NaN at entries \[0, 2\]"):
+        model.predict(np.array([np.nan, 0.0, np.nan], dtype=np.float32))
+    with pytest.raises(ValueError, match=r"the observation has inf at entries \[1\]"):  # refused, as NaN, not clipped
+        model.predict(np.array([0.0, -np.inf, 0.0], dtype=np.float32), deterministic=True)
+    with pytest.raises(ValueError, match=r"NaN at entries \[\(1, 0\)\]"):  # a batch: (row, entry)
+        model.predict(np.array([[0.0, 0.0, 0.0], [np.nan, 0.0, 0.0]], dtype=np.float32))
+
+
+def test_learn_says_at_verbose_one_when_it_rounds_the_step_target_up(capsys):
+    NPG("LinearPolicy", PENDULUM, n_steps=64, seed=0, verbose=1).learn(100)
+    assert (
+        "total_timesteps 100 is not a multiple of n_steps * n_envs = 64 * 1 = 64: NPG trains whole iterations, "
+        "128 steps (2 iterations)"
+    ) in capsys.readouterr().out
+    NPG("LinearPolicy", PENDULUM, n_steps=64, seed=0, verbose=1).learn(128)
+    assert "not a multiple" not in capsys.readouterr().out
+    NPG("LinearPolicy", PENDULUM, n_steps=64, seed=0).learn(100)  # verbose=0: silent, as SB3 is
+    assert capsys.readouterr().out == ""
