@@ -206,6 +206,23 @@ def test_unknown_env_ids_and_kinds_are_errors_naming_what_is_shipped(monkeypatch
     assert pretrained.find("SimpleHopperDiverse-v0").policy == "linear"
 
 
+@pytest.mark.parametrize("env_id", [None, 3])
+def test_an_env_id_that_is_not_a_str_is_an_error_naming_env_id(env_id):
+    with pytest.raises(ValueError, match=rf"env_id must be an env id \(a str such as .*\), got {env_id}"):
+        pretrained.load(env_id)
+
+
+def test_a_swapped_catalog_zip_is_refused_as_another_envs(monkeypatch):
+    swimmer = pretrained.find("SimpleSwimmerDiverse-v0", "linear")
+    hopper = dataclasses.replace(pretrained.find("SimpleHopperDiverse-v0", "linear"), file=swimmer.file)
+    monkeypatch.setattr(pretrained, "_catalog", lambda: (hopper,))
+    message = rf"{re.escape(swimmer.file)} is for another env: it takes observations of shape \(\d+,\) .*SimpleHopper"
+    with pytest.raises(ValueError, match=message):
+        pretrained.load("SimpleHopperDiverse-v0")
+    with pytest.raises(ValueError, match=message):
+        pretrained.shipped_model("SimpleHopperDiverse-v0", "linear")
+
+
 def test_a_shipped_zip_missing_from_the_install_is_an_error_naming_it(monkeypatch):
     entry = dataclasses.replace(pretrained.find("SimpleHopperDiverse-v0", "rff"), file="gone.zip")
     monkeypatch.setattr(pretrained, "_catalog", lambda: (entry,))
