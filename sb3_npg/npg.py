@@ -238,6 +238,11 @@ class NPG(SegmentOnPolicyAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_value_fitter", "_pending_value_fit", "_warned_log_std"]
 
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """SB3's ``set_env``, refusing a ``VecNormalize(norm_obs=True)`` env for a policy that normalizes itself."""
+        check_observation_normalization(self.policy.normalize_observations, env)
+        super().set_env(env, force_reset=force_reset)
+
     # -- the update ---------------------------------------------------------------------------------------------
 
     def train(self) -> None:

@@ -639,6 +639,8 @@ def test_a_policy_that_normalizes_itself_is_refused_in_a_vec_normalize_env_and_a
     model.save(tmp_path / "model.zip")
     with pytest.raises(ValueError, match="observations would be normalized twice"):
         NPG.load(tmp_path / "model.zip", env=normalized())
+    with pytest.raises(ValueError, match="observations would be normalized twice"):
+        model.set_env(normalized())
     # Reward normalization alone is no second normalization of the observations.
     NPG("LinearPolicy", normalized(norm_obs=False), policy_kwargs={"normalize_observations": True})
     assert NPG.load(tmp_path / "model.zip", env=normalized(norm_obs=False)).policy.normalize_observations
