@@ -271,14 +271,12 @@ def test_cli_an_env_without_a_shipped_policy_is_a_usage_error_naming_the_shipped
     message = usage_error_of(["Pendulum-v1"], capsys)
     assert "no --model given, and sb3-npg ships no policy for 'Pendulum-v1'" in message
     assert "SimpleHopperDiverse-v0 (linear, rff)" in message
-    assert "argument --policy: sb3-npg ships no policy" in usage_error_of(
-        ["Pendulum-v1", "--policy", "rff"], capsys
-    )
+    assert "argument --policy: sb3-npg ships no policy" in usage_error_of(["Pendulum-v1", "--policy", "rff"], capsys)
 
 
 def test_cli_another_configuration_of_a_task_gets_its_diverse_shipped_policy_said_in_one_line(capsys):
     robustness = importlib.import_module("simplepol_envs.robustness")
-    args = robustness.parse_args(["SimpleSwimmerPeaked-v0", "--pretrained", "linear"])
+    args = robustness.parse_args(["SimpleSwimmerPeaked-v0", "--policy", "linear"])
     assert args.model in (shipped("SimpleSwimmerDiverse-v0", "linear"), [shipped("SimpleSwimmerDiverse-v0", "linear")])
     assert capsys.readouterr().err.strip().splitlines() == [
         "No policy is shipped for SimpleSwimmerPeaked-v0: using the one of SimpleSwimmerDiverse-v0, the same task "
