@@ -887,6 +887,15 @@ def test_seeds_is_a_list_of_seeds(capsys: pytest.CaptureFixture[str], tmp_path: 
     assert listed == ["linear__Swimmer-v5__seed0:", "linear__Swimmer-v5__seed3:"]
 
 
+def test_one_seed_above_zero_says_it_is_a_seed_not_the_count_it_was(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    assert main(["list", "table1", "--seeds", "3", "--only", "linear__Swimmer-v5__*", "--out", str(tmp_path)]) == 0
+    captured = capsys.readouterr()
+    assert [line.split()[1] for line in captured.out.splitlines()] == ["linear__Swimmer-v5__seed3:"]
+    assert "this runs seed 3 only (for seeds 0 to 2, pass --seeds 0 1 2)" in captured.err
+
+
 @pytest.mark.parametrize(
     ("params", "message"),
     [

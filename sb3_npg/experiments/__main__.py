@@ -216,6 +216,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"wrote {path}")
         return 0
 
+    if len(args.seeds) == 1 and args.seeds[0] > 0:
+        # --seeds was a count before it became a list: say so where an old command would now train one other seed.
+        print(
+            f"note: --seeds is a list of seeds: this runs seed {args.seeds[0]} only "
+            f"(for seeds 0 to {args.seeds[0] - 1}, pass --seeds {' '.join(map(str, range(args.seeds[0])))})",
+            file=sys.stderr,
+        )
     try:
         specs = build_grid(
             args.name,
