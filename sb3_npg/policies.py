@@ -191,7 +191,7 @@ class NPGPolicy(BasePolicy):
         """
         Merge a batch of raw (flattened or not) observations into the normalization statistics; nothing without them.
 
-        :param observations: the batch, shape (N, *obs_shape)
+        :param observations: the batch, shape ``(N, *obs_shape)``
         """
         if self.observation_normalizer is not None:
             self.observation_normalizer.update(np.asarray(observations).reshape(len(observations), -1))
@@ -205,7 +205,7 @@ class NPGPolicy(BasePolicy):
         """
         Fit the feature map on a batch of observations (normalized as the actor sees them), if it needs a fit.
 
-        :param observations: raw observations, shape (N, *obs_shape)
+        :param observations: raw observations, shape ``(N, *obs_shape)``
         """
         if self.needs_feature_fit:
             self.actor_features.fit(self.normalized_observations(observations))

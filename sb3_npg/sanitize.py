@@ -40,7 +40,7 @@ def zero_non_finite(observations: np.ndarray) -> np.ndarray:
 
 def non_finite_entries(observations: np.ndarray) -> str:
     """
-    :param observations: a batch of observations, shape (n, *obs_shape)
+    :param observations: a batch of observations, shape ``(n, *obs_shape)``
     :return: where they are NaN and where infinite, for an error: ``"NaN at entries [0, 3]"`` (of a batch of one),
         ``"inf at entries [(1, 2)]"`` (row, then the entry, of a larger batch); empty when all are finite
     """

@@ -136,6 +136,12 @@ def parser_of(words: list[str]) -> tuple[Callable[[list[str]], object], list[str
         return _benchmark(words[1]), words[2:]
     if words[0] in scripts:
         return scripts[words[0]], words[1:]
+    if words[0] == "sb3-npg" and len(words) > 1 and f"sb3-npg-{words[1]}" in scripts:
+        return scripts[f"sb3-npg-{words[1]}"], words[2:]
+    if words[0] == "sb3-npg" and len(words) > 2 and words[1] == "bench":
+        return _benchmark(f"benchmarks/{words[2]}.py"), words[3:]
+    if words[0] == "simplepol" and len(words) > 1 and words[1] in tools:
+        return _parse_with(f"simplepol_envs.{words[1]}"), words[2:]
     if words[0].startswith("simplepol-") and words[0].removeprefix("simplepol-") in tools:
         return _parse_with(f"simplepol_envs.{words[0].removeprefix('simplepol-')}"), words[1:]
     return None
@@ -162,9 +168,14 @@ def documented_commands() -> Iterator[tuple[str, list[str]]]:
 
 def test_the_docs_document_commands_of_every_program():
     programs = {
-        words[0] if words[0] != "python" else words[1 + (words[1] == "-m")] for _, words in documented_commands()
+        " ".join(words[:2])
+        if words[0] in ("sb3-npg", "simplepol")
+        else words[0]
+        if words[0] != "python"
+        else words[1 + (words[1] == "-m")]
+        for _, words in documented_commands()
     }
-    assert {"sb3_npg.zoo", "sb3_npg.experiments", "simplepol_envs.getup", "simplepol-play"} <= programs
+    assert {"sb3_npg.zoo", "sb3_npg.experiments", "simplepol_envs.getup", "simplepol play", "sb3-npg zoo"} <= programs
 
 
 def test_every_documented_command_parses(capsys):
