@@ -375,9 +375,9 @@ def test_vec_normalize_and_several_envs():
 @pytest.mark.parametrize("fisher", ["empirical", "analytic"])
 def test_linear_npg_solves_inverted_pendulum(fisher):
     # "Solves" as SB3 says it: the mean-action return of 5 evaluation episodes reaches 950 (of 1000), which stops the
-    # training. One evaluation after a fixed budget is luck: with delta 0.1 a solved policy can fall to 3 one
-    # iteration later, and which seed does depends on the CPU's float32 kernels. With delta 0.02, seeds 0-5 and both
-    # Fisher forms stopped after 8k-16k steps (and under MKL_CBWR=AVX2 or ATEN_CPU_CAPABILITY=default alike).
+    # training. One evaluation after a fixed budget is luck: with delta 0.1 a solved policy can fall far one
+    # iteration later, and which seed does depends on the CPU's float32 kernels; the small delta below makes the
+    # threshold a property of the algorithm, not of a seed.
     env = make_vec_env("InvertedPendulum-v5", n_envs=1, seed=0)
     solved = StopTrainingOnRewardThreshold(reward_threshold=950)
     evaluation = EvalCallback(
@@ -476,7 +476,7 @@ def test_models_saved_by_the_previous_release_load_and_act_as_they_did(name):
     model = NPG.load(data / f"pendulum_{name}_v0.zip")
     assert model.policy.observation_normalizer is None  # saved before the policy normalized
     actions, _ = model.predict(np.array(recorded["observations"], dtype=np.float32), deterministic=True)
-    # To float32 rounding, not bitwise: the matrix products' kernels (AVX2 or AVX-512) change the last bit.
+    # To float32 rounding, not bitwise: the CPU's matrix-product kernels change the last bit.
     np.testing.assert_allclose(actions, np.array(recorded["actions"][name], dtype=np.float32), rtol=1e-5, atol=1e-6)
 
 
@@ -506,10 +506,9 @@ def test_training_gives_the_previous_releases_parameters_on_float32_observations
     # changes nothing; on float64 observations the one rollout loop now acts on the float32 values the update sees);
     # "lin_w2" re-recorded when the workers' noise came to be drawn from a PyTorch generator, as the training
     # process's is.
-    # Compared to float32 rounding, not bitwise: on another CPU the float32 kernels (AVX2 or AVX-512, MKL's code
-    # path) round differently; across those kernels the parameters differed by at most 2.5e-6, while delta 0.0505
-    # instead of 0.05 moves them by 1.3e-3, cg_damping 2e-4 by 3.1e-4 and gae_lambda 0.971 by 6.3e-3. The recorded
-    # RFF run is not compared: last-bit differences in its first step grow to 0.1-0.8 after the second rollout.
+    # Compared to float32 rounding, not bitwise: another CPU's float32 kernels round differently, by far less than a
+    # 1% change of delta, cg_damping or gae_lambda moves the parameters. No RFF run is compared: last-bit differences
+    # in its first step grow large after the second rollout.
     expected = np.load(Path(__file__).parent / "data" / "pendulum_v0_training.npz")[name]
     env = make_vec_env(PENDULUM, n_envs=2, seed=0)
     if n_workers > 1:
