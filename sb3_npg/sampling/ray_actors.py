@@ -41,15 +41,13 @@ class RaySampler(Sampler):
         super().__init__(len(setups), timeout)
         self.owns_ray = not ray.is_initialized()
         if self.owns_ray:
-            try:
-                ray.init(address=address, include_dashboard=False, log_to_driver=False)
-            except ConnectionError as error:  # Ray blames its tokens even where no cluster listens
-                if not answers(address):
-                    raise SamplingError(
-                        f"No Ray cluster answers at {address} (nothing accepts connections there): start one there "
-                        "(`ray start --head`) or give the address of one as sampler_kwargs['ray_address']"
-                    ) from error
-                raise
+            # Asked first: where no cluster listens, ray.init retries for minutes and then blames its tokens.
+            if not answers(address):
+                raise SamplingError(
+                    f"No Ray cluster answers at {address} (nothing accepts connections there): start one there "
+                    "(`ray start --head`) or give the address of one as sampler_kwargs['ray_address']"
+                )
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
         actor_class = ray.remote(num_cpus=1, max_restarts=0)(SegmentWorker)
         self.references: list[Any] = []
         self.actors = [actor_class.remote(setup.recipes, setup.env_seed, setup.noise_seed) for setup in setups]
