@@ -1,5 +1,5 @@
 # NPG with a linear policy (Rajeswaran et al. 2017), rl-baselines3-zoo hyperparameters keyed by gymnasium v5 ids
-# and by the simplepol_envs tasks. Use: sb3-npg-zoo train --algo npg --env Hopper-v5 -conf zoo_configs/npg_linear.yml
+# and by the simplepol_envs tasks. Use: sb3-npg zoo train --algo npg --env Hopper-v5 -conf npg_linear.yml
 #
 # Where the values come from:
 # - delta 0.05, gae_lambda 0.97: the paper (same values on every task); gamma 0.995, 10 CG steps, damping 1e-4,

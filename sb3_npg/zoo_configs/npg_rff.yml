@@ -1,6 +1,6 @@
 # NPG with a random-Fourier-feature (RBF) policy (Rajeswaran et al. 2017), rl-baselines3-zoo hyperparameters keyed
 # by gymnasium v5 ids and by the simplepol_envs tasks.
-# Use: sb3-npg-zoo train --algo npg --env SimpleHopperDiverse-v0 -conf zoo_configs/npg_rff.yml -tb runs
+# Use: sb3-npg zoo train --algo npg --env SimpleHopperDiverse-v0 -conf npg_rff.yml -tb runs
 #
 # Where the values come from:
 # - delta 0.05, gae_lambda 0.97, 500 features ("up to 500" in the paper; the bandwidth nu is estimated from the

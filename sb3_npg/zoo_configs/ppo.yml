@@ -1,7 +1,7 @@
 # Stable-Baselines3 PPO with an MLP policy: the second neural-network baseline for the simplepol_envs tasks (the
 # paper compares with TRPO only), rl-baselines3-zoo hyperparameters keyed by gymnasium v5 ids and by the
 # simplepol_envs tasks.
-# Use: sb3-npg-zoo train --algo ppo --env SimpleHopperDiverse-v0 -conf zoo_configs/ppo.yml
+# Use: sb3-npg zoo train --algo ppo --env SimpleHopperDiverse-v0 -conf ppo.yml
 #
 # Where the values come from: rl-baselines3-zoo 2.9.2's own hyperparams/ppo.yml, its tuned MuJoCo v4 entries
 # (Hopper, HalfCheetah, Walker2d, Humanoid; Swimmer and Ant take its `&mujoco-defaults` with Swimmer's gamma and

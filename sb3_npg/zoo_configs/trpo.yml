@@ -1,6 +1,6 @@
 # sb3-contrib TRPO with an MLP policy: the paper's neural-network comparison (Rajeswaran et al. 2017, Table 1
 # "TRPO+NN"), rl-baselines3-zoo hyperparameters keyed by gymnasium v5 ids and by the simplepol_envs tasks.
-# Use: sb3-npg-zoo train --algo trpo --env Hopper-v5 -conf zoo_configs/trpo.yml
+# Use: sb3-npg zoo train --algo trpo --env Hopper-v5 -conf trpo.yml
 #
 # Where the values come from: rl-baselines3-zoo 2.9.2's own hyperparams/trpo.yml, its tuned MuJoCo v4 entries
 # (`&mujoco-defaults`, themselves the tuned pybullet defaults with 1M steps; HalfCheetah target_kl 0.04, Swimmer
