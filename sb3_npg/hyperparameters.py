@@ -39,9 +39,7 @@ def check_sampler_kwargs(sampler_kwargs: Any) -> bool:
     if not isinstance(sampler_kwargs, dict) or not set(sampler_kwargs) <= set(SAMPLER_KWARGS):
         return False
     address, timeout = sampler_kwargs.get("ray_address"), sampler_kwargs.get("timeout")
-    valid_timeout = timeout is None or (
-        isinstance(timeout, int | float) and not isinstance(timeout, bool) and np.isfinite(timeout) and timeout > 0
-    )
+    valid_timeout = timeout is None or (is_number(timeout) and math.isfinite(timeout) and timeout > 0)
     return (address is None or (isinstance(address, str) and address != "")) and valid_timeout
 
 
@@ -145,14 +143,18 @@ LEARN_RULES: dict[str, Rule] = {
 }
 
 
-def check_hyperparameters(values: dict[str, Any]) -> None:
+def check_hyperparameters(
+    values: dict[str, Any], rules: dict[str, Rule] = HYPERPARAMETER_RULES, who: str = "NPG"
+) -> None:
     """
-    :param values: hyperparameters by name (names without a rule are not checked)
-    :raises ValueError: naming the first invalid hyperparameter, in the order of :data:`HYPERPARAMETER_RULES`
+    :param values: hyperparameters (or other arguments) by name (names without a rule are not checked)
+    :param rules: the rules to apply (:data:`HYPERPARAMETER_RULES`, or :data:`LEARN_RULES` for ``learn``)
+    :param who: what takes them, for the error
+    :raises ValueError: naming the first invalid one, in the order of ``rules``
     """
-    for name, rule in HYPERPARAMETER_RULES.items():
+    for name, rule in rules.items():
         if name in values and not rule.holds(values[name]):
-            raise ValueError(f"NPG: {name} must be {rule.expected}, got {values[name]!r}")
+            raise ValueError(f"{who}: {name} must be {rule.expected}, got {values[name]!r}")
 
 
 def saved_hyperparameters(model: Any) -> dict[str, Any]:
@@ -180,16 +182,6 @@ def check_load_arguments(device: Any, overrides: dict[str, Any]) -> None:
             raise ValueError(
                 f"NPG.load: {key} (in custom_objects or the keyword arguments) must be {rule.expected}, got {value!r}"
             )
-
-
-def check_learn_arguments(values: dict[str, Any]) -> None:
-    """
-    :param values: arguments of ``NPG.learn`` by name
-    :raises ValueError: naming the first invalid one, as :func:`check_hyperparameters` does
-    """
-    for name, rule in LEARN_RULES.items():
-        if name in values and not rule.holds(values[name]):
-            raise ValueError(f"NPG.learn: {name} must be {rule.expected}, got {values[name]!r}")
 
 
 def check_env_given(env: Any, init_setup_model: bool) -> None:

@@ -21,9 +21,9 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 from sb3_npg.collection import SegmentOnPolicyAlgorithm
 from sb3_npg.hyperparameters import (
     HYPERPARAMETER_RULES,
+    LEARN_RULES,
     check_env_given,
     check_hyperparameters,
-    check_learn_arguments,
     check_load_arguments,
     check_observation_normalization,
     is_int,
@@ -372,7 +372,7 @@ class NPG(SegmentOnPolicyAlgorithm):
             total_timesteps = int(total_timesteps)
         if not (is_int(total_timesteps) and total_timesteps >= 1):
             raise ValueError(f"NPG.learn: total_timesteps must be a positive integer, got {total_timesteps!r}")
-        check_learn_arguments({"log_interval": log_interval, "callback": callback})
+        check_hyperparameters({"log_interval": log_interval, "callback": callback}, LEARN_RULES, "NPG.learn")
         try:
             return super().learn(
                 total_timesteps=total_timesteps,
