@@ -68,6 +68,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 import simplepol_envs  # noqa: F401  (registers the Simple*-v0 tasks)
+from sb3_npg.collection import SegmentOnPolicyAlgorithm
 from sb3_npg.configs import ConfigError, check_config_file, entry_source, worker_layout
 from sb3_npg.hyperparameters import is_int
 from sb3_npg.hyperparams_opt import convert_npg_params, current_context, sample_npg_params, search_context
@@ -234,7 +235,7 @@ class ExperimentManager(rl_zoo3.exp_manager.ExperimentManager):
         :param model: the model
         """
         note = iterations_note(model, self.n_timesteps)
-        if note:
+        if note and not (isinstance(model, SegmentOnPolicyAlgorithm) and model.verbose >= 1):  # NPG says it itself
             print(note)
         if not self.continue_training:
             super().learn(model)

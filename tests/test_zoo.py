@@ -376,16 +376,17 @@ def test_continuing_a_normalized_model_needs_its_vecnormalize_statistics(
         "<env>/vecnormalize.pkl there"
     ) in capsys.readouterr().err
     assert not logs.exists()
-    # With the statistics there, it continues them; 1500 steps are two whole iterations of 1000, and it says so.
+    # With the statistics there, it continues them; 1500 steps are two whole iterations of 1000, said once.
     missing.parent.mkdir()
     VecNormalize(env, norm_reward=False).save(missing)
     zoo.main([*args, "-params", "n_steps:1000"])
     out = capsys.readouterr().out
     assert "Loading saved VecNormalize stats" in out
     assert (
-        "n_timesteps 1500 is not a multiple of n_steps * n_envs = 1000 * 1 = 1000: NPG trains whole iterations, "
+        "total_timesteps 1500 is not a multiple of n_steps * n_envs = 1000 * 1 = 1000: NPG trains whole iterations, "
         "2000 steps (2 iterations)"
     ) in out
+    assert out.count("is not a multiple of n_steps * n_envs") == 1  # said by NPG, not once more by the zoo
     assert NPG.load(logs / "npg" / "Hopper-v5_1" / "Hopper-v5.zip").num_timesteps == 2000
 
 
