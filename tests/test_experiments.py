@@ -111,7 +111,7 @@ def test_grids_hold_the_papers_settings() -> None:
     assert [spec.run_id for spec in build_grid("table2", seeds=3)] == [spec.run_id for spec in table1]
     assert {spec.experiment for spec in build_grid("table2")} == {"table1"}  # the same runs
     assert params("cg")["cg0"]["cg_max_steps"] == "0"
-    assert parse_policy_kwargs(params("cg")["cg0"]["policy_kwargs"]) == {"n_features": 300, "log_std_init": 0.0}
+    assert parse_policy_kwargs(params("cg")["cg0"]["policy_kwargs"]) == {"n_features": 300}
     assert parse_policy_kwargs(params("capacity")["rff100"]["policy_kwargs"])["n_features"] == 100
     assert params("capacity")["mlp"]["policy"] == "'MlpPolicy'"
     assert {float(p["gae_lambda"]) for p in params("gae").values()} == {0.0, 0.5, 0.9, 0.97, 1.0}

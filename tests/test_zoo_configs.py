@@ -18,6 +18,7 @@ import pytest
 from sb3_contrib import TRPO
 from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecNormalize
 
 import simplepol_envs
 from sb3_npg import NPG, LinearPolicy, RFFPolicy
@@ -122,7 +123,10 @@ MEASURED_CRITIC_EPOCHS = {("npg_rff.yml", "Walker2d-v5"): 20}
 
 @pytest.mark.parametrize("name", ["npg_linear.yml", "npg_rff.yml"])
 def test_npg_entries_use_the_papers_settings(name: str) -> None:
+    """The stock tasks: the paper's step and horizons, except where an entry's comment says what was measured."""
     for env_id, entry in load(name).items():
+        if env_id in SIMPLE_IDS:
+            continue  # NPG's defaults: test_simplepol_entries_are_npgs_defaults
         assert entry["delta"] == MEASURED_DELTAS.get((name, env_id), 0.05), env_id
         # the swimmer's reward arrives slowly: gamma 0.995 stalled, 0.9999 reached the threshold (see the file)
         papers = (0.9999 if "Swimmer" in env_id else 0.995, 0.97)
@@ -138,6 +142,31 @@ def test_npg_entries_use_the_papers_settings(name: str) -> None:
             assert 4_000 <= samples <= 20_000, env_id
 
 
+@pytest.mark.parametrize("name", ["npg_linear.yml", "npg_rff.yml"])
+def test_simplepol_entries_are_npgs_defaults(name: str, tmp_path: Path) -> None:
+    """
+    The paper's modified tasks train with NPG's own defaults: the zoo's entry and ``NPG(policy, env_id)`` build the
+    same algorithm (every hyperparameter, the policy's keyword arguments, the observation normalization) and differ
+    only in the budget, which ``learn`` takes.
+    """
+    policy = {"npg_linear.yml": "LinearPolicy", "npg_rff.yml": "RFFPolicy"}[name]
+    how_it_runs = {"policy", "env", "tensorboard_log", "verbose", "seed", "device", "_init_setup_model"}
+    names = [parameter for parameter in inspect.signature(NPG).parameters if parameter not in how_it_runs]
+    for env_id in SIMPLE_IDS:
+        entry = load(name)[env_id]
+        assert set(entry) == {"policy", "n_timesteps"}, env_id  # no normalize: the policy normalizes its own
+        built = build_and_train(FILES[name], env_id, name, tmp_path / env_id, tiny=False)
+        assert built.error is None, (env_id, built.error)
+        literal = NPG(policy, env_id)
+        assert type(built.model.policy) is type(literal.policy), env_id
+        assert built.model.policy.normalize_observations and literal.policy.normalize_observations, env_id
+        assert not isinstance(built.model.env, VecNormalize), env_id
+        for parameter in names:
+            zoo, own = getattr(built.model, parameter, None), getattr(literal, parameter, None)
+            assert zoo == own, (env_id, parameter, zoo, own)
+        literal.env.close()
+
+
 #: What each entry trains with here: its own hyperparameters with a tiny batch, two iterations of 16 steps.
 TINY = {"n_envs": 1, "n_steps": 16, "batch_size": 16}
 
@@ -151,14 +180,16 @@ class Built:
     error: BaseException | None = None
 
 
-def build_and_train(algo: str, env_id: str, config: str, log_folder: Path) -> Built:
+def build_and_train(algo: str, env_id: str, config: str, log_folder: Path, tiny: bool = True) -> Built:
     """
-    The zoo's experiment for one entry of a shipped config, with the :data:`TINY` batch, trained for two iterations.
+    The zoo's experiment for one entry of a shipped config, with the :data:`TINY` batch, trained for two iterations;
+    or, with ``tiny=False``, built with the entry's own values and not trained.
 
     :param algo: the zoo's algorithm
     :param env_id: the env to train
     :param config: the shipped config's file name
     :param log_folder: where the zoo writes the run
+    :param tiny: train with the tiny batch (else only build)
     :return: the trained model and the hyperparameters the zoo saved, or the error
     """
     manager = ExperimentManager(
@@ -168,7 +199,7 @@ def build_and_train(algo: str, env_id: str, config: str, log_folder: Path) -> Bu
         str(log_folder),
         n_timesteps=32,
         eval_freq=-1,
-        hyperparams=dict(TINY),
+        hyperparams=dict(TINY) if tiny else None,
         verbose=0,
         device="cpu",
         config=str(config_file(config)),
@@ -178,7 +209,8 @@ def build_and_train(algo: str, env_id: str, config: str, log_folder: Path) -> Bu
     try:
         with contextlib.redirect_stdout(io.StringIO()):  # the zoo prints every entry's hyperparameters
             model, saved = manager.setup_experiment()
-            manager.learn(model)
+            if tiny:
+                manager.learn(model)
     except Exception as error:
         return Built(error=error)
     model.env.close()

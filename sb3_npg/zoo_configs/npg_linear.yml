@@ -54,43 +54,33 @@ Humanoid-v5:
   <<: *npg-large
   n_timesteps: !!float 8e7
 
-# === simplepol_envs (paper Section 4): Diverse = wide starting states, Peaked = stock ones, no termination;
-# Terminate = stock starting states, healthy termination and the stock survival bonus ===
-# 16384 samples per iteration, 3M steps: with 4096 the Diverse swimmer had not learned after 1M.
-# See docs/results/diverse_hopper.md.
+# === simplepol_envs (paper Section 4): NPG's own defaults, so that this file and `NPG("LinearPolicy", env_id)`
+# train the same policy (gamma 0.99, lambda 0.95, delta 0.1, 16384 samples, the policy's own observation
+# normalization). Each entry sets only the policy and the budget. See docs/results/one_answer.md.
 SimpleSwimmerDiverse-v0: &npg-simple-swimmer
-  <<: *npg-swimmer
-  n_steps: 16384
+  policy: 'LinearPolicy'
   n_timesteps: !!float 3e6
 SimpleSwimmerPeaked-v0:
   <<: *npg-simple-swimmer
 
-# The RFF entry's batch and budget (16384 samples, 2M steps): Figure 5 compares linear and RBF at the same samples.
-# See docs/results/diverse_hopper.md.
 SimpleHopperDiverse-v0: &npg-simple-hopper
-  <<: *npg-defaults
-  n_steps: 16384
+  <<: *npg-simple-swimmer
   n_timesteps: !!float 2e6
 SimpleHopperPeaked-v0:
   <<: *npg-simple-hopper
 SimpleHopperTerminate-v0:
   <<: *npg-simple-hopper
 
-# The RFF entry's batch and budget (16384 samples, 4M steps): Figure 4a compares policies at the same samples.
-# See docs/results/diverse_walker.md.
 SimpleWalkerDiverse-v0: &npg-simple-walker
-  <<: *npg-defaults
-  n_steps: 16384
+  <<: *npg-simple-swimmer
   n_timesteps: !!float 4e6
 SimpleWalkerPeaked-v0:
   <<: *npg-simple-walker
 SimpleWalkerTerminate-v0:
   <<: *npg-simple-walker
 
-# 4M steps (the stock Ant's 40M were never run): the Diverse ant walks along +x and turns back after a turn.
-# See docs/results/diverse_ant.md.
 SimpleAntDiverse-v0: &npg-simple-ant
-  <<: *npg-large
+  <<: *npg-simple-swimmer
   n_timesteps: !!float 4e6
 SimpleAntPeaked-v0:
   <<: *npg-simple-ant

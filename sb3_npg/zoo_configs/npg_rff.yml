@@ -77,43 +77,33 @@ Ant-v5:
     include_cfrc_ext_in_observation: false
   policy_kwargs: "dict(n_features=1000, log_std_init=-2.5)"
 
-# === simplepol_envs (paper Section 4) ===
-# The linear entry's batch and budget (16384 samples, 3M steps): the Diverse swimmer turns back after every turn.
-# See docs/results/diverse_hopper.md.
+# === simplepol_envs (paper Section 4): NPG's own defaults, so that this file and `NPG("RFFPolicy", env_id)` train
+# the same policy (gamma 0.99, lambda 0.95, delta 0.1, 16384 samples, the policy's own observation normalization).
+# Each entry sets only the policy and the budget. See docs/results/one_answer.md.
 SimpleSwimmerDiverse-v0: &rff-simple-swimmer
-  <<: *rff-swimmer
-  n_steps: 16384
+  policy: 'RFFPolicy'
   n_timesteps: !!float 3e6
 SimpleSwimmerPeaked-v0:
   <<: *rff-simple-swimmer
 
-# 16384 samples per iteration: with 4096 (4 episodes) the Diverse hopper got up but stood still.
-# See docs/results/diverse_hopper.md.
 SimpleHopperDiverse-v0: &rff-simple-hopper
-  <<: *rff-defaults
+  <<: *rff-simple-swimmer
   n_timesteps: !!float 2e6
-  n_steps: 16384
 SimpleHopperPeaked-v0:
   <<: *rff-simple-hopper
 SimpleHopperTerminate-v0:
   <<: *rff-simple-hopper
 
-# 16384 samples per iteration and 4M steps, as the Simple Hopper: at 1.5M it got up but stood still.
-# See docs/results/diverse_walker.md.
 SimpleWalkerDiverse-v0: &rff-simple-walker
-  <<: *rff-defaults
+  <<: *rff-simple-swimmer
   n_timesteps: !!float 4e6
-  n_steps: 16384
 SimpleWalkerPeaked-v0:
   <<: *rff-simple-walker
 SimpleWalkerTerminate-v0:
   <<: *rff-simple-walker
 
-# 20k samples and 4M steps, log-std 0 kept: these tasks have no survival bonus for the noise to outweigh.
-# See docs/results/diverse_ant.md.
 SimpleAntDiverse-v0: &rff-simple-ant
-  <<: *rff-defaults
-  n_steps: 20000
+  <<: *rff-simple-swimmer
   n_timesteps: !!float 4e6
 SimpleAntPeaked-v0:
   <<: *rff-simple-ant
