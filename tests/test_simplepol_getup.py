@@ -9,10 +9,12 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+from sb3_contrib import TRPO
 from stable_baselines3 import PPO
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
+import sb3_npg
 import simplepol_envs
 from simplepol_envs import getup
 from simplepol_envs.loading import policy_fn
@@ -234,3 +236,39 @@ def test_command_infers_the_algorithm_of_a_zoo_run_folder_of_a_name_rl_zoo_does_
     printed = capsys.readouterr()
     assert f"{run}: {run / HOPPER}.zip (NPG), VecNormalize: None" in printed.out
     assert "warning: no VecNormalize statistics" in printed.err  # the run has no config.yml to say
+
+
+def test_command_evaluates_a_trpo_zoo_run_as_an_npg_zip(tmp_path, capsys):
+    """
+    The baseline's zoo run (sb3-contrib TRPO with VecNormalize statistics) and NPG's zip alone (its policy normalizes
+    its own observations) go through the same command; each row is what :func:`getup.evaluate_getup` gives the
+    loaded model with its statistics on the same seeded starts.
+    """
+    trpo_run = tmp_path / "logs" / "trpo" / f"{HOPPER}_1"
+    (trpo_run / HOPPER).mkdir(parents=True)
+    env = VecNormalize(DummyVecEnv([lambda: gym.make(HOPPER)]), norm_reward=False)
+    trpo = TRPO("MlpPolicy", env, n_steps=64, batch_size=64, seed=0, device="cpu").learn(64)
+    trpo.save(trpo_run / f"{HOPPER}.zip")
+    env.save(str(trpo_run / HOPPER / "vecnormalize.pkl"))
+    npg_zip = tmp_path / "npg.zip"
+    npg = sb3_npg.NPG("RFFPolicy", HOPPER, n_steps=64, seed=0).learn(64)
+    npg.save(npg_zip)
+    common = ["--env", HOPPER, "--episodes", "2", "--within", "0.2", "--max-episode-steps", "20", "--seed", "3"]
+    table = pd.concat(
+        [
+            getup.run(["--model", str(trpo_run), "--algo", "trpo", *common]),
+            getup.run(["--model", str(npg_zip), "--algo", "sb3_npg:NPG", *common]),
+        ],
+        ignore_index=True,
+    )
+    printed = capsys.readouterr().out
+    assert f"VecNormalize: {trpo_run / HOPPER / 'vecnormalize.pkl'}" in printed and "VecNormalize: None" in printed
+    assert list(table["model"]) == [str(trpo_run), str(npg_zip)] and list(table.columns) == list(getup.COLUMNS)
+    statistics = VecNormalize.load(str(trpo_run / HOPPER / "vecnormalize.pkl"), DummyVecEnv([lambda: gym.make(HOPPER)]))
+    models = [(TRPO.load(trpo_run / f"{HOPPER}.zip", device="cpu"), statistics), (sb3_npg.NPG.load(npg_zip), None)]
+    for row, (model, vec_normalize) in zip(table.itertuples(), models, strict=True):
+        episodes = getup.evaluate_getup(
+            model, HOPPER, n_episodes=2, within=0.2, seed=3, vec_normalize=vec_normalize, max_episode_steps=20
+        )
+        expected = getup.summarize(episodes)
+        assert {key: getattr(row, key) for key in expected} == pytest.approx(expected, nan_ok=True)
