@@ -265,8 +265,12 @@ def test_the_getting_started_page_runs_as_written(tmp_path):
     """Its Python blocks in order, in one folder (the first trains what the next loads), then its commands."""
     blocks = fenced_blocks(GETTING_STARTED, "python")
     assert "model.learn(2_000_000)" in blocks[0] and "20_000 for a first look" in blocks[0]
+    literal_call = 'NPG("RFFPolicy", "SimpleHopperDiverse-v0", '
+    assert literal_call in blocks[0]
     for block in blocks:
-        script = block.replace("model.learn(2_000_000)", "model.learn(20_000)")
+        # The README's quick start test trains the first look's 20_000 steps; here a smaller batch does.
+        script = block.replace("model.learn(2_000_000)", "model.learn(2_048)")
+        script = script.replace(literal_call, literal_call + "n_steps=1024, ")
         subprocess.run([sys.executable, "-c", script], cwd=tmp_path, check=True, timeout=900)
     assert (tmp_path / "hopper_rff.zip").is_file() and list((tmp_path / "runs").iterdir())
     (tmp_path / "zoo_configs").symlink_to(ROOT / "zoo_configs")
