@@ -11,15 +11,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sb3_npg.experiments.spec import RunSpec
+from sb3_npg.experiments.spec import EVAL_SEED, RunSpec
 
 if TYPE_CHECKING:
     import pandas as pd
     from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.vec_env import VecEnv
 
-#: Seed of the first evaluation episode is ``EVAL_SEED + run seed`` (training episodes use other seeds).
-EVAL_SEED = 10_000
+__all__ = ["EVAL_SEED", "Context", "Run", "frozen_env"]
 
 
 @dataclass(frozen=True)

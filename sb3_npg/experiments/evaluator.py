@@ -31,7 +31,7 @@ from sb3_npg.experiments.layout import (
     vecnormalize_path,
     write_json,
 )
-from sb3_npg.experiments.resume import finished_spec
+from sb3_npg.experiments.resume import finished_spec, trained
 from sb3_npg.experiments.spec import RunSpec, algorithm_class
 
 if TYPE_CHECKING:
@@ -114,10 +114,11 @@ def evaluate_run(run_dir: str | Path, names: Sequence[str] | None = None) -> dic
     algorithm = algorithm_class(spec.algo)
     check_algo(str(path), algorithm)
     model = algorithm.load(str(path), device="cpu")
-    if model.num_timesteps < spec.n_timesteps:
+    if not trained(spec, run_dir):
+        budget = f"{spec.n_timesteps} steps" + (f" or {spec.clock_s:g} s of clock" if spec.clock_s else "")
         raise RuntimeError(
-            f"{path} was trained for {model.num_timesteps} steps, fewer than the {spec.n_timesteps} asked for "
-            "(an interrupted training saves its model too)"
+            f"{path} was trained for {model.num_timesteps} steps, short of the {budget} asked for (an interrupted "
+            "training saves its model too)"
         )
     statistics = vecnormalize_path(run_dir, spec)
     zoo = zoo_run(str(path))

@@ -36,9 +36,7 @@ from sb3_npg.experiments.layout import (
     EVALUATION_FILE,
     MARKER_FILE,
     SPEC_FILE,
-    model_path,
     read_continuations,
-    saved_num_timesteps,
     training_log,
     write_json,
 )
@@ -50,6 +48,7 @@ from sb3_npg.experiments.resume import (
     prepare_continuation,
     run_state,
     same_training,
+    trained,
     training_differences,
 )
 from sb3_npg.experiments.spec import RunSpec
@@ -188,13 +187,13 @@ def _training_command(spec: RunSpec, out: str, run_dir: Path, save_freq: int) ->
     How to (go on) training an unfinished run of this spec (:func:`~sb3_npg.experiments.resume.run_state` not
     ``"different"``), after clearing what cannot be continued.
 
-    :return: the command and its log, or ``None`` when a model of the full budget is saved (only to evaluate)
+    :return: the command and its log, or ``None`` when a model of the full budget is saved (only to evaluate; see
+        :func:`~sb3_npg.experiments.resume.trained`)
     """
     save_freq = checkpoint_freq(spec, save_freq)
     if run_dir.exists() and same_training(spec, run_dir):
         write_json(run_dir / SPEC_FILE, spec.to_dict())  # the evaluation reads its settings there
-        trained = saved_num_timesteps(model_path(run_dir, spec))
-        if trained is not None and trained >= spec.n_timesteps:
+        if trained(spec, run_dir):
             return None
         checkpoint = newest_checkpoint(spec, run_dir)
         if checkpoint is not None:

@@ -13,7 +13,10 @@ The layout of a results folder, the one place that knows it::
         tb/<env>/<ALGO>_1/events.out.tfevents.*       TensorBoard events (final/* scalars added by the evaluation)
         evaluation.json                               the evaluation: each evaluation's entries
         robustness.csv, getup.csv, race.csv           the files of the evaluations that write some
+        clock.csv, clock_checkpoints.json             a clocked run's evaluations during training, its clock at
+                                                      each checkpoint (sb3_npg.experiments.clock)
         run.json                                      the completion marker, written last
+    <out>/<runs folder>/env_steps.json                a clocked experiment's plain env.step loop, per task
     <out>/report/                                     the reports
 """
 
@@ -35,6 +38,12 @@ EVALUATION_FILE = "evaluation.json"
 ROBUSTNESS_FILE = "robustness.csv"
 #: The race evaluation's learning curve: one row per checkpoint of the training and one for the final model.
 RACE_FILE = "race.csv"
+#: A clocked run's evaluations during training, one row each (:mod:`sb3_npg.experiments.clock`).
+CLOCK_FILE = "clock.csv"
+#: A clocked run's training clock at each of its checkpoints, to continue from.
+CLOCK_CHECKPOINTS_FILE = "clock_checkpoints.json"
+#: In a runs folder: the steps per second of a plain ``env.step`` loop on each task, measured by ``run``.
+ENV_STEPS_FILE = "env_steps.json"
 #: Written by the runner when it continues a run from a checkpoint (see :func:`training_parts`).
 CONTINUATIONS_FILE = "continuations.json"
 MARKER_FILE = "run.json"

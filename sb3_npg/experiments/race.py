@@ -113,6 +113,16 @@ def _integer(value: float) -> int | None:
     return None if value is None or math.isnan(value) else int(value)
 
 
+def first_reaching(curve: pd.DataFrame, threshold: float) -> int | None:
+    """
+    :param curve: evaluations in step order, with a ``return_mean`` column
+    :param threshold: the return to reach
+    :return: the position of the first row whose ``return_mean`` is at least ``threshold``, ``None`` when none is
+    """
+    reached = np.flatnonzero(curve["return_mean"].to_numpy(dtype=float) >= threshold)
+    return int(reached[0]) if len(reached) else None
+
+
 def race_figures(curve: pd.DataFrame, threshold: float) -> dict[str, Any]:
     """
     :param curve: rows of ``race.csv``, in step order
@@ -124,8 +134,7 @@ def race_figures(curve: pd.DataFrame, threshold: float) -> dict[str, Any]:
         ``checkpoints`` (the rows)
     """
     returns = curve["return_mean"].to_numpy(dtype=float)
-    reached = np.flatnonzero(returns >= threshold)
-    first = int(reached[0]) if len(reached) else None
+    first = first_reaching(curve, threshold)
     later = returns[first + 1 :] if first is not None else np.zeros(0)
     return {
         "steps_to_threshold": None if first is None else int(curve["steps"].iloc[first]),

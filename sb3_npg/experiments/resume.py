@@ -41,6 +41,7 @@ from pathlib import Path
 
 from filelock import FileLock, Timeout
 
+from sb3_npg.experiments.clock import clock_spent
 from sb3_npg.experiments.evaluations import get_evaluation
 from sb3_npg.experiments.layout import (
     CONTINUATIONS_FILE,
@@ -131,6 +132,19 @@ def newest_checkpoint(spec: RunSpec, run_dir: Path) -> tuple[Path, Path | None, 
         if _loadable_pickle(statistics):
             return path, statistics, steps
     return None
+
+
+def trained(spec: RunSpec, run_dir: Path) -> bool:
+    """
+    :param spec: the run
+    :param run_dir: its folder
+    :return: whether its saved model finished the training: ``n_timesteps`` steps, or, for a clocked run, its clock
+        past ``clock_s`` (:func:`~sb3_npg.experiments.clock.clock_spent`)
+    """
+    steps = saved_num_timesteps(model_path(run_dir, spec))
+    if steps is None:
+        return False
+    return steps >= spec.n_timesteps or (spec.clock_s is not None and clock_spent(run_dir, spec.clock_s, steps))
 
 
 def prepare_continuation(spec: RunSpec, run_dir: Path, checkpoint: tuple[Path, Path | None, int]) -> Path:

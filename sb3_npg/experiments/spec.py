@@ -27,6 +27,11 @@ from sb3_npg.hyperparameters import is_int
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
 
+#: Seed of the first evaluation episode is ``EVAL_SEED + run seed`` (training episodes use other seeds).
+EVAL_SEED = 10_000
+#: The callback that a clocked run's training gets (its ``clock_s``): the zoo imports it by this name.
+CLOCK_CALLBACK = "sb3_npg.experiments.clock.ClockCallback"
+
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -46,6 +51,10 @@ class RunSpec:
     :param robustness_episodes: episodes per perturbation magnitude
     :param evaluations: the evaluations it gets after training, keys of
         :data:`sb3_npg.experiments.evaluations.EVALUATIONS`
+    :param clock_s: a clocked run: seconds of training clock to train (evaluations, during the training, left out
+        of it; :class:`~sb3_npg.experiments.clock.ClockCallback`), ``n_timesteps`` then a cap (``None``: steps only)
+    :param eval_steps: a clocked run's evaluations, ``eval_episodes`` mean-action episodes, every this many steps
+    :param eval_s: or every this many seconds of its training clock
     """
 
     experiment: str
@@ -60,6 +69,9 @@ class RunSpec:
     robustness_env: str | None = None
     robustness_episodes: int = 5
     evaluations: tuple[str, ...] = ("returns",)
+    clock_s: float | None = None
+    eval_steps: int | None = None
+    eval_s: float | None = None
 
     @property
     def run_id(self) -> str:
@@ -106,9 +118,32 @@ class RunSpec:
         command += ["--num-threads", "1", "--eval-freq", "-1"]
         if save_freq > 0:
             command += ["--save-freq", str(save_freq)]
-        if self.params:
-            command += ["-params", *(f"{key}:{value}" for key, value in self.params)]
+        params = [f"{key}:{value}" for key, value in self.params]
+        if self.clock_s is not None:
+            params.append(f"callback:{self.clock_callback(folder, save_freq)!r}")
+        if params:
+            command += ["-params", *params]
         return command
+
+    def clock_callback(self, folder: Path, save_freq: int) -> list[dict[str, dict[str, Any]]]:
+        """
+        :param folder: the run's folder
+        :param save_freq: the zoo's ``--save-freq`` (the clock is kept at each checkpoint)
+        :return: the zoo's ``callback`` hyperparameter of a clocked run: :data:`CLOCK_CALLBACK` and its arguments
+        """
+        env_kwargs = self.hyperparameter("env_kwargs", {})
+        kwargs = {
+            "env_id": self.env_id,
+            "eval_steps": self.eval_steps,
+            "eval_s": self.eval_s,
+            "budget_s": self.clock_s,
+            "n_eval_episodes": self.eval_episodes,
+            "eval_seed": EVAL_SEED + self.seed,
+            "run_dir": str(folder),
+            "save_freq": max(save_freq, 0),
+            "env_kwargs": env_kwargs if isinstance(env_kwargs, dict) else {},
+        }
+        return [{CLOCK_CALLBACK: kwargs}]
 
     def hyperparameter(self, key: str, default: Any = None) -> Any:
         """
@@ -157,10 +192,14 @@ class RunSpec:
 
     def training(self) -> RunSpec:
         """
-        :return: this spec without its evaluation settings (``eval_episodes``, ``robustness_env``,
+        :return: this spec without its evaluation settings (``eval_episodes``, but a clocked run's, ``robustness_env``,
             ``robustness_episodes``, ``evaluations``): two runs with equal ones train the same model
         """
-        return dataclasses.replace(self, eval_episodes=0, robustness_env=None, robustness_episodes=0, evaluations=())
+        # A clocked run evaluates during its training: its episodes are a training setting.
+        episodes = self.eval_episodes if self.clock_s is not None else 0
+        return dataclasses.replace(
+            self, eval_episodes=episodes, robustness_env=None, robustness_episodes=0, evaluations=()
+        )
 
     def check_algo(self) -> None:
         """:raise ValueError: when the zoo knows no algorithm ``algo`` (see :func:`algorithm_class`)"""
