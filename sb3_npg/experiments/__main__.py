@@ -55,6 +55,13 @@ def _grid_arguments(parser: argparse.ArgumentParser, optional_name: bool = False
     budget.add_argument(
         "--steps", type=positive_int, help="env steps per run, the same for every task (e.g. 1000000 for a 1M table)"
     )
+    parser.add_argument(
+        "--budget-s",
+        type=positive_float,
+        metavar="SECONDS",
+        help="seconds of training clock per run of a clocked experiment, its evaluations left out (default: the "
+        "experiment's, 1200 for peers)",
+    )
     parser.add_argument("--only", nargs="+", default=[], metavar="PATTERN", help="run ids to keep (shell patterns)")
     add_deprecated_alias(parser, "--params", "--hyperparams", nargs="+")
     parser.add_argument(
@@ -203,6 +210,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 + (f"reached at {reached} steps" if reached is not None else "not reached")
                 + f", best return {race['best_return']:.2f} over {race['checkpoints']} points"
             )
+        if "clock" in evaluation:
+            clock = evaluation["clock"]
+            seconds = clock["seconds_to_threshold"]
+            print(
+                f"clock: threshold {clock['threshold']:g} "
+                + (f"reached at {seconds:.0f} s of training" if seconds is not None else "not reached")
+                + f", best return {clock['best_return']:.2f}, {clock['steps_per_s']:.0f} steps/s"
+            )
         return 0
     if args.command == "report":
         from sb3_npg.experiments.report import write_report  # pandas and matplotlib: the plots extra
@@ -229,6 +244,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             seeds=args.seeds,
             budget=args.budget,
             steps=args.steps,
+            clock_s=args.budget_s,
             only=args.only,
             extra_params=_checked_params(args.hyperparams),
             eval_episodes=args.eval_episodes,
@@ -292,6 +308,9 @@ def _run(args: argparse.Namespace, specs: list[RunSpec]) -> int:
     pending = [spec for spec in specs if states[spec.run_id] != "done"]
     print(f"{args.name}: {len(specs)} runs, {len(specs) - len(pending)} done, {len(pending)} to run", flush=True)
     save_freq = SAVE_FREQ if args.save_freq is None else args.save_freq
+    prepare = get_experiment(args.name).prepare
+    if prepare is not None and pending:
+        prepare(pending, args.out)
     with stop_on_signals():
         if args.ray_address:
             results = run_ray(pending, args.out, args.ray_address, save_freq=save_freq)

@@ -15,7 +15,10 @@ to an :class:`Evaluation`, and an experiment names the ones its runs get (``Expe
 - ``"race"``: on the six stock tasks (those with a threshold in :data:`sb3_npg.experiments.paper.THRESHOLDS`), the
   mean-action return of every checkpoint of the training and of the final model, each with its own frozen
   VecNormalize statistics, and the steps and episodes to the threshold (:mod:`sb3_npg.experiments.race`),
-  ``race.csv``.
+  ``race.csv``;
+- ``"clock"``: a clocked run's evaluations during its training (``clock.csv``, :mod:`sb3_npg.experiments.clock`):
+  the training seconds, steps and episodes to the threshold, the best return within the budget, the steps per second
+  (:mod:`sb3_npg.experiments.peers`); it reads the training's file and writes none.
 
 Adding one: write what it runs on the model (an :class:`Evaluation`'s ``run``, writing its files into the run
 folder) and, for the report, how its rows become a table (a :class:`Section`) here (a long one in a module of its
@@ -35,6 +38,7 @@ import simplepol_envs
 from sb3_npg.experiments.context import EVAL_SEED, Context, Run
 from sb3_npg.experiments.formats import markdown_table, number
 from sb3_npg.experiments.layout import RACE_FILE, ROBUSTNESS_FILE, TENSORBOARD_FOLDER, event_folder
+from sb3_npg.experiments.peers import clock_markdown, clock_marker, clock_table, evaluate_clock, plot_clock
 from sb3_npg.experiments.race import evaluate_race, plot_race, race_applies, race_markdown, race_marker, race_table
 
 if TYPE_CHECKING:
@@ -392,6 +396,25 @@ EVALUATIONS: dict[str, Evaluation] = {
                 race_markdown,
                 plot_race,
                 caption="mean-action return at each checkpoint",
+            ),
+        ),
+        Evaluation(
+            "clock",
+            evaluate_clock,
+            applies=race_applies,
+            marker=clock_marker,
+            section=Section(
+                "clock",
+                "## Every run on the clock\n\n"
+                "The mean-action return during training, `--eval-episodes` episodes per evaluation with the run's "
+                "observation statistics frozen, outside the training clock; `time to threshold`: the training clock "
+                "at the first evaluation that reached the paper's threshold; `steps`, `episodes` (training episodes) "
+                "by then; `best return`: the best evaluation within the budget; `trained`: the clock and steps at the "
+                "last evaluation.",
+                clock_table,
+                clock_markdown,
+                plot_clock,
+                caption="mean-action return against the training clock",
             ),
         ),
     )

@@ -9,12 +9,14 @@ from __future__ import annotations
 import ast
 import fnmatch
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import simplepol_envs
 from sb3_npg.experiments.evaluations import get_evaluation, robustness_env
+from sb3_npg.experiments.peers import record_env_steps
 from sb3_npg.experiments.spec import RunSpec, hyperparameters
 from sb3_npg.hyperparameters import is_int
 
@@ -35,6 +37,8 @@ class Variant:
     :param label: legend label (default: ``name``)
     :param params: hyperparameter overrides, as ``-params key:value`` (value: a Python literal)
     :param policy_kwargs: entries merged into the config's ``policy_kwargs``
+    :param eval_s: in a clocked experiment, evaluate every this many seconds of training clock instead of every
+        ``Experiment.eval_steps`` steps (an algorithm of few steps per second)
     """
 
     name: str
@@ -43,6 +47,7 @@ class Variant:
     label: str = ""
     params: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_s: float | None = None
 
     @property
     def display(self) -> str:
@@ -65,7 +70,15 @@ class Experiment:
         configuration; ``"getup"``: getting up from lying starts; ``"race"``: the mean-action return at each
         checkpoint and the steps to the paper's threshold), each where it applies
     :param report: its report's main table, a key of :data:`sb3_npg.experiments.report.REPORTS` (``"finals"``:
-        final returns; ``"table1"`` and ``"table2"``: the paper's tables beside its numbers)
+        final returns; ``"table1"`` and ``"table2"``: the paper's tables beside its numbers; ``"peers"``: the race
+        on the clock)
+    :param clock_s: a clocked experiment: each run trains for this many seconds of training clock (``--budget-s``
+        overrides it), its evaluations during the training (every ``eval_steps`` steps, or its variant's
+        ``eval_s``) left out of it (``None``: runs train for steps)
+    :param eval_steps: a clocked experiment's steps between evaluations
+    :param steps: env steps per run when ``--steps`` is not given, instead of each config's ``n_timesteps`` (a
+        clocked experiment's cap, which its clock reaches first)
+    :param prepare: called with the runs about to train and the results folder before ``run`` starts them
     """
 
     name: str
@@ -75,6 +88,10 @@ class Experiment:
     folder: str = ""
     evaluations: tuple[str, ...] = ("returns",)
     report: str = "finals"
+    clock_s: float | None = None
+    eval_steps: int = 25_000
+    steps: int | None = None
+    prepare: Callable[[Sequence[RunSpec], str | Path], None] | None = None
 
     @property
     def runs_folder(self) -> str:
@@ -93,6 +110,9 @@ TRPO = Variant("trpo", "trpo", "trpo.yml", label="TRPO MLP")
 #: The paper's Figure 4b policy: 300 Fourier features.
 RFF300 = {"policy_kwargs": {"n_features": 300}}
 SIMPLE_WALKER = simplepol_envs.env_id("Walker")
+#: The race on the clock's tasks, and its step cap: far more steps than its clock's budget trains.
+PEER_ENVS = ("Hopper-v5", "HalfCheetah-v5", "Walker2d-v5")
+CLOCK_STEP_CAP = 100_000_000
 
 _TABLE1 = Experiment(
     "table1",
@@ -169,6 +189,24 @@ EXPERIMENTS: dict[str, Experiment] = {
             ),
         ),
         Experiment(
+            "peers",
+            "NPG beside what users pick instead (ARS, TRPO, PPO, SAC, rl-zoo's tuned entries), on the same clock of "
+            "training seconds per run",
+            PEER_ENVS,
+            (
+                Variant("npg_rff", "npg", "npg_rff.yml", label="NPG RFF"),  # the README's kind on these tasks
+                Variant("ars", "ars", "ars.yml", label="ARS"),
+                Variant("trpo", "trpo", "trpo.yml", label="TRPO"),
+                Variant("ppo", "ppo", "ppo.yml", label="PPO"),
+                Variant("sac", "sac", "sac.yml", label="SAC", eval_s=120.0),  # a few dozen steps per second
+            ),
+            evaluations=("clock",),
+            report="peers",
+            clock_s=1200.0,
+            steps=CLOCK_STEP_CAP,
+            prepare=record_env_steps,
+        ),
+        Experiment(
             "gae",
             "Appendix B: GAE lambda on the Diverse Walker (RFF)",
             (SIMPLE_WALKER,),
@@ -229,6 +267,7 @@ def make_spec(
     eval_episodes: int = 10,
     robustness_episodes: int = 5,
     steps: int | None = None,
+    clock_s: float | None = None,
 ) -> RunSpec:
     """
     The run of one grid cell.
@@ -242,10 +281,13 @@ def make_spec(
     :param eval_episodes: final evaluation episodes per action mode
     :param robustness_episodes: robustness episodes per magnitude
     :param steps: env steps to train, the same for every task (a fixed-budget table such as 1M steps), instead of
-        ``budget`` times the config's ``n_timesteps``
+        ``budget`` times the config's ``n_timesteps`` (default: the experiment's ``steps``)
+    :param clock_s: a clocked experiment's seconds of training clock per run (default: its ``clock_s``)
     :return: the spec
     :raise ValueError: for a budget or steps that is not a positive number, or an unknown evaluation
     """
+    steps = experiment.steps if steps is None else steps
+    clock_s = experiment.clock_s if clock_s is None else clock_s
     if not (isinstance(budget, int | float) and math.isfinite(budget) and budget > 0):
         raise ValueError(f"budget must be a finite number > 0, got {budget!r}")
     if steps is not None and not (is_int(steps) and steps >= 1):
@@ -271,6 +313,9 @@ def make_spec(
         robustness_env=robustness_env(env_id) if "robustness" in evaluations else None,
         robustness_episodes=robustness_episodes,
         evaluations=evaluations,
+        clock_s=clock_s,
+        eval_steps=experiment.eval_steps if clock_s is not None and variant.eval_s is None else None,
+        eval_s=variant.eval_s if clock_s is not None else None,
     )
 
 
@@ -283,6 +328,7 @@ def build_grid(
     eval_episodes: int = 10,
     robustness_episodes: int = 5,
     steps: int | None = None,
+    clock_s: float | None = None,
 ) -> list[RunSpec]:
     """
     All runs of an experiment.
@@ -295,12 +341,17 @@ def build_grid(
     :param eval_episodes: final evaluation episodes per action mode
     :param robustness_episodes: robustness episodes per magnitude
     :param steps: env steps per run for every task, instead of ``budget`` times each config's ``n_timesteps``
+    :param clock_s: seconds of training clock per run, for a clocked experiment (``Experiment.clock_s``)
     :return: the runs, env by env, variant by variant, seed by seed
     :raise ValueError: for an unknown experiment, a bad number, a pattern matching no run, an unknown evaluation,
         an algorithm the zoo does not know (see :func:`~sb3_npg.experiments.spec.algorithm_class`), or ``n_workers``
         that do not divide a run's batch
     """
     experiment = get_experiment(name)
+    if clock_s is not None and experiment.clock_s is None:
+        raise ValueError(f"{name} trains for steps: a budget of clock seconds applies to a clocked experiment (peers)")
+    if clock_s is not None and not (isinstance(clock_s, int | float) and math.isfinite(clock_s) and clock_s > 0):
+        raise ValueError(f"clock_s must be a finite number > 0, got {clock_s!r}")
     if not is_int(seeds):
         if not (seeds and all(is_int(seed) and seed >= 0 for seed in seeds)):
             raise ValueError(f"seeds must be integers >= 0, got {seeds!r}")
@@ -313,7 +364,9 @@ def build_grid(
         if not (is_int(value) and value >= 1):
             raise ValueError(f"{argument} must be an integer >= 1, got {value!r}")
     specs = [
-        make_spec(experiment, variant, env_id, seed, budget, extra_params, eval_episodes, robustness_episodes, steps)
+        make_spec(
+            experiment, variant, env_id, seed, budget, extra_params, eval_episodes, robustness_episodes, steps, clock_s
+        )
         for env_id in experiment.envs
         for variant in experiment.variants
         for seed in (range(seeds) if is_int(seeds) else seeds)

@@ -29,6 +29,7 @@ from sb3_npg.experiments.markdown import (
     table1_markdown,
     table2_markdown,
 )
+from sb3_npg.experiments.peers import peers_markdown, peers_table
 from sb3_npg.experiments.plots import plot_curves
 from sb3_npg.experiments.results import LeftOut, curves, find_runs
 from sb3_npg.experiments.tables import AGREEMENT_TAG, final_returns, table1, table2, training_diagnostics
@@ -67,6 +68,18 @@ REPORTS: dict[str, Report] = {
     ),
     "finals": Report(
         "## Final return (stoc/mean: final evaluation; train: last training return)", final_returns, finals_markdown
+    ),
+    "peers": Report(
+        "## The race on the clock: time to the paper's threshold, the same seconds of training per run\n\n"
+        "Each run trains for the same seconds of training clock, one thread, its evaluations (mean actions, "
+        "`--eval-episodes` episodes, frozen observation statistics) outside the clock. Runs are ranked by the time "
+        "to the threshold; a run that does not reach it within the budget ranks behind every run that does, and "
+        "among those the best return within the budget decides. `worst seed` and `median` are the last and the "
+        "middle run of that ranking (their steps and training episodes to the threshold beside); `steps/s`: the "
+        "median over seeds of the steps per second of training clock; `env.step steps/s`: a plain gymnasium loop "
+        "with random actions on the task, measured when `run` started; `share of env.step`: their ratio.",
+        peers_table,
+        peers_markdown,
     ),
 }
 
