@@ -122,10 +122,14 @@ def provenance(runs: Sequence[Run], out: str | Path) -> str:
             for run in runs
         }
     )
+    clocks = sorted({run.spec.clock_s for run in runs if run.spec.clock_s is not None})
+    per_run = f"steps per run: {', '.join(str(b) for b in budgets)} (budget: {', '.join(fractions)} of the configs' "
+    per_run += "n_timesteps)"
+    if clocks:
+        per_run = f"training clock per run: {', '.join(f'{clock:g} s' for clock in clocks)} (steps capped at "
+        per_run += f"{', '.join(str(b) for b in budgets)})"
     lines = [
-        f"Finished runs: {len(runs)}; seeds: {sorted({run.spec.seed for run in runs})}; "
-        f"steps per run: {', '.join(str(b) for b in budgets)} (budget: {', '.join(fractions)} of the configs' "
-        "n_timesteps).",
+        f"Finished runs: {len(runs)}; seeds: {sorted({run.spec.seed for run in runs})}; {per_run}.",
         f"Example run: `{runs[0].spec.shell_command(out)}`",
         "Versions: " + ", ".join(f"{k} {v}" for k, v in marker.get("versions", {}).items()),
     ]

@@ -173,7 +173,8 @@ def _missing(value: Any) -> bool:
 
 def _time(seconds: float | None, best: float, budget_s: float) -> str:
     """:return: the time to the threshold, or ``not within N min (best R)``"""
-    return f"not within {budget_s / 60:g} min (best {best:.0f})" if _missing(seconds) else f"{seconds:.0f} s"
+    budget = f"{budget_s / 60:g} min" if budget_s % 60 == 0 else f"{budget_s:g} s"
+    return f"not within {budget} (best {best:.0f})" if _missing(seconds) else f"{seconds:.0f} s"
 
 
 def _count(value: float | None) -> str:

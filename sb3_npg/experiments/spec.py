@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import json
 import os
 import shlex
 import sys
@@ -120,7 +121,7 @@ class RunSpec:
             command += ["--save-freq", str(save_freq)]
         params = [f"{key}:{value}" for key, value in self.params]
         if self.clock_s is not None:
-            params.append(f"callback:{self.clock_callback(folder, save_freq)!r}")
+            params.append(f"callback:{_literal(self.clock_callback(folder, save_freq))}")
         if params:
             command += ["-params", *params]
         return command
@@ -131,7 +132,6 @@ class RunSpec:
         :param save_freq: the zoo's ``--save-freq`` (the clock is kept at each checkpoint)
         :return: the zoo's ``callback`` hyperparameter of a clocked run: :data:`CLOCK_CALLBACK` and its arguments
         """
-        env_kwargs = self.hyperparameter("env_kwargs", {})
         kwargs = {
             "env_id": self.env_id,
             "eval_steps": self.eval_steps,
@@ -141,9 +141,9 @@ class RunSpec:
             "eval_seed": EVAL_SEED + self.seed,
             "run_dir": str(folder),
             "save_freq": max(save_freq, 0),
-            "env_kwargs": env_kwargs if isinstance(env_kwargs, dict) else {},
+            "env_kwargs": self.hyperparameter("env_kwargs"),
         }
-        return [{CLOCK_CALLBACK: kwargs}]
+        return [{CLOCK_CALLBACK: {key: value for key, value in kwargs.items() if value is not None}}]
 
     def hyperparameter(self, key: str, default: Any = None) -> Any:
         """
@@ -229,6 +229,17 @@ class RunSpec:
         else:
             data["evaluations"] = legacy_evaluations(data.get("robustness_env"))
         return cls(**data)
+
+
+def _literal(value: Any) -> str:
+    """:return: ``value`` as a Python literal whose strings have double quotes (a shell line quotes it readably)"""
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_literal(key)}: {_literal(item)}" for key, item in value.items()) + "}"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(map(_literal, value)) + "]"
+    return repr(value)
 
 
 @cache
