@@ -1,5 +1,6 @@
 """
-The shipped rl-zoo configs (``npg_linear.yml``, ``npg_rff.yml``, ``trpo.yml``, ``ppo.yml``): package data, read with
+The shipped rl-zoo configs (``npg_linear.yml``, ``npg_rff.yml``, ``trpo.yml``, ``ppo.yml``; ``ars.yml`` and ``sac.yml``
+for the race on the clock's three tasks): package data, read with
 :mod:`importlib.resources` so that an installed wheel has them as well as a source checkout.
 
 The files live once, in ``sb3_npg/zoo_configs/`` (shipped by ``package_data`` in setup.cfg); the repository's

@@ -267,8 +267,9 @@ USAGE = f"""usage: sb3-npg zoo {{{",".join(COMMANDS)}}} [zoo flags]
 
 rl-baselines3-zoo with the algorithm npg (and the Simple*-v0 tasks). Every command takes the flags of
 `python -m rl_zoo3.<command>`; see `sb3-npg zoo <command> -h`. -conf takes a shipped config by its file name
-(npg_linear.yml, npg_rff.yml, trpo.yml, ppo.yml). Without a display, plot_train writes <-f>/<algo>/plot_train.png
-(or -o FILE), all_plots its figures beside its -o results, and plot_from_file the format its -o name asks for.
+(npg_linear.yml, npg_rff.yml, trpo.yml, ppo.yml; ars.yml and sac.yml for Hopper, HalfCheetah and Walker2d v5).
+Without a display, plot_train writes <-f>/<algo>/plot_train.png (or -o FILE), all_plots its figures beside its -o
+results, and plot_from_file the format its -o name asks for.
 
 example: sb3-npg zoo train --algo npg --env Hopper-v5 -conf npg_rff.yml -tb runs
 """

@@ -27,7 +27,7 @@ from sb3_npg.configs import (
     worker_layout,
 )
 
-SHIPPED = ["npg_linear.yml", "npg_rff.yml", "ppo.yml", "trpo.yml"]
+SHIPPED = ["ars.yml", "npg_linear.yml", "npg_rff.yml", "ppo.yml", "sac.yml", "trpo.yml"]
 
 
 def test_the_configs_are_package_data() -> None:
@@ -43,7 +43,7 @@ def test_the_configs_are_package_data() -> None:
 
 def test_unknown_config() -> None:
     for call in (config_file, read_config):
-        with pytest.raises(ValueError, match=r"ships no config 'npg\.yml': expected one of npg_linear\.yml"):
+        with pytest.raises(ValueError, match=r"ships no config 'npg\.yml': expected one of ars\.yml, npg_linear\.yml"):
             call("npg.yml")
 
 

@@ -1,6 +1,7 @@
 """
-The shipped rl-zoo configs: every env has an entry in every file (a task variant may take its task's), and every
-entry builds and trains. The ids come from :data:`simplepol_envs.TASKS`: a configuration added there needs no edit here.
+The shipped rl-zoo configs: every env has an entry in every file of :data:`FILES` (a task variant may take its
+task's), the files of :data:`PEER_FILES` hold the race on the clock's tasks, and every entry builds and trains. The
+ids come from :data:`simplepol_envs.TASKS`: a configuration added there needs no edit here.
 """
 
 import argparse
@@ -15,8 +16,8 @@ from typing import Any
 
 import gymnasium as gym
 import pytest
-from sb3_contrib import TRPO
-from stable_baselines3 import PPO
+from sb3_contrib import ARS, TRPO
+from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 import simplepol_envs
@@ -25,7 +26,10 @@ from sb3_npg.configs import config_file, entry_source, read_config
 from sb3_npg.zoo_patches import ExperimentManager
 
 FILES = {"npg_linear.yml": "npg", "npg_rff.yml": "npg", "trpo.yml": "trpo", "ppo.yml": "ppo"}
-MODEL_CLASSES = {"npg": NPG, "trpo": TRPO, "ppo": PPO}
+#: The files of the race on the clock's peers: their entries are those tasks' and no others.
+PEER_FILES = {"ars.yml": "ars", "sac.yml": "sac"}
+PEER_IDS = ["Hopper-v5", "HalfCheetah-v5", "Walker2d-v5"]
+MODEL_CLASSES = {"npg": NPG, "trpo": TRPO, "ppo": PPO, "ars": ARS, "sac": SAC}
 STOCK_IDS = ["Swimmer-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5"]
 
 
@@ -91,7 +95,12 @@ def test_a_task_variant_without_entries_takes_its_tasks_in_every_file(monkeypatc
     assert entry_problems({}, [variant])  # and the check does fail on a file without entries
 
 
-@pytest.mark.parametrize("name", FILES)
+@pytest.mark.parametrize("name", PEER_FILES)
+def test_a_peers_file_holds_the_race_tasks_and_no_default(name: str) -> None:
+    assert sorted(load(name)) == sorted(PEER_IDS)
+
+
+@pytest.mark.parametrize("name", [*FILES, *PEER_FILES])
 def test_files_start_with_their_provenance(name: str) -> None:
     text = config_file(name).read_text()
     header = text[: text.index("\n\n")]
@@ -140,6 +149,8 @@ def test_npg_entries_use_the_papers_settings(name: str) -> None:
 
 #: What each entry trains with here: its own hyperparameters with a tiny batch, two iterations of 16 steps.
 TINY = {"n_envs": 1, "n_steps": 16, "batch_size": 16}
+#: The same for the peers' algorithms, which have no n_steps: SAC learns after 16 random steps, ARS perturbs twice.
+PEER_TINY = {"sac": {"batch_size": 16, "learning_starts": 16}, "ars": {"n_delta": 2, "n_top": 1}}
 
 
 @dataclass
@@ -151,7 +162,7 @@ class Built:
     error: BaseException | None = None
 
 
-def build_and_train(algo: str, env_id: str, config: str, log_folder: Path) -> Built:
+def build_and_train(algo: str, env_id: str, config: str, log_folder: Path, tiny: dict[str, Any] = TINY) -> Built:
     """
     The zoo's experiment for one entry of a shipped config, with the :data:`TINY` batch, trained for two iterations.
 
@@ -159,6 +170,7 @@ def build_and_train(algo: str, env_id: str, config: str, log_folder: Path) -> Bu
     :param env_id: the env to train
     :param config: the shipped config's file name
     :param log_folder: where the zoo writes the run
+    :param tiny: the overrides that make it small
     :return: the trained model and the hyperparameters the zoo saved, or the error
     """
     manager = ExperimentManager(
@@ -168,7 +180,7 @@ def build_and_train(algo: str, env_id: str, config: str, log_folder: Path) -> Bu
         str(log_folder),
         n_timesteps=32,
         eval_freq=-1,
-        hyperparams=dict(TINY),
+        hyperparams=dict(tiny),
         verbose=0,
         device="cpu",
         config=str(config_file(config)),
@@ -216,3 +228,16 @@ def test_every_entry_builds_and_trains(built: tuple[str, dict[str, Built]], env_
         assert model.delta == entry["delta"]
         assert model.n_critic_updates == entry.get("n_critic_updates", DEFAULT_CRITIC_EPOCHS)
     assert model.num_timesteps == 32
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "env_id"), [(name, env_id) for name in PEER_FILES for env_id in PEER_IDS])
+def test_every_peers_entry_builds_and_trains(name: str, env_id: str, tmp_path: Path) -> None:
+    """As the race's runs train it: ``sb3-npg zoo train --algo ars -conf ars.yml``, rl-zoo's preprocessing."""
+    algo = PEER_FILES[name]
+    built = build_and_train(algo, env_id, name, tmp_path, PEER_TINY[algo])
+    if built.error is not None:
+        raise built.error
+    assert built.saved == {**load(name)[env_id], **PEER_TINY[algo]}
+    assert isinstance(built.model, MODEL_CLASSES[algo])
+    assert built.model.num_timesteps >= 32
