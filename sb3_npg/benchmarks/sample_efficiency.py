@@ -8,7 +8,9 @@ evaluation whose mean return reaches the threshold marks the run's figures. The 
 ``--after`` more steps to measure stability (the worst later evaluation, as a fraction of the threshold).
 Wall-clock is the training's own (``train_s``): the evaluations are the race's measurement, not part of either
 algorithm, and they cost the same per step for both (SB3 ``predict``, one PyTorch call per step), so counting them
-would hide the per-step cost of training that differs. The total elapsed time is kept too (``wall_s``).
+would hide the per-step cost of training that differs. The seconds of the evaluations are kept too (``eval_s``). The
+clock and its evaluations are the runner's (:mod:`sb3_npg.experiments.clock`): ``python -m sb3_npg.experiments run
+peers`` races NPG against ARS, TRPO, PPO and SAC on a budget of training seconds, resumable and in its report.
 The same steps and episodes figures, measured after training from the checkpoints, resumable and in the report, come
 from the runner's race evaluation (``python -m sb3_npg.experiments run table1 --steps 1000000 --save-freq 50000
 --only 'rff__HalfCheetah-v5__*'``); this script is for the training wall-clock, side by side.
@@ -39,20 +41,17 @@ import json  # noqa: E402
 import math  # noqa: E402
 import multiprocessing  # noqa: E402
 import statistics  # noqa: E402
-import time  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from pathlib import Path  # noqa: E402
 from tempfile import TemporaryDirectory  # noqa: E402
 from typing import Any  # noqa: E402
 
-import numpy as np  # noqa: E402
 import torch as th  # noqa: E402
-from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
-from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
-from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization  # noqa: E402
+from stable_baselines3.common.vec_env import VecEnv  # noqa: E402
 
 from sb3_npg.configs import config_file  # noqa: E402
+from sb3_npg.experiments.clock import ClockCallback  # noqa: E402
 from simplepol_envs.vocabulary import (  # noqa: E402
     add_deprecated_alias,
     finite_float,
@@ -62,12 +61,11 @@ from simplepol_envs.vocabulary import (  # noqa: E402
 )
 
 
-class ThresholdCallback(BaseCallback):
+class ThresholdCallback(ClockCallback):
     """
-    Count finished training episodes; every ``chunk`` steps evaluate the mean action; note when the threshold is
-    first reached and stop ``after`` steps later. Written here rather than SB3's ``EvalCallback`` with
-    ``StopTrainingOnRewardThreshold`` because the race needs the training episodes and wall-clock at each evaluation
-    and the evaluations after the threshold; the evaluation itself is SB3's ``evaluate_policy``.
+    The runner's training clock (:class:`~sb3_npg.experiments.clock.ClockCallback`: the mean action evaluated every
+    ``chunk`` steps, the clock paused meanwhile, the training episodes counted) that notes when the threshold is
+    first reached and stops ``after`` steps later.
 
     :param eval_env: evaluation env (its normalization statistics are synced from the training env)
     :param threshold: return to reach
@@ -80,38 +78,13 @@ class ThresholdCallback(BaseCallback):
     def __init__(
         self, eval_env: VecEnv, threshold: float, chunk: int, after: int, label: str, n_eval_episodes: int = 5
     ) -> None:
-        super().__init__()
-        self.label = label
-        self.eval_env, self.threshold, self.chunk, self.after = eval_env, threshold, chunk, after
-        self.n_eval_episodes = n_eval_episodes
-        self.episodes = 0
-        self.next_eval = chunk
+        super().__init__(eval_env=eval_env, eval_steps=chunk, n_eval_episodes=n_eval_episodes, label=label)
+        self.threshold, self.after = threshold, after
         self.reached: dict[str, float] | None = None
-        self.history: list[dict[str, float]] = []
-        self.start = time.perf_counter()
-        self.eval_s = 0.0  # seconds spent in the evaluations so far
 
-    def _on_step(self) -> bool:
-        self.episodes += int(np.sum(self.locals["dones"]))
-        if self.num_timesteps < self.next_eval:
-            return True
-        self.next_eval += self.chunk
-        eval_start = time.perf_counter()
-        train_s = eval_start - self.start - self.eval_s
-        sync_envs_normalization(self.training_env, self.eval_env)
-        mean_return, _ = evaluate_policy(self.model, self.eval_env, self.n_eval_episodes, deterministic=True)
-        self.eval_s += time.perf_counter() - eval_start
-        point = {
-            "steps": self.num_timesteps,
-            "episodes": self.episodes,
-            "train_s": train_s,
-            "wall_s": time.perf_counter() - self.start,
-            "return": float(mean_return),
-        }
-        self.history.append(point)
-        print(f"  {self.label}: " + " ".join(f"{key}={value:.0f}" for key, value in point.items()), flush=True)
-        if self.reached is None and mean_return >= self.threshold:
-            self.reached = point
+    def _on_evaluation(self, row: dict[str, float]) -> bool:
+        if self.reached is None and row["return_mean"] >= self.threshold:
+            self.reached = row
         return self.reached is None or self.num_timesteps < self.reached["steps"] + self.after
 
 
@@ -166,14 +139,14 @@ def run_one(entry: str, env_id: str, seed: int, options: dict[str, Any]) -> dict
         model.learn(options["max_steps"], callback=callback)
     history = callback.history
     reached = callback.reached
-    later = [point["return"] for point in history if reached is not None and point["steps"] > reached["steps"]]
+    later = [point["return_mean"] for point in history if reached is not None and point["steps"] > reached["steps"]]
     return {
         "entry": entry,
         "env": env_id,
         "seed": seed,
         "reached": reached,
         "worst_after": min(later) / options["threshold"] if later else None,
-        "final_return": history[-1]["return"] if history else None,
+        "final_return": history[-1]["return_mean"] if history else None,
         "history": history,
     }
 
@@ -272,7 +245,7 @@ def write_outputs(rows: list[dict[str, Any]], out: Path, table: str, threshold: 
         for axis, x in zip(axes, ("steps", "train_s"), strict=True):
             axis.plot(
                 points[x],
-                points["return"],
+                points["return_mean"],
                 color=color,
                 alpha=0.8,
                 label=entry if seed == curves["seed"].min() else None,

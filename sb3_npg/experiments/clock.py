@@ -119,7 +119,7 @@ class ClockCallback(BaseCallback):
         self.n_eval_episodes, self.eval_seed, self.label = n_eval_episodes, eval_seed, label
         self.run_dir = None if run_dir is None else Path(run_dir)
         self.save_freq = save_freq
-        self.history: list[dict[str, float]] = []
+        self.history: list[dict[str, Any]] = []
         self.stopped = False
         self._ticks: dict[str, Any] = {}
         self._offset = {"train_s": 0.0, "episodes": 0.0, "eval_s": 0.0}
@@ -175,7 +175,7 @@ class ClockCallback(BaseCallback):
         """:return: the training clock now: seconds since the training started, less the evaluations'"""
         return self._offset["train_s"] + time.perf_counter() - self._start - self._paused
 
-    def _episodes(self) -> float:
+    def _episodes(self) -> int:
         """
         Training episodes finished by this step, from the training envs' ``Monitor`` (envs step in lockstep; an
         algorithm that replays a collected batch step by step, as NPG, has its Monitors ahead of the step): the
@@ -184,7 +184,7 @@ class ClockCallback(BaseCallback):
         lengths = self.training_env.get_attr("episode_lengths")
         ends = [self._start_steps + np.cumsum(env_lengths) * len(lengths) for env_lengths in lengths]
         finished = sum(int(np.count_nonzero(env_ends <= self.num_timesteps)) for env_ends in ends)
-        return self._offset["episodes"] + finished
+        return int(self._offset["episodes"]) + finished
 
     def _tick(self) -> None:
         """Keep the clock at one of the zoo's checkpoints (``CheckpointCallback``'s rule, on the same step)."""
@@ -226,7 +226,7 @@ class ClockCallback(BaseCallback):
         self._paused += time.perf_counter() - start
         row = {
             "train_s": train_s,
-            "steps": float(self.num_timesteps),
+            "steps": int(self.num_timesteps),
             "episodes": self._episodes(),
             "return_mean": float(np.mean(returns)),
             "return_std": float(np.std(returns)),
