@@ -90,7 +90,9 @@ def test_every_experiment_builds_its_grid(name: str, tmp_path: Path) -> None:
     assert len({spec.run_id for spec in specs}) == len(specs)
     for spec in specs:
         entry = hyperparameters(spec.config, spec.env_id)
-        assert spec.n_timesteps == round(0.5 * float(entry["n_timesteps"]))
+        # A clocked experiment's runs train for its clock, its steps a cap.
+        steps = experiment.steps or round(0.5 * float(entry["n_timesteps"]))
+        assert spec.n_timesteps == steps
         command = spec.command(tmp_path)
         assert command[1:4] == ["-m", "sb3_npg.zoo", "train"]
         assert command[command.index("--algo") + 1] == spec.algo
@@ -272,10 +274,13 @@ def test_every_experiment_names_a_report(tmp_path: Path, monkeypatch: pytest.Mon
         "table1": REPORTS["table1"],
         "table2": REPORTS["table2"],
         **{name: REPORTS["finals"] for name in ("capacity", "cg", "robustness", "step_size", "gae")},
+        "peers": REPORTS["peers"],
     }
     # A report nobody wrote is named before any run is read.
     monkeypatch.setitem(EXPERIMENTS, "gae", dataclasses.replace(EXPERIMENTS["gae"], report="table9"))
-    with pytest.raises(ValueError, match="'gae' names the report 'table9': expected one of table1, table2, finals"):
+    with pytest.raises(
+        ValueError, match="'gae' names the report 'table9': expected one of table1, table2, finals, peers"
+    ):
         write_report("gae", tmp_path)
 
 

@@ -43,7 +43,7 @@ class BudgetSpent(KeyboardInterrupt):
     """
 
 
-def read_clock(path: str | Path) -> list[dict[str, float]]:
+def read_clock(path: str | Path) -> list[dict[str, Any]]:
     """
     :param path: a ``clock.csv``
     :return: its rows, numbers (none when the file is missing)
@@ -51,7 +51,9 @@ def read_clock(path: str | Path) -> list[dict[str, float]]:
     if not Path(path).is_file():
         return []
     with open(path, newline="") as file:
-        return [{key: float(value) for key, value in row.items()} for row in csv.DictReader(file)]
+        rows = list(csv.DictReader(file))
+    counts = ("steps", "episodes")
+    return [{key: int(float(value)) if key in counts else float(value) for key, value in row.items()} for row in rows]
 
 
 def clock_spent(run_dir: Path, budget_s: float, steps: int) -> bool:
@@ -65,7 +67,7 @@ def clock_spent(run_dir: Path, budget_s: float, steps: int) -> bool:
     return any(row["train_s"] >= budget_s and row["steps"] <= steps for row in read_clock(run_dir / CLOCK_FILE))
 
 
-def _write_rows(path: Path, rows: list[dict[str, float]]) -> None:
+def _write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
     with open(path, "w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=CLOCK_COLUMNS)
         writer.writeheader()
