@@ -30,12 +30,14 @@ from sb3_npg.experiments.resume import pending_evaluations, run_damage, run_stat
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def test_evaluations_hold_returns_robustness_getup_race_and_every_experiment_names_registered_ones() -> None:
-    assert list(EVALUATIONS) == ["returns", "robustness", "getup", "race"]
+def test_evaluations_hold_returns_robustness_getup_race_clock_and_every_experiment_names_registered_ones() -> None:
+    assert list(EVALUATIONS) == ["returns", "robustness", "getup", "race", "clock"]
     assert all(name == evaluation.name for name, evaluation in EVALUATIONS.items())
     assert EVALUATIONS["robustness"].files == ("robustness.csv",) and EVALUATIONS["returns"].files == ()
     for name, experiment in EXPERIMENTS.items():
-        assert experiment.evaluations[0] == "returns" and set(experiment.evaluations) <= set(EVALUATIONS), name
+        # A clocked experiment's runs are measured during their training (the clock evaluation reads it).
+        first = "clock" if experiment.clock_s is not None else "returns"
+        assert experiment.evaluations[0] == first and set(experiment.evaluations) <= set(EVALUATIONS), name
         for spec in build_grid(name, seeds=1):
             assert spec.evaluations == tuple(e for e in experiment.evaluations if EVALUATIONS[e].applies(spec.env_id))
     assert EXPERIMENTS["robustness"].evaluations == ("returns", "robustness", "getup")
@@ -44,7 +46,7 @@ def test_evaluations_hold_returns_robustness_getup_race_and_every_experiment_nam
     assert EXPERIMENTS["table1"].evaluations == EXPERIMENTS["table2"].evaluations == ("returns", "race")
     assert EVALUATIONS["race"].files == ("race.csv",)
     with pytest.raises(
-        ValueError, match="Unknown evaluation 'getup2': expected one of returns, robustness, getup, race"
+        ValueError, match="Unknown evaluation 'getup2': expected one of returns, robustness, getup, race, clock"
     ):
         get_evaluation("getup2")
 
