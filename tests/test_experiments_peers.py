@@ -8,19 +8,31 @@ a tiny budget.
 import csv
 import dataclasses
 import hashlib
+import json
+import subprocess
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 import pytest
+from runner_helpers import ROOT
 from stable_baselines3 import PPO
 
 from sb3_npg.experiments import EXPERIMENTS, build_grid, clock
 from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.clock import CLOCK_COLUMNS, ClockCallback, read_clock
-from sb3_npg.experiments.layout import CLOCK_CHECKPOINTS_FILE, CLOCK_FILE, ENV_STEPS_FILE, read_json_object
+from sb3_npg.experiments.layout import (
+    CLOCK_CHECKPOINTS_FILE,
+    CLOCK_FILE,
+    ENV_STEPS_FILE,
+    MARKER_FILE,
+    SPEC_FILE,
+    read_json_object,
+    write_json,
+)
 from sb3_npg.experiments.peers import peers_markdown, rank_key, worst_and_median
+from sb3_npg.experiments.resume import run_state
 from sb3_npg.experiments.spec import CLOCK_CALLBACK
 
 #: A fake evaluation takes this many seconds of the fake clock.
@@ -126,6 +138,7 @@ def test_a_continued_training_goes_on_from_the_clock_of_its_checkpoint(fake_cloc
     assert rows[1]["train_s"] > kept["train_s"] and rows[1]["episodes"] >= kept["episodes"]
     assert rows[1]["eval_s"] == pytest.approx(kept["eval_s"] + EVALUATION_S, abs=1)
     assert sorted(read_json_object(tmp_path / CLOCK_CHECKPOINTS_FILE), key=int) == ["64", "128", "192", "256"]
+    assert np.all(np.diff([row["eval_s"] for row in rows]) > 0)
 
 
 def _figures(seconds: float | None, best: float) -> dict[str, Any]:
@@ -193,3 +206,49 @@ def test_run_peers_races_on_a_tiny_clock_reports_and_skips_finished_runs(
     assert "| Hopper-v5 | npg_rff | " in markdown and "| Hopper-v5 | ppo | " in markdown
     assert "training clock per run: 3 s" in markdown
     assert (tmp_path / "report" / "peers_clock.png").is_file()
+
+
+@pytest.mark.slow
+def test_an_interrupted_run_continues_from_its_checkpoint_on_the_clock_it_had_there(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(EXPERIMENTS, "peers", dataclasses.replace(EXPERIMENTS["peers"], eval_steps=1500))
+    run = "npg_rff__Hopper-v5__seed0"
+    (spec,) = build_grid("peers", seeds=[0], only=[run], clock_s=4, extra_params={"n_steps": "1000"}, eval_episodes=2)
+    run_dir = spec.folder(tmp_path)
+    # The first part, stopped explicitly: the runner's command for this run with a 3000-step cap and a long clock
+    # exits after checkpoints at 1000, 2000 and 3000 steps, leaving the run unfinished.
+    run_dir.mkdir(parents=True)
+    write_json(run_dir / SPEC_FILE, spec.to_dict())
+    command = dataclasses.replace(spec, n_timesteps=3000, clock_s=1000.0).command(tmp_path, save_freq=1000)
+    trained = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert trained.returncode == 0, trained.stdout + trained.stderr
+    assert run_state(spec, tmp_path) == "incomplete"
+    ticks = read_json_object(run_dir / CLOCK_CHECKPOINTS_FILE)
+    assert sorted(ticks, key=int) == ["1000", "2000", "3000"]
+    first = read_clock(run_dir / CLOCK_FILE)
+    assert [row["steps"] for row in first] == [1500, 3000]
+
+    args = [
+        "peers",
+        "--seeds",
+        "0",
+        "--budget-s",
+        "4",
+        "--eval-episodes",
+        "2",
+        "--only",
+        run,
+        "-params",
+        "n_steps:1000",
+    ]
+    assert main(["run", *args, "--save-freq", "1000", "--out", str(tmp_path)]) == 0
+    assert json.loads((run_dir / MARKER_FILE).read_text())["continued_from"] == [3000]
+    assert "-i " in (run_dir / "train.from3000.log").read_text()
+    rows = read_clock(run_dir / CLOCK_FILE)
+    assert rows[:2] == first and rows[2]["steps"] > 3000
+    # The clock, the episodes and the evaluations' seconds go on from those of the checkpoint at 3000.
+    assert all(row["train_s"] > ticks["3000"]["train_s"] for row in rows[2:])
+    assert all(row["episodes"] >= ticks["3000"]["episodes"] for row in rows[2:])
+    assert np.all(np.diff([row["eval_s"] for row in rows]) > 0)
+    assert rows[-1]["train_s"] >= 4 and all(row["train_s"] < 4 for row in rows[2:-1])

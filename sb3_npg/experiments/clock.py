@@ -201,18 +201,19 @@ class ClockCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.stopped:
             raise BudgetSpent(f"the training went on after the clock stopped it at {self.history[-1]['train_s']:.0f} s")
-        if self.save_freq > 0 and self.n_calls % max(self.save_freq // self.training_env.num_envs, 1) == 0:
-            self._tick()
         train_s = self.train_s()
         spent = self.budget_s is not None and train_s >= self.budget_s
         due = (self.num_timesteps if self.eval_steps is not None else train_s) >= self._next
-        if not (due or spent):
-            return True
-        step = self.eval_steps if self.eval_steps is not None else self.eval_s
-        while self._next <= (self.num_timesteps if self.eval_steps is not None else train_s):
-            self._next += step
-        go_on = self._evaluate(train_s) and not spent
-        self.stopped = not go_on
+        go_on = True
+        if due or spent:
+            step = self.eval_steps if self.eval_steps is not None else self.eval_s
+            while self._next <= (self.num_timesteps if self.eval_steps is not None else train_s):
+                self._next += step
+            go_on = self._evaluate(train_s) and not spent
+            self.stopped = not go_on
+        # After the evaluation of this step, which a continuation from this step's checkpoint keeps.
+        if self.save_freq > 0 and self.n_calls % max(self.save_freq // self.training_env.num_envs, 1) == 0:
+            self._tick()
         return go_on
 
     def _evaluate(self, train_s: float) -> bool:
