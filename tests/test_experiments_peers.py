@@ -17,11 +17,12 @@ import numpy as np
 import pandas as pd
 import pytest
 from runner_helpers import ROOT
+from sb3_contrib import ARS
 from stable_baselines3 import PPO
 
 from sb3_npg.experiments import EXPERIMENTS, build_grid, clock
 from sb3_npg.experiments.__main__ import main
-from sb3_npg.experiments.clock import CLOCK_COLUMNS, ClockCallback, read_clock
+from sb3_npg.experiments.clock import CLOCK_COLUMNS, BudgetSpent, ClockCallback, read_clock
 from sb3_npg.experiments.layout import (
     CLOCK_CHECKPOINTS_FILE,
     CLOCK_FILE,
@@ -117,6 +118,18 @@ def test_the_clock_leaves_its_evaluations_out_and_stops_at_the_budget(fake_clock
     assert np.all(np.diff(train_s) > 0) and np.all(np.diff([row["episodes"] for row in rows]) >= 0)
     assert {row["return_mean"] for row in rows} == {2.0}
     assert rows[-1]["steps_per_s"] == pytest.approx(rows[-1]["steps"] / train_s[-1])
+
+
+def test_an_algorithm_that_ignores_the_stop_is_interrupted_at_its_next_step(
+    fake_clock: FakeClock, tmp_path: Path
+) -> None:
+    """sb3-contrib ARS goes on after ``on_step`` returns False: a ``KeyboardInterrupt``, after which the zoo saves."""
+    model = ARS("LinearPolicy", "Hopper-v5", n_delta=2, n_top=1, seed=0, device="cpu")
+    callback = ClockCallback(env_id="Hopper-v5", eval_steps=64, budget_s=1.0, run_dir=tmp_path)
+    with pytest.raises(BudgetSpent, match="the training went on after the clock stopped it at 1 s"):
+        model.learn(100_000, callback=callback)
+    rows = read_clock(tmp_path / CLOCK_FILE)
+    assert rows[-1]["train_s"] >= 1.0 and model.num_timesteps == rows[-1]["steps"] + 1
 
 
 def test_a_continued_training_goes_on_from_the_clock_of_its_checkpoint(fake_clock: FakeClock, tmp_path: Path) -> None:
