@@ -13,8 +13,10 @@ Modules, from the bottom layer up (each imports only from the layers below it):
 - :mod:`~sb3_npg.experiments.spec` (a run's :class:`RunSpec`, the algorithms, the configs' entries);
 - :mod:`~sb3_npg.experiments.context` (what an evaluation and a report section work on) and
   :mod:`~sb3_npg.experiments.formats` (markdown tables, figure panels);
-- :mod:`~sb3_npg.experiments.race` (the race evaluation), then :mod:`~sb3_npg.experiments.evaluations` (the
-  registry of evaluations: final returns, robustness, getting up, the race);
+- :mod:`~sb3_npg.experiments.race` (the race evaluation) and :mod:`~sb3_npg.experiments.clock` (the training
+  clock of a race), then :mod:`~sb3_npg.experiments.peers` (the race on the clock), then
+  :mod:`~sb3_npg.experiments.evaluations` (the registry of evaluations: final returns, robustness, getting up, the
+  race, the clock);
 - :mod:`~sb3_npg.experiments.grid` (what each experiment runs);
 - :mod:`~sb3_npg.experiments.resume` (the state of a run folder, the lock, continuing from a checkpoint);
 - :mod:`~sb3_npg.experiments.execution` (running a grid: local pool or Ray) and
