@@ -173,6 +173,11 @@ class ClockCallback(BaseCallback):
             self._next = (self._offset["train_s"] // self.eval_s + 1) * self.eval_s
         self._start, self._paused = time.perf_counter(), 0.0
 
+    def _on_training_end(self) -> None:
+        if self.env_id is not None and self.eval_env is not None:  # made here: closed here (the zoo ends it twice)
+            self.eval_env.close()
+            self.eval_env = None
+
     def train_s(self) -> float:
         """:return: the training clock now: seconds since the training started, less the evaluations'"""
         return self._offset["train_s"] + time.perf_counter() - self._start - self._paused

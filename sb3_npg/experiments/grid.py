@@ -198,7 +198,8 @@ EXPERIMENTS: dict[str, Experiment] = {
                 Variant("ars", "ars", "ars.yml", label="ARS"),
                 Variant("trpo", "trpo", "trpo.yml", label="TRPO"),
                 Variant("ppo", "ppo", "ppo.yml", label="PPO"),
-                Variant("sac", "sac", "sac.yml", label="SAC", eval_s=120.0),  # a few dozen steps per second
+                # Few steps per second: seconds of its clock between evaluations, not steps.
+                Variant("sac", "sac", "sac.yml", label="SAC", eval_s=120.0),
             ),
             evaluations=("clock",),
             report="peers",
