@@ -4,7 +4,8 @@ what it is read against: the algorithms the zoo trains (:func:`algorithm_class`)
 (:func:`hyperparameters`).
 
 Every run is one ``python -m sb3_npg.zoo train ...`` command (see :meth:`RunSpec.command`), with the shipped
-``zoo_configs/`` file and ``-params`` overrides only where the experiment varies a hyperparameter.
+``zoo_configs/`` file and ``-params`` overrides only where the experiment varies a hyperparameter; a clocked run's
+(``clock_s``) has the zoo's ``callback`` hyperparameter too, its training clock (:data:`CLOCK_CALLBACK`).
 """
 
 from __future__ import annotations
