@@ -16,6 +16,7 @@ from typing import Any
 
 import gymnasium as gym
 import pytest
+import torch
 from sb3_contrib import ARS, TRPO
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -174,6 +175,32 @@ def test_simplepol_entries_are_npgs_defaults(name: str, tmp_path: Path) -> None:
             zoo, own = getattr(built.model, parameter, None), getattr(literal, parameter, None)
             assert zoo == own, (env_id, parameter, zoo, own)
         literal.env.close()
+
+
+@pytest.mark.slow
+def test_the_zoo_and_the_literal_call_train_the_same_policy(tmp_path: Path) -> None:
+    """A seed's first iteration on the Diverse Hopper: the zoo's run of the shipped entry and ``NPG(...).learn``."""
+    manager = ExperimentManager(
+        argparse.Namespace(),
+        "npg",
+        "SimpleHopperDiverse-v0",
+        str(tmp_path),
+        n_timesteps=16384,
+        eval_freq=-1,
+        verbose=0,
+        config=str(config_file("npg_linear.yml")),
+        seed=3,
+        log_interval=-1,
+    )
+    with contextlib.redirect_stdout(io.StringIO()):
+        zoo, _ = manager.setup_experiment()
+        manager.learn(zoo)
+    literal = NPG("LinearPolicy", "SimpleHopperDiverse-v0", seed=3).learn(16384)
+    assert zoo.num_timesteps == literal.num_timesteps == 16384
+    zoo_parameters, literal_parameters = zoo.policy.state_dict(), literal.policy.state_dict()
+    assert list(zoo_parameters) == list(literal_parameters)
+    for name, value in zoo_parameters.items():
+        assert torch.equal(value, literal_parameters[name]), name
 
 
 #: What each entry trains with here: its own hyperparameters with a tiny batch, two iterations of 16 steps.
