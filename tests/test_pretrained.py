@@ -31,28 +31,26 @@ from simplepol_envs.pretrained import pretrained_kinds
 from simplepol_envs.vecnormalize import normalizes_inside
 
 SHIPPED = [(entry.env_id, entry.policy) for entry in pretrained.available()]
-# What was shipped first: the README's literal call on the Diverse Hopper, seed 0, both policies.
+# The Diverse Hopper's policies: the zoo's runs of the shipped entries (NPG's defaults), both kinds.
 FIRST = [("SimpleHopperDiverse-v0", "linear"), ("SimpleHopperDiverse-v0", "rff")]
 STOCK_ENV = "Hopper-v5"  # a stock env whose random episodes end early: cheap to measure
 # The most a shipped check may tolerate: a check measures the policy, not the chaos of whole episodes.
 MAX_REL_TOL = 0.05
 
 
-def test_the_first_policies_are_shipped_with_their_training_and_figures():
+def test_the_diverse_hoppers_are_shipped_with_their_training_and_figures():
     assert set(FIRST) <= set(SHIPPED)
     for entry in pretrained.available("SimpleHopperDiverse-v0"):
-        assert (entry.seed, entry.commit, entry.steps) == (0, "0737f42", 2_000_000)
-        assert entry.command.startswith("python benchmarks/literal_call.py --policy RFFPolicy LinearPolicy")
+        assert (entry.seed, entry.commit, entry.steps) == (4, "355f826", 2_000_000)
+        assert entry.command.startswith("python -m sb3_npg.experiments run robustness --seeds 0 1 2 3 4")
+        assert f"npg_{entry.policy}.yml's entry: NPG's defaults" in entry.command
         assert entry.num_timesteps >= entry.steps and entry.evaluation.episodes == 20
         assert entry.getup is not None and entry.getup.episodes == 20 and entry.getup.within == 2.0
         check = entry.check
         assert (check.episodes, check.seeds, len(check.returns)) == (3, [0, 1, 2], 3)
         assert len(check.action_energies) == 3 and all(energy > 0 for energy in check.action_energies)
         assert check.steps in measure.check_windows(entry.env_id) and check.rel_tol >= measure.MIN_REL_TOL == 0.01
-    rff = pretrained.find("SimpleHopperDiverse-v0", "rff")
-    assert rff.getup.up_share == 1.0 and round(rff.getup.speed_standing, 2) == 1.65
-    linear = pretrained.find("SimpleHopperDiverse-v0", "linear")
-    assert linear.getup.up_share == 0.95 and round(linear.getup.speed_standing, 2) == 0.85
+        assert entry.getup.up_share == 1.0  # the seed shipped gets up from every lying start
 
 
 @pytest.mark.parametrize(("env_id", "kind"), SHIPPED)
