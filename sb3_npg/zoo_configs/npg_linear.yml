@@ -54,17 +54,11 @@ Humanoid-v5:
   <<: *npg-large
   n_timesteps: !!float 8e7
 
-# === simplepol_envs (paper Section 4): NPG's own defaults, so that this file and `NPG("LinearPolicy", env_id)`
-# train the same policy (gamma 0.99, lambda 0.95, delta 0.1, 16384 samples, the policy's own observation
-# normalization). Each entry sets only the policy and the budget. See docs/results/one_answer.md.
-SimpleSwimmerDiverse-v0: &npg-simple-swimmer
-  policy: 'LinearPolicy'
-  n_timesteps: !!float 3e6
-SimpleSwimmerPeaked-v0:
-  <<: *npg-simple-swimmer
-
+# === simplepol_envs (paper Section 4): the Hopper and the Walker train with NPG's own defaults, so that this file
+# and `NPG("LinearPolicy", env_id)` train the same policy (gamma 0.99, lambda 0.95, delta 0.1, 16384 samples, the
+# policy's own observation normalization); their entries set only the policy and the budget.
 SimpleHopperDiverse-v0: &npg-simple-hopper
-  <<: *npg-simple-swimmer
+  policy: 'LinearPolicy'
   n_timesteps: !!float 2e6
 SimpleHopperPeaked-v0:
   <<: *npg-simple-hopper
@@ -72,15 +66,24 @@ SimpleHopperTerminate-v0:
   <<: *npg-simple-hopper
 
 SimpleWalkerDiverse-v0: &npg-simple-walker
-  <<: *npg-simple-swimmer
+  policy: 'LinearPolicy'
   n_timesteps: !!float 4e6
 SimpleWalkerPeaked-v0:
   <<: *npg-simple-walker
 SimpleWalkerTerminate-v0:
   <<: *npg-simple-walker
 
-SimpleAntDiverse-v0: &npg-simple-ant
+# The Swimmer and the Ant keep their measured entries: NPG's defaults left the Diverse swimmer flailing (gamma 0.99;
+# see docs/results/one_answer.md), and the Ant with the defaults is not measured yet.
+SimpleSwimmerDiverse-v0: &npg-simple-swimmer
+  <<: *npg-swimmer
+  n_steps: 16384
+  n_timesteps: !!float 3e6
+SimpleSwimmerPeaked-v0:
   <<: *npg-simple-swimmer
+
+SimpleAntDiverse-v0: &npg-simple-ant
+  <<: *npg-large
   n_timesteps: !!float 4e6
 SimpleAntPeaked-v0:
   <<: *npg-simple-ant

@@ -77,17 +77,11 @@ Ant-v5:
     include_cfrc_ext_in_observation: false
   policy_kwargs: "dict(n_features=1000, log_std_init=-2.5)"
 
-# === simplepol_envs (paper Section 4): NPG's own defaults, so that this file and `NPG("RFFPolicy", env_id)` train
-# the same policy (gamma 0.99, lambda 0.95, delta 0.1, 16384 samples, the policy's own observation normalization).
-# Each entry sets only the policy and the budget. See docs/results/one_answer.md.
-SimpleSwimmerDiverse-v0: &rff-simple-swimmer
-  policy: 'RFFPolicy'
-  n_timesteps: !!float 3e6
-SimpleSwimmerPeaked-v0:
-  <<: *rff-simple-swimmer
-
+# === simplepol_envs (paper Section 4): the Hopper and the Walker train with NPG's own defaults, so that this file
+# and `NPG("RFFPolicy", env_id)` train the same policy (gamma 0.99, lambda 0.95, delta 0.1, 16384 samples, the
+# policy's own observation normalization); their entries set only the policy and the budget.
 SimpleHopperDiverse-v0: &rff-simple-hopper
-  <<: *rff-simple-swimmer
+  policy: 'RFFPolicy'
   n_timesteps: !!float 2e6
 SimpleHopperPeaked-v0:
   <<: *rff-simple-hopper
@@ -95,15 +89,25 @@ SimpleHopperTerminate-v0:
   <<: *rff-simple-hopper
 
 SimpleWalkerDiverse-v0: &rff-simple-walker
-  <<: *rff-simple-swimmer
+  policy: 'RFFPolicy'
   n_timesteps: !!float 4e6
 SimpleWalkerPeaked-v0:
   <<: *rff-simple-walker
 SimpleWalkerTerminate-v0:
   <<: *rff-simple-walker
 
-SimpleAntDiverse-v0: &rff-simple-ant
+# The Swimmer and the Ant keep their measured entries: NPG's defaults left the Diverse swimmer flailing (gamma 0.99;
+# see docs/results/one_answer.md), and the Ant with the defaults is not measured yet.
+SimpleSwimmerDiverse-v0: &rff-simple-swimmer
+  <<: *rff-swimmer
+  n_steps: 16384
+  n_timesteps: !!float 3e6
+SimpleSwimmerPeaked-v0:
   <<: *rff-simple-swimmer
+
+SimpleAntDiverse-v0: &rff-simple-ant
+  <<: *rff-defaults
+  n_steps: 20000
   n_timesteps: !!float 4e6
 SimpleAntPeaked-v0:
   <<: *rff-simple-ant
