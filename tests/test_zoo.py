@@ -91,7 +91,9 @@ def test_train_writes_the_zoo_logs_folder(trained: dict[str, Path], name: str) -
     run = trained[name] / "logs" / algo / f"{env_id}_1"
     assert (run / f"{env_id}.zip").is_file()
     assert (run / env_id / "config.yml").is_file()
-    assert (run / env_id / "vecnormalize.pkl").is_file()
+    # NPG's Simple Hopper entry is NPG's defaults (the policy keeps its own statistics); the others use VecNormalize.
+    on_defaults = algo == "npg" and env_id == "SimpleHopperDiverse-v0"
+    assert (run / env_id / "vecnormalize.pkl").is_file() != on_defaults
     assert list(run.glob("*.monitor.csv"))
     tags = scalar_tags(trained[name] / "runs")
     assert "rollout/ep_rew_mean" in tags

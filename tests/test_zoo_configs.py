@@ -282,6 +282,9 @@ def test_every_entry_builds_and_trains(built: tuple[str, dict[str, Built]], env_
     algo = FILES[name]
     assert saved == {**entry, **TINY}
     assert isinstance(model, MODEL_CLASSES[algo])
+    # What the entry leaves out, the algorithm's own default gives (the Hopper's and the Walker's NPG entries).
+    defaults = {key: value.default for key, value in inspect.signature(MODEL_CLASSES[algo]).parameters.items()}
+    entry = {**defaults, **entry}
     assert (model.n_steps, model.env.num_envs, model.gamma) == (TINY["n_steps"], TINY["n_envs"], entry["gamma"])
     # An entry's env_kwargs (Ant-v5's observation without contact forces) make the env it trains on.
     made = simplepol_envs.make(env_id, **entry.get("env_kwargs", {}))
@@ -290,7 +293,7 @@ def test_every_entry_builds_and_trains(built: tuple[str, dict[str, Built]], env_
     if algo == "npg":
         assert isinstance(model.policy, RFFPolicy if entry["policy"] == "RFFPolicy" else LinearPolicy)
         assert model.delta == entry["delta"]
-        assert model.n_critic_updates == entry.get("n_critic_updates", DEFAULT_CRITIC_EPOCHS)
+        assert model.n_critic_updates == entry["n_critic_updates"]
     assert model.num_timesteps == 32
 
 
