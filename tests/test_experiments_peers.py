@@ -213,7 +213,8 @@ def test_run_peers_races_on_a_tiny_clock_reports_and_skips_finished_runs(
     assert main(["report", "peers", "--out", str(tmp_path)]) == 0
     table = pd.read_csv(tmp_path / "report" / "peers.csv")
     assert list(zip(table["env"], table["variant"], strict=True)) == [("Hopper-v5", "npg_rff"), ("Hopper-v5", "ppo")]
-    assert (table["seeds"] == 1).all() and (table["env_steps_per_s"] == speeds["Hopper-v5"]["steps_per_s"]).all()
+    assert (table["seeds"] == 1).all()  # the CSV keeps the env.step speed to its written precision
+    assert list(table["env_steps_per_s"]) == pytest.approx([speeds["Hopper-v5"]["steps_per_s"]] * 2, rel=1e-6)
     assert table["share"].tolist() == pytest.approx((table["steps_per_s"] / table["env_steps_per_s"]).tolist())
     markdown = (tmp_path / "report" / "peers.md").read_text()
     assert "| Hopper-v5 | npg_rff | " in markdown and "| Hopper-v5 | ppo | " in markdown

@@ -21,9 +21,9 @@ from typing import TYPE_CHECKING, Any
 import simplepol_envs
 from sb3_npg.experiments import paper
 from sb3_npg.experiments.context import Context, Run
-from sb3_npg.experiments.formats import finish_figure, label_panel, markdown_table, number
+from sb3_npg.experiments.formats import markdown_table, number
 from sb3_npg.experiments.layout import CLOCK_FILE, ENV_STEPS_FILE, read_json_object, write_json
-from sb3_npg.experiments.race import first_reaching, race_figures
+from sb3_npg.experiments.race import first_reaching, plot_curves, race_figures
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -280,22 +280,5 @@ def plot_clock(rows: pd.DataFrame, figures: pd.DataFrame) -> Figure:
     :param figures: its per-run figures (unused: the rows hold the thresholds)
     :return: the figure
     """
-    from matplotlib.figure import Figure
-
-    envs = list(dict.fromkeys(rows["env"])) if len(rows) else []
-    columns = max(1, min(3, len(envs)))
-    panels = max(1, math.ceil(len(envs) / columns))
-    figure = Figure(figsize=(4.5 * columns, 3.4 * panels))
-    axes = figure.subplots(panels, columns, squeeze=False)
-    variants = list(dict.fromkeys(rows["variant"])) if len(rows) else []
-    for axis, env in zip(axes.flat, envs, strict=False):
-        labelled = set()
-        in_env = rows[rows["env"] == env]
-        for (variant, _), curve in in_env.groupby(["variant", "seed"], sort=False):
-            label = None if variant in labelled else variant  # one legend entry per variant, not per seed
-            labelled.add(variant)
-            color = f"C{variants.index(variant)}"
-            axis.plot(curve["train_s"], curve["return_mean"], color=color, marker="o", markersize=2, label=label)
-        threshold = float(in_env["threshold"].iloc[0])
-        label_panel(axis, env, "training clock (s)", "mean-action return", threshold)
-    return finish_figure(figure, axes, len(envs))
+    thresholds = rows.groupby("env", sort=False)["threshold"].first().to_dict() if len(rows) else {}
+    return plot_curves(rows, "train_s", "training clock (s)", "mean-action return", thresholds, markersize=2)

@@ -296,6 +296,25 @@ def plot_race(rows: pd.DataFrame, summary: pd.DataFrame) -> Figure:
     :param summary: its summary (the thresholds)
     :return: the figure
     """
+    thresholds = dict(zip(summary["env"], summary["threshold"], strict=True)) if len(summary) else {}
+    return plot_curves(rows, "steps", "timesteps", "mean-action return at a checkpoint", thresholds)
+
+
+def plot_curves(
+    rows: pd.DataFrame, x: str, x_label: str, y_label: str, thresholds: dict[str, float], markersize: float = 3
+) -> Figure:
+    """
+    Learning curves of a race: ``return_mean`` against column ``x``, one panel per env, one line per seed (a color
+    per variant, one legend entry each), the env's threshold as a dashed line.
+
+    :param rows: one row per point, with ``env``, ``variant``, ``seed``, ``x`` and ``return_mean``
+    :param x: the column of the horizontal axis
+    :param x_label: its label
+    :param y_label: the vertical axis' label
+    :param thresholds: env -> the threshold drawn (an env missing: none)
+    :param markersize: the points' marker size
+    :return: the figure
+    """
     from matplotlib.figure import Figure
 
     envs = list(dict.fromkeys(rows["env"])) if len(rows) else []
@@ -310,13 +329,7 @@ def plot_race(rows: pd.DataFrame, summary: pd.DataFrame) -> Figure:
             label = None if variant in labelled else variant  # one legend entry per variant, not per seed
             labelled.add(variant)
             color = f"C{variants.index(variant)}"
-            axis.plot(curve["steps"], curve["return_mean"], color=color, marker="o", markersize=3, label=label)
-        threshold = summary.loc[summary["env"] == env, "threshold"]
-        label_panel(
-            axis,
-            env,
-            "timesteps",
-            "mean-action return at a checkpoint",
-            float(threshold.iloc[0]) if len(threshold) else None,
-        )
+            axis.plot(curve[x], curve["return_mean"], color=color, marker="o", markersize=markersize, label=label)
+        threshold = thresholds.get(env)
+        label_panel(axis, env, x_label, y_label, None if threshold is None else float(threshold))
     return finish_figure(figure, axes, len(envs))
