@@ -41,12 +41,12 @@ EVALUATION_S = 100.0
 
 
 class FakeClock:
-    """``time.perf_counter`` that advances by ``tick`` seconds at each call: the clock of a test, deterministic."""
+    """``time.process_time`` that advances by ``tick`` seconds at each call: the clock of a test, deterministic."""
 
     def __init__(self, tick: float = 0.01) -> None:
         self.now, self.tick = 0.0, tick
 
-    def perf_counter(self) -> float:
+    def process_time(self) -> float:
         self.now += self.tick
         return self.now
 

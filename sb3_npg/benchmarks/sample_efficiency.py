@@ -6,7 +6,8 @@ Protocol (the same for every algorithm): after every ``--chunk`` training steps 
 policy is evaluated for 5 episodes on an env with the training run's observation normalization; the first
 evaluation whose mean return reaches the threshold marks the run's figures. The run then goes on for
 ``--after`` more steps to measure stability (the worst later evaluation, as a fraction of the threshold).
-Wall-clock is the training's own (``train_s``): the evaluations are the race's measurement, not part of either
+Wall-clock is the training's own (``train_s``, its process's CPU time: one thread, so a quiet core's wall-clock,
+and steady when the machine is shared): the evaluations are the race's measurement, not part of either
 algorithm, and they cost the same per step for both (SB3 ``predict``, one PyTorch call per step), so counting them
 would hide the per-step cost of training that differs. The seconds of the evaluations are kept too (``eval_s``). The
 clock and its evaluations are the runner's (:mod:`sb3_npg.experiments.clock`): ``python -m sb3_npg.experiments run

@@ -4,6 +4,10 @@ evaluations, evaluates the mean action every so many env steps or seconds of tra
 an env with the training's observation statistics, frozen; the clock paused meanwhile) and stops the training once
 its clock passes a budget.
 
+The clock is the training process's CPU time (``time.process_time``): a run has one thread and its envs in its own
+process, so on a quiet core that is its wall-clock, and on a shared 2-core machine it leaves out the time other
+programs take (a run sampling in worker processes would need their time added: none of the races does).
+
 Written here rather than SB3's ``EvalCallback`` because a race needs the training seconds and episodes at each
 evaluation, the clock paused while it runs, and a budget of training seconds; the evaluation itself is SB3's.
 
@@ -171,7 +175,7 @@ class ClockCallback(BaseCallback):
             self._next = (self._start_steps // self.eval_steps + 1) * self.eval_steps
         else:
             self._next = (self._offset["train_s"] // self.eval_s + 1) * self.eval_s
-        self._start, self._paused = time.perf_counter(), 0.0
+        self._start, self._paused = time.process_time(), 0.0
 
     def _on_training_end(self) -> None:
         if self.env_id is not None and self.eval_env is not None:  # made here: closed here (the zoo ends it twice)
@@ -180,7 +184,7 @@ class ClockCallback(BaseCallback):
 
     def train_s(self) -> float:
         """:return: the training clock now: seconds since the training started, less the evaluations'"""
-        return self._offset["train_s"] + time.perf_counter() - self._start - self._paused
+        return self._offset["train_s"] + time.process_time() - self._start - self._paused
 
     def _episodes(self) -> int:
         """
@@ -223,7 +227,7 @@ class ClockCallback(BaseCallback):
 
     def _evaluate(self, train_s: float) -> bool:
         """Evaluate (the clock paused), keep the row; :return: whether to go on (:meth:`_on_evaluation`)"""
-        start = time.perf_counter()
+        start = time.process_time()
         assert self.eval_env is not None
         sync_envs_normalization(self.training_env, self.eval_env)
         if self.eval_seed is not None:
@@ -231,7 +235,7 @@ class ClockCallback(BaseCallback):
         returns, _ = evaluate_policy(
             self.model, self.eval_env, self.n_eval_episodes, deterministic=True, return_episode_rewards=True
         )
-        self._paused += time.perf_counter() - start
+        self._paused += time.process_time() - start
         row = {
             "train_s": train_s,
             "steps": int(self.num_timesteps),

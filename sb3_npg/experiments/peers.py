@@ -99,17 +99,17 @@ def measure_env_steps(env_id: str, steps: int = ENV_STEP_LOOP, seed: int = 0) ->
     :param steps: steps to time
     :param seed: the env's and the action space's seed
     :return: the steps per second of a plain gymnasium loop on it: ``env.step`` with random actions, a reset at each
-        episode's end
+        episode's end, per second of this process's CPU time (the races' clock, :mod:`~sb3_npg.experiments.clock`)
     """
     env = simplepol_envs.make(env_id)
     env.reset(seed=seed)
     env.action_space.seed(seed)
-    start = time.perf_counter()
+    start = time.process_time()
     for _ in range(steps):
         _, _, terminated, truncated, _ = env.step(env.action_space.sample())
         if terminated or truncated:
             env.reset()
-    elapsed = time.perf_counter() - start
+    elapsed = time.process_time() - start
     env.close()
     return steps / elapsed
 
