@@ -174,10 +174,10 @@ def test_the_table_says_not_within_the_budget_with_the_best_return() -> None:
     for name in ("worst", "median"):
         row |= {f"{name}_seed": 0, f"{name}_s": np.nan, f"{name}_steps": np.nan, f"{name}_episodes": np.nan}
         row |= {f"{name}_best": 2894.4}
-    row |= {"steps_per_s": 50.0, "env_steps_per_s": 10_000.0, "share": 0.005}
+    row |= {"steps_per_s": 50.0, "env_steps_per_s": 10_000.0, "share": 0.005, "beyond_us": 19_900.0}
     text = peers_markdown(pd.DataFrame([row]))
     assert "| Hopper-v5 | sac | 0/1 | seed 0: not within 20 min (best 2894) |" in text
-    assert "| n/a / n/a | n/a / n/a | 50 | 10000 | 0.005 |" in text
+    assert "| n/a / n/a | n/a / n/a | 50 | 10000 | 0.005 | 19900 |" in text
 
 
 def _digest(path: Path) -> str:
@@ -216,6 +216,8 @@ def test_run_peers_races_on_a_tiny_clock_reports_and_skips_finished_runs(
     assert (table["seeds"] == 1).all()  # the CSV keeps the env.step speed to its written precision
     assert list(table["env_steps_per_s"]) == pytest.approx([speeds["Hopper-v5"]["steps_per_s"]] * 2, rel=1e-6)
     assert table["share"].tolist() == pytest.approx((table["steps_per_s"] / table["env_steps_per_s"]).tolist())
+    beyond = 1e6 * (1 / table["steps_per_s"] - 1 / table["env_steps_per_s"])
+    assert table["beyond_us"].tolist() == pytest.approx(beyond.tolist())
     markdown = (tmp_path / "report" / "peers.md").read_text()
     assert "| Hopper-v5 | npg_rff | " in markdown and "| Hopper-v5 | ppo | " in markdown
     assert "training clock per run: 3 s" in markdown

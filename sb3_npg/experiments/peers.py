@@ -187,7 +187,8 @@ def peers_table(runs: Sequence[Run]) -> pd.DataFrame:
     :return: per env and variant: ``seeds``, ``reached``, the worst and the median run by :func:`rank_key`
         (``worst_*``, ``median_*``: its seed, seconds, steps and episodes to the threshold, best return),
         ``budget_s``, ``steps_per_s`` (the median over seeds), ``env_steps_per_s`` (the plain ``env.step`` loop of
-        ``env_steps.json``, NaN when not measured) and ``share`` (their ratio)
+        ``env_steps.json``, NaN when not measured), ``share`` (their ratio) and ``beyond_us`` (the microseconds a
+        training step takes beyond a plain ``env.step``)
     """
     import numpy as np
     import pandas as pd
@@ -213,6 +214,7 @@ def peers_table(runs: Sequence[Run]) -> pd.DataFrame:
         env_speed = float(speeds.get(env, {}).get("steps_per_s", math.nan))
         budget = max(row["budget_s"] for row in seeds.values())
         cell |= {"budget_s": budget, "steps_per_s": speed, "env_steps_per_s": env_speed, "share": speed / env_speed}
+        cell["beyond_us"] = 1e6 * (1 / speed - 1 / env_speed)  # what a step costs beyond the simulator's own
         summary.append(cell)
     return pd.DataFrame(summary)
 
@@ -241,6 +243,7 @@ def peers_markdown(table: pd.DataFrame, experiment: Any = None) -> str:
                 "steps/s": number(row["steps_per_s"]),
                 "env.step steps/s": number(row["env_steps_per_s"]) or "n/a",
                 "share of env.step": number(row["share"], 3) or "n/a",
+                "beyond env.step (µs/step)": number(row["beyond_us"]) or "n/a",
             }
         )
     return markdown_table(pd.DataFrame(rows))

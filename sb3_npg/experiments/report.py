@@ -71,13 +71,15 @@ REPORTS: dict[str, Report] = {
     ),
     "peers": Report(
         "## The race on the clock: time to the paper's threshold, the same seconds of training per run\n\n"
-        "Each run trains for the same seconds of training clock, one thread, its evaluations (mean actions, "
-        "`--eval-episodes` episodes, frozen observation statistics) outside the clock. Runs are ranked by the time "
-        "to the threshold; a run that does not reach it within the budget ranks behind every run that does, and "
-        "among those the best return within the budget decides. `worst seed` and `median` are the last and the "
-        "middle run of that ranking (their steps and training episodes to the threshold beside); `steps/s`: the "
-        "median over seeds of the steps per second of training clock; `env.step steps/s`: a plain gymnasium loop "
-        "with random actions on the task, measured when `run` started; `share of env.step`: their ratio.",
+        "Each run trains for the same seconds of training clock (its process's CPU time, one thread), its "
+        "evaluations (mean actions, `--eval-episodes` episodes, frozen observation statistics) outside the clock. "
+        "Runs are ranked by the time to the threshold; a run that does not reach it within the budget ranks behind"
+        " every run that does, and among those the best return within the budget decides. `worst seed` and "
+        "`median` are the last and the middle run of that ranking (their steps and training episodes to the "
+        "threshold beside); `steps/s`: the median over seeds of the steps per second of training clock; `env.step "
+        "steps/s`: a plain gymnasium loop with random actions on the task, measured when `run` started, on the "
+        "same clock; `share of env.step`: their ratio; `beyond env.step`: what a training step costs beyond the "
+        "simulator's own step (collection, updates, logging).",
         peers_table,
         peers_markdown,
     ),
