@@ -3,21 +3,21 @@ The sample-efficiency race: env steps, episodes and wall-clock until the mean-ac
 threshold, for NPG (linear, RFF) and sb3-contrib TRPO, each with its shipped ``zoo_configs/`` entry, side by side.
 
 Protocol (the same for every algorithm): after every ``--chunk`` training steps the deterministic (mean-action)
-policy is evaluated for 5 episodes on an env with the training run's observation normalization; the first
-evaluation whose mean return reaches the threshold marks the run's figures. The run then goes on for
-``--after`` more steps to measure stability (the worst later evaluation, as a fraction of the threshold).
-Wall-clock is the training's own (``train_s``, its process's CPU time: one thread, so a quiet core's wall-clock,
-and steady when the machine is shared): the evaluations are the race's measurement, not part of either
+policy is evaluated for 5 episodes on an env with the training run's observation normalization; the first evaluation
+whose mean return reaches the threshold marks the run's figures. The run then goes on for ``--after`` more steps to
+measure stability (the worst later evaluation, as a fraction of the threshold). Wall-clock is the training's own
+(``train_s``, its process's CPU time: one thread, so a quiet core's wall-clock; other programs' time is left out,
+though sharing the cores still slows its steps): the evaluations are the race's measurement, not part of either
 algorithm, and they cost the same per step for both (SB3 ``predict``, one PyTorch call per step), so counting them
 would hide the per-step cost of training that differs. The seconds of the evaluations are kept too (``eval_s``). The
 clock and its evaluations are the runner's (:mod:`sb3_npg.experiments.clock`): ``python -m sb3_npg.experiments run
-peers`` races NPG against ARS, TRPO, PPO and SAC on a budget of training seconds, resumable and in its report.
-The same steps and episodes figures, measured after training from the checkpoints, resumable and in the report, come
+peers`` races NPG against ARS, TRPO, PPO and SAC on a budget of training seconds, resumable and in its report. The
+same steps and episodes figures, measured after training from the checkpoints, resumable and in the report, come
 from the runner's race evaluation (``python -m sb3_npg.experiments run table1 --steps 1000000 --save-freq 50000
---only 'rff__HalfCheetah-v5__*'``); this script is for the training wall-clock, side by side.
-Hyperparameters are read and preprocessed by rl_zoo3's own ``ExperimentManager`` from the config file, so a race
-entry trains exactly what ``sb3-npg-zoo train --algo A --env E -conf zoo_configs/F.yml`` trains. Runs go
-``--parallel-runs`` at a time in separate processes, one torch thread each.
+--only 'rff__HalfCheetah-v5__*'``); this script is for the training wall-clock, side by side. Hyperparameters are
+read and preprocessed by rl_zoo3's own ``ExperimentManager`` from the config file, so a race entry trains exactly
+what ``sb3-npg-zoo train --algo A --env E -conf zoo_configs/F.yml`` trains. Runs go ``--parallel-runs`` at a time in
+separate processes, one torch thread each.
 
     sb3-npg bench sample_efficiency --env Hopper-v5 --threshold 3120 --seeds 0 1 2 \\
         --entries npg_linear npg_rff trpo --steps 1000000 --out results/race/Hopper-v5

@@ -6,7 +6,8 @@ its clock passes a budget.
 
 The clock is the training process's CPU time (``time.process_time``): a run has one thread and its envs in its own
 process, so on a quiet core that is its wall-clock, and on a shared 2-core machine it leaves out the time other
-programs take (a run sampling in worker processes would need their time added: none of the races does).
+programs take, though sharing the cores still slows each step: a race wants a quiet machine all the same (a run
+sampling in worker processes would need their time added: none of the races does).
 
 Written here rather than SB3's ``EvalCallback`` because a race needs the training seconds and episodes at each
 evaluation, the clock paused while it runs, and a budget of training seconds; the evaluation itself is SB3's.
