@@ -20,7 +20,7 @@ from runner_helpers import ROOT
 from sb3_contrib import ARS
 from stable_baselines3 import PPO
 
-from sb3_npg.experiments import EXPERIMENTS, build_grid, clock
+from sb3_npg.experiments import EXPERIMENTS, build_grid, clock, peers
 from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.clock import CLOCK_COLUMNS, BudgetSpent, ClockCallback, read_clock
 from sb3_npg.experiments.layout import (
@@ -32,7 +32,7 @@ from sb3_npg.experiments.layout import (
     read_json_object,
     write_json,
 )
-from sb3_npg.experiments.peers import peers_markdown, rank_key, worst_and_median
+from sb3_npg.experiments.peers import peers_markdown, rank_key, record_env_steps, worst_and_median
 from sb3_npg.experiments.resume import run_state
 from sb3_npg.experiments.spec import CLOCK_CALLBACK
 
@@ -178,6 +178,24 @@ def test_the_table_says_not_within_the_budget_with_the_best_return() -> None:
     text = peers_markdown(pd.DataFrame([row]))
     assert "| Hopper-v5 | sac | 0/1 | seed 0: not within 20 min (best 2894) |" in text
     assert "| n/a / n/a | n/a / n/a | 50 | 10000 | 0.005 | 19900 |" in text
+
+
+def test_each_start_adds_its_env_step_measurement_and_the_figure_is_their_median(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "peers" / ENV_STEPS_FILE
+    path.parent.mkdir()
+    # As a file written before the measurements were kept: one measurement of the task, none of the list.
+    write_json(path, {"Hopper-v5": {"steps_per_s": 9000.0, "host": "old", "measured": "2026-01-01T00:00:00+00:00"}})
+    speeds = iter([5000.0, 8000.0])
+    monkeypatch.setattr(peers, "measure_env_steps", lambda env_id: next(speeds))
+    specs = [spec for spec in build_grid("peers", seeds=(0,)) if spec.env_id == "Hopper-v5"][:2]
+    record_env_steps(specs, tmp_path)  # two runs of one task: one measurement
+    record_env_steps(specs, tmp_path)  # a resumed race measures again
+    hopper = read_json_object(path)["Hopper-v5"]
+    assert [entry["steps_per_s"] for entry in hopper["measurements"]] == [9000.0, 5000.0, 8000.0]
+    assert hopper["measurements"][0]["host"] == "old"  # nothing measured before is lost
+    assert hopper["steps_per_s"] == 8000.0  # the median of the three
 
 
 def _digest(path: Path) -> str:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import platform
+import statistics
 import time
 from collections.abc import Sequence
 from datetime import UTC, datetime
@@ -116,8 +117,10 @@ def measure_env_steps(env_id: str, steps: int = ENV_STEP_LOOP, seed: int = 0) ->
 
 def record_env_steps(specs: Sequence[RunSpec], out: str | Path) -> None:
     """
-    Measure :func:`measure_env_steps` on each task of ``specs`` and keep it in their runs folder's
-    ``env_steps.json`` (task -> ``steps_per_s``, ``host``, ``measured``), beside the other tasks' measurements.
+    Measure :func:`measure_env_steps` on each task of ``specs`` and add it to their runs folder's ``env_steps.json``
+    (task -> ``steps_per_s``: the median of its ``measurements``, each with ``steps_per_s``, ``host``,
+    ``measured``), beside the other tasks' measurements. Every start of ``run`` measures again and keeps the
+    earlier measurements: a resumed race runs under other conditions, and none is lost.
 
     :param specs: the runs about to train
     :param out: the results folder
@@ -128,12 +131,17 @@ def record_env_steps(specs: Sequence[RunSpec], out: str | Path) -> None:
     measured = read_json_object(path) or {}
     for env_id in dict.fromkeys(spec.env_id for spec in specs):
         speed = measure_env_steps(env_id)
-        measured[env_id] = {
-            "steps_per_s": speed,
-            "host": platform.node(),
-            "measured": datetime.now(UTC).isoformat(timespec="seconds"),
-        }
-        print(f"{env_id}: a plain env.step loop runs {speed:.0f} steps/s", flush=True)
+        earlier = measured.get(env_id) or {}
+        # A file written before the measurements were kept holds one measurement in place of the list.
+        history = list(earlier.get("measurements", [earlier] if earlier else []))
+        host, now = platform.node(), datetime.now(UTC).isoformat(timespec="seconds")
+        history.append({"steps_per_s": speed, "host": host, "measured": now})
+        median = statistics.median(float(entry["steps_per_s"]) for entry in history)
+        measured[env_id] = {"steps_per_s": median, "measurements": history}
+        print(
+            f"{env_id}: a plain env.step loop runs {speed:.0f} steps/s (median of {len(history)} starts: {median:.0f})",
+            flush=True,
+        )
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json(path, measured)
 
@@ -187,7 +195,7 @@ def peers_table(runs: Sequence[Run]) -> pd.DataFrame:
     :return: per env and variant: ``seeds``, ``reached``, the worst and the median run by :func:`rank_key`
         (``worst_*``, ``median_*``: its seed, seconds, steps and episodes to the threshold, best return),
         ``budget_s``, ``steps_per_s`` (the median over seeds), ``env_steps_per_s`` (the plain ``env.step`` loop of
-        ``env_steps.json``, NaN when not measured), ``share`` (their ratio) and ``beyond_us`` (the microseconds a
+        ``env_steps.json``, the median of its measurements, NaN when not measured), ``share`` (their ratio) and ``beyond_us`` (the microseconds a
         training step takes beyond a plain ``env.step``)
     """
     import numpy as np
