@@ -37,6 +37,24 @@ def _mujoco_warning(message: str) -> None:
 
 mujoco.set_mju_user_warning(_mujoco_warning)
 
+#: Where :func:`pytest_configure` points SB3's logger.
+SB3_LOGDIR = pytest.StashKey[str]()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """
+    SB3's logger, given no folder (a model trained without ``tensorboard_log``), makes an empty folder in the temp
+    dir at every ``learn()``; the suite's (its subprocesses' too) go to one folder, SB3's ``SB3_LOGDIR``, removed at
+    the end (:func:`pytest_unconfigure`).
+    """
+    config.stash[SB3_LOGDIR] = os.environ["SB3_LOGDIR"] = tempfile.mkdtemp(prefix="sb3-npg-tests-sb3-logger-")
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    """Remove the folder of :func:`pytest_configure`."""
+    shutil.rmtree(config.stash[SB3_LOGDIR], ignore_errors=True)
+
+
 #: The scopes of fixtures that a process builds once and its tests then share.
 SHARED_SCOPES = ("session", "package", "module", "class")
 
