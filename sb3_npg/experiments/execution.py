@@ -65,10 +65,6 @@ _live_lock = threading.Lock()
 _stopping = threading.Event()
 
 
-class RunInterrupted(Exception):
-    """The runner was interrupted while this run was in progress."""
-
-
 class Stopped(KeyboardInterrupt):
     """
     A stop signal reached the runner.

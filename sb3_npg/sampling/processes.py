@@ -73,11 +73,6 @@ class ProcessSampler(Sampler):
                 "must be importable"
             ) from error
 
-    @property
-    def pids(self) -> list[int | None]:
-        """The workers' process ids."""
-        return [process.pid for process in self.processes]
-
     def _submit(self, request: SampleRequest) -> None:
         for index, connection in enumerate(self.connections):
             try:
