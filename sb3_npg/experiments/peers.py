@@ -195,8 +195,8 @@ def peers_table(runs: Sequence[Run]) -> pd.DataFrame:
     :return: per env and variant: ``seeds``, ``reached``, the worst and the median run by :func:`rank_key`
         (``worst_*``, ``median_*``: its seed, seconds, steps and episodes to the threshold, best return),
         ``budget_s``, ``steps_per_s`` (the median over seeds), ``env_steps_per_s`` (the plain ``env.step`` loop of
-        ``env_steps.json``, the median of its measurements, NaN when not measured), ``share`` (their ratio) and ``beyond_us`` (the microseconds a
-        training step takes beyond a plain ``env.step``)
+        ``env_steps.json``, the median of its measurements, NaN when not measured), ``share`` (their ratio) and
+        ``beyond_us`` (the microseconds a training step takes beyond a plain ``env.step``)
     """
     import numpy as np
     import pandas as pd
