@@ -77,9 +77,9 @@ REPORTS: dict[str, Report] = {
         " every run that does, and among those the best return within the budget decides. `worst seed` and "
         "`median` are the last and the middle run of that ranking (their steps and training episodes to the "
         "threshold beside); `steps/s`: the median over seeds of the steps per second of training clock; `env.step "
-        "steps/s`: a plain gymnasium loop with random actions on the task, measured when `run` started, on the "
-        "same clock; `share of env.step`: their ratio; `beyond env.step`: what a training step costs beyond the "
-        "simulator's own step (collection, updates, logging).",
+        "steps/s`: a plain gymnasium loop with random actions on the task, the median of its measurements at each "
+        "start of `run`, on the same clock; `share of env.step`: their ratio; `beyond env.step`: what a training "
+        "step costs beyond the simulator's own step (collection, updates, logging).",
         peers_table,
         peers_markdown,
     ),
