@@ -188,7 +188,7 @@ def test_each_start_adds_its_env_step_measurement_and_the_figure_is_their_median
     # As a file written before the measurements were kept: one measurement of the task, none of the list.
     write_json(path, {"Hopper-v5": {"steps_per_s": 9000.0, "host": "old", "measured": "2026-01-01T00:00:00+00:00"}})
     speeds = iter([5000.0, 8000.0])
-    monkeypatch.setattr(peers, "measure_env_steps", lambda env_id: next(speeds))
+    monkeypatch.setattr(peers, "measure_env_steps", lambda env_id, steps: next(speeds))
     specs = [spec for spec in build_grid("peers", seeds=(0,)) if spec.env_id == "Hopper-v5"][:2]
     record_env_steps(specs, tmp_path)  # two runs of one task: one measurement
     record_env_steps(specs, tmp_path)  # a resumed race measures again
@@ -207,6 +207,7 @@ def test_run_peers_races_on_a_tiny_clock_reports_and_skips_finished_runs(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.setitem(EXPERIMENTS, "peers", dataclasses.replace(EXPERIMENTS["peers"], eval_steps=1000))
+    monkeypatch.setattr(peers, "ENV_STEP_LOOP", 2000)  # the env.step loop, short
     runs = ("npg_rff__Hopper-v5__seed0", "ppo__Hopper-v5__seed0")
     args = ["peers", "--seeds", "0", "--budget-s", "3", "--eval-episodes", "2", "--only", *runs, "--out", str(tmp_path)]
     assert main(["run", *args, "--parallel-runs", "2"]) == 0
@@ -247,6 +248,7 @@ def test_an_interrupted_run_continues_from_its_checkpoint_on_the_clock_it_had_th
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setitem(EXPERIMENTS, "peers", dataclasses.replace(EXPERIMENTS["peers"], eval_steps=1500))
+    monkeypatch.setattr(peers, "ENV_STEP_LOOP", 2000)  # the env.step loop, short
     run = "npg_rff__Hopper-v5__seed0"
     (spec,) = build_grid("peers", seeds=[0], only=[run], clock_s=4, extra_params={"n_steps": "1000"}, eval_episodes=2)
     run_dir = spec.folder(tmp_path)

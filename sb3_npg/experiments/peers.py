@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from sb3_npg.experiments.spec import RunSpec
 
 #: Steps of the plain ``env.step`` loop (random actions) that :func:`measure_env_steps` times.
-ENV_STEP_LOOP = 20_000
+ENV_STEP_LOOP = 100_000
 
 
 def clock_figures(curve: pd.DataFrame, threshold: float) -> dict[str, Any]:
@@ -130,7 +130,7 @@ def record_env_steps(specs: Sequence[RunSpec], out: str | Path) -> None:
     path = Path(out) / specs[0].experiment / ENV_STEPS_FILE
     measured = read_json_object(path) or {}
     for env_id in dict.fromkeys(spec.env_id for spec in specs):
-        speed = measure_env_steps(env_id)
+        speed = measure_env_steps(env_id, ENV_STEP_LOOP)
         earlier = measured.get(env_id) or {}
         # A file written before the measurements were kept holds one measurement in place of the list.
         history = list(earlier.get("measurements", [earlier] if earlier else []))
