@@ -136,7 +136,7 @@ def test_npg_entries_use_the_papers_settings(name: str) -> None:
     """The stock tasks: the paper's step and horizons, except where an entry's comment says what was measured."""
     for env_id, entry in load(name).items():
         if env_id in ON_DEFAULTS:
-            continue  # NPG's defaults: test_the_hopper_and_walker_entries_are_npgs_defaults
+            continue  # NPG's defaults: test_the_hopper_walker_and_ant_entries_are_npgs_defaults
         assert entry["delta"] == MEASURED_DELTAS.get((name, env_id), 0.05), env_id
         # the swimmer's reward arrives slowly: gamma 0.995 stalled, 0.9999 reached the threshold (see the file)
         papers = (0.9999 if "Swimmer" in env_id else 0.995, 0.97)
@@ -152,22 +152,22 @@ def test_npg_entries_use_the_papers_settings(name: str) -> None:
             assert 4_000 <= samples <= 20_000, env_id
 
 
-#: The paper's tasks whose entries are NPG's defaults. The Swimmer's and the Ant's keep the paper's settings: with the
-#: defaults the Diverse swimmer did not swim, and the Ant with them is not measured (the files' comments say so).
-ON_DEFAULTS = [env_id for env_id in SIMPLE_IDS if "Hopper" in env_id or "Walker" in env_id]
+#: The paper's tasks whose entries are NPG's defaults. The Swimmer's keep the paper's settings and the stock Swimmer's
+#: discount: with the defaults the Diverse swimmer did not swim (the files' comments say so).
+ON_DEFAULTS = [env_id for env_id in SIMPLE_IDS if "Swimmer" not in env_id]
 
 
 @pytest.mark.parametrize("name", ["npg_linear.yml", "npg_rff.yml"])
-def test_the_hopper_and_walker_entries_are_npgs_defaults(name: str, tmp_path: Path) -> None:
+def test_the_hopper_walker_and_ant_entries_are_npgs_defaults(name: str, tmp_path: Path) -> None:
     """
-    The Diverse, Peaked and Terminate Hopper and Walker train with NPG's own defaults: the zoo's entry and
+    The Diverse, Peaked and Terminate Hopper, Walker and Ant train with NPG's own defaults: the zoo's entry and
     ``NPG(policy, env_id)`` build the same algorithm (every hyperparameter, the policy's keyword arguments, the
     observation normalization) and differ only in the budget, which ``learn`` takes.
     """
     policy = {"npg_linear.yml": "LinearPolicy", "npg_rff.yml": "RFFPolicy"}[name]
     how_it_runs = {"policy", "env", "tensorboard_log", "verbose", "seed", "device", "_init_setup_model"}
     names = [parameter for parameter in inspect.signature(NPG).parameters if parameter not in how_it_runs]
-    assert len(ON_DEFAULTS) == 6
+    assert len(ON_DEFAULTS) == 9
     for env_id in ON_DEFAULTS:
         entry = load(name)[env_id]
         assert set(entry) == {"policy", "n_timesteps"}, env_id  # no normalize: the policy normalizes its own

@@ -8,7 +8,7 @@
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), as rl-zoo does for MuJoCo and as
 #   ARS found essential for linear policies; the policy then sees standardized observations.
 # - n_envs * n_steps: 4096 samples per iteration (measured on Hopper and Swimmer), 20k for Walker2d, Ant and Humanoid
-#   (not measured), 16384 for the Simple*-v0 tasks except the Ant (measured).
+#   (not measured), 16384 for the Simple*-v0 tasks (measured).
 # - n_timesteps: the paper's Table 2 episodes-to-threshold for the linear policy times 1000 steps, rounded up, except
 #   Hopper-v5 and Swimmer-v5 (1M, measured) and the Simple*-v0 tasks (measured budgets; the paper gives none).
 #
@@ -54,9 +54,9 @@ Humanoid-v5:
   <<: *npg-large
   n_timesteps: !!float 8e7
 
-# === simplepol_envs (paper Section 4): the Hopper and the Walker train with NPG's own defaults, so that this file
-# and `NPG("LinearPolicy", env_id)` train the same policy (gamma 0.99, lambda 0.95, delta 0.1, 16384 samples, the
-# policy's own observation normalization); their entries set only the policy and the budget.
+# === simplepol_envs (paper Section 4): the Hopper, the Walker and the Ant train with NPG's own defaults, so that
+# this file and `NPG("LinearPolicy", env_id)` train the same policy (gamma 0.99, lambda 0.95, delta 0.1, 16384
+# samples, the policy's own observation normalization); their entries set only the policy and the budget.
 SimpleHopperDiverse-v0: &npg-simple-hopper
   policy: 'LinearPolicy'
   n_timesteps: !!float 2e6
@@ -73,19 +73,19 @@ SimpleWalkerPeaked-v0:
 SimpleWalkerTerminate-v0:
   <<: *npg-simple-walker
 
-# The Swimmer and the Ant keep their measured entries: NPG's defaults left the Diverse swimmer flailing (gamma 0.99;
-# see docs/results/one_answer.md), and the Ant with the defaults is not measured yet.
+SimpleAntDiverse-v0: &npg-simple-ant
+  policy: 'LinearPolicy'
+  n_timesteps: !!float 4e6
+SimpleAntPeaked-v0:
+  <<: *npg-simple-ant
+SimpleAntTerminate-v0:
+  <<: *npg-simple-ant
+
+# The Swimmer keeps its measured entry: NPG's defaults left the Diverse swimmer flailing (gamma 0.99; see
+# docs/results/one_answer.md).
 SimpleSwimmerDiverse-v0: &npg-simple-swimmer
   <<: *npg-swimmer
   n_steps: 16384
   n_timesteps: !!float 3e6
 SimpleSwimmerPeaked-v0:
   <<: *npg-simple-swimmer
-
-SimpleAntDiverse-v0: &npg-simple-ant
-  <<: *npg-large
-  n_timesteps: !!float 4e6
-SimpleAntPeaked-v0:
-  <<: *npg-simple-ant
-SimpleAntTerminate-v0:
-  <<: *npg-simple-ant

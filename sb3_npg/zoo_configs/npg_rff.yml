@@ -77,9 +77,9 @@ Ant-v5:
     include_cfrc_ext_in_observation: false
   policy_kwargs: "dict(n_features=1000, log_std_init=-2.5)"
 
-# === simplepol_envs (paper Section 4): the Hopper and the Walker train with NPG's own defaults, so that this file
-# and `NPG("RFFPolicy", env_id)` train the same policy (gamma 0.99, lambda 0.95, delta 0.1, 16384 samples, the
-# policy's own observation normalization); their entries set only the policy and the budget.
+# === simplepol_envs (paper Section 4): the Hopper, the Walker and the Ant train with NPG's own defaults, so that
+# this file and `NPG("RFFPolicy", env_id)` train the same policy (gamma 0.99, lambda 0.95, delta 0.1, 16384 samples,
+# the policy's own observation normalization); their entries set only the policy and the budget.
 SimpleHopperDiverse-v0: &rff-simple-hopper
   policy: 'RFFPolicy'
   n_timesteps: !!float 2e6
@@ -96,20 +96,19 @@ SimpleWalkerPeaked-v0:
 SimpleWalkerTerminate-v0:
   <<: *rff-simple-walker
 
-# The Swimmer and the Ant keep their measured entries: NPG's defaults left the Diverse swimmer flailing (gamma 0.99;
-# see docs/results/one_answer.md), and the Ant with the defaults is not measured yet.
+SimpleAntDiverse-v0: &rff-simple-ant
+  policy: 'RFFPolicy'
+  n_timesteps: !!float 4e6
+SimpleAntPeaked-v0:
+  <<: *rff-simple-ant
+SimpleAntTerminate-v0:
+  <<: *rff-simple-ant
+
+# The Swimmer keeps its measured entry: NPG's defaults left the Diverse swimmer flailing (gamma 0.99; see
+# docs/results/one_answer.md).
 SimpleSwimmerDiverse-v0: &rff-simple-swimmer
   <<: *rff-swimmer
   n_steps: 16384
   n_timesteps: !!float 3e6
 SimpleSwimmerPeaked-v0:
   <<: *rff-simple-swimmer
-
-SimpleAntDiverse-v0: &rff-simple-ant
-  <<: *rff-defaults
-  n_steps: 20000
-  n_timesteps: !!float 4e6
-SimpleAntPeaked-v0:
-  <<: *rff-simple-ant
-SimpleAntTerminate-v0:
-  <<: *rff-simple-ant
