@@ -143,7 +143,8 @@ def test_non_finite_observation_below_vec_normalize_stops_with_a_clear_error() -
     # Inside the env, below VecNormalize, a NaN observation poisons the running statistics: NPG cannot repair that.
     env = VecNormalize(DummyVecEnv([lambda: InjectFault(gym.make(PENDULUM), "observation")]))
     model = NPG("LinearPolicy", env, n_steps=512, seed=0)
-    with pytest.raises(ValueError, match="VecNormalize's running statistics are non-finite"):
+    stopped = pytest.raises(ValueError, match="VecNormalize's running statistics are non-finite")
+    with pytest.warns(RuntimeWarning, match="dropped a batch with non-finite data in observations"), stopped:
         model.learn(4 * 512)
     assert model.num_timesteps == 512  # stopped at the next rollout
 

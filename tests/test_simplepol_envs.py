@@ -38,6 +38,8 @@ def test_registered_ids():
         assert gym.spec(env_id).max_episode_steps == 1000
 
 
+# MuJoCo's observations are unbounded by design; the checker warns of every infinite bound.
+@pytest.mark.filterwarnings("ignore:.*A Box observation space (minimum|maximum) value is -?infinity")
 @pytest.mark.parametrize("env_id", sorted(EXPECTED_IDS))
 def test_check_env(env_id):
     env = gym.make(env_id)
