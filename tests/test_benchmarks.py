@@ -1,7 +1,7 @@
 """The benchmarks' command lines (``sb3-npg bench NAME``, ``python benchmarks/NAME.py``): usage errors, old names."""
 
 import importlib
-import subprocess
+import runpy
 import sys
 from pathlib import Path
 
@@ -66,13 +66,13 @@ def test_bench_old_option_names_still_parse_with_one_deprecation_line(
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
-def test_bench_scripts_in_benchmarks_are_the_same_programs(name: str) -> None:
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / f"{name}.py"), "--help"],
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=120,
-    )
-    assert result.stdout.startswith(f"usage: sb3-npg bench {name} ")
+def test_bench_scripts_in_benchmarks_are_the_same_programs(
+    name: str, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    script = ROOT / "benchmarks" / f"{name}.py"
+    monkeypatch.setattr(sys, "argv", [str(script), "--help"])
+    with pytest.raises(SystemExit) as stopped:
+        runpy.run_path(str(script), run_name="__main__")
+    assert stopped.value.code == 0
+    assert capsys.readouterr().out.startswith(f"usage: sb3-npg bench {name} ")
     assert importlib.import_module(COMMANDS[name].module).main

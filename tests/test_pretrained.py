@@ -73,19 +73,34 @@ def test_every_shipped_zip_is_the_one_measured_and_acts_on_raw_observations(env_
     assert (entry.turn is not None) == measure.has_turn(env_id)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(("env_id", "kind"), SHIPPED)
-def test_every_shipped_policy_loads_in_a_fresh_process_and_scores_its_check(env_id, kind, tmp_path):
+@pytest.fixture(scope="module")
+def checks_measured_in_a_fresh_process(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list]:
+    """Every shipped policy's check figures, measured by one fresh process outside the checkout (one process for
+    all: a process per policy spent most of its time importing torch and MuJoCo)."""
     script = (
         "import json, torch\n"
         "torch.set_num_threads(1)\n"
         "import sb3_npg.pretrained as pretrained\n"
-        f"print(json.dumps(pretrained.measure_check({env_id!r}, {kind!r})))\n"
+        f"shipped = {SHIPPED!r}\n"
+        "print(json.dumps({f'{env_id} {kind}': pretrained.measure_check(env_id, kind) for env_id, kind in shipped}))\n"
     )
     result = subprocess.run(
-        [sys.executable, "-c", script], cwd=tmp_path, check=True, capture_output=True, text=True, timeout=600
+        [sys.executable, "-c", script],
+        cwd=tmp_path_factory.mktemp("fresh"),
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
-    measured = catalog.CheckFigures(*json.loads(result.stdout.splitlines()[-1]))
+    return json.loads(result.stdout.splitlines()[-1])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("env_id", "kind"), SHIPPED)
+def test_every_shipped_policy_loads_in_a_fresh_process_and_scores_its_check(
+    env_id: str, kind: str, checks_measured_in_a_fresh_process: dict[str, list]
+) -> None:
+    measured = catalog.CheckFigures(*checks_measured_in_a_fresh_process[f"{env_id} {kind}"])
     check = pretrained.find(env_id, kind).check
     assert check.accepts(measured), (measured, check)
 
