@@ -1,6 +1,7 @@
 """
-Shared by the experiment-runner tests: the tiny table1 grid, the CLI in a subprocess, and trainings that block until
-they are signalled, so that a test interrupts a run at a moment it knows (no sleep racing a subprocess).
+Shared by the experiment-runner tests: the tiny table1 grid, the CLI in a subprocess, a run's TensorBoard scalars,
+and trainings that block until they are signalled, so that a test interrupts a run at a moment it knows (no sleep
+racing a subprocess).
 """
 
 import os
@@ -8,6 +9,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
 
 ROOT = Path(__file__).resolve().parent.parent
 # 1e-4 of the configs' budgets with 1000-step iterations: one or two iterations per run.
@@ -78,3 +81,11 @@ def is_alive(pid: int) -> bool:
             return file.read().rsplit(")", 1)[1].split()[0] != "Z"
     except FileNotFoundError:
         return False
+
+
+def scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
+    """All scalars of a run, read with tensorboard's EventAccumulator independently of the report."""
+    (folder,) = {path.parent for path in (run_dir / "tb").glob("*/*/events.out.tfevents.*")}
+    accumulator = EventAccumulator(str(folder), size_guidance={SCALARS: 0})
+    accumulator.Reload()
+    return {tag: [(e.step, e.value) for e in accumulator.Scalars(tag)] for tag in accumulator.Tags()[SCALARS]}
