@@ -119,9 +119,13 @@ MEASURED_HORIZONS = {("npg_rff.yml", "Ant-v5"): (0.99, 0.95), ("npg_rff.yml", "H
 #: its batch (see its comment).
 MEASURED_BATCHES = {("npg_rff.yml", "Humanoid-v5"): 1250}
 
-#: The one entry with a step larger than the paper's 0.05: the RFF Humanoid's worst seed rose with it (see its
-#: comment).
-MEASURED_DELTAS = {("npg_rff.yml", "Humanoid-v5"): 0.1}
+#: The entries with a step larger than the paper's 0.05: the RFF Humanoid's, Ant's and HalfCheetah's worst seeds
+#: rose with it (see their comments).
+MEASURED_DELTAS = {
+    ("npg_rff.yml", "Humanoid-v5"): 0.1,
+    ("npg_rff.yml", "Ant-v5"): 0.1,
+    ("npg_rff.yml", "HalfCheetah-v5"): 0.2,
+}
 
 #: NPG's value-fit epochs per iteration, which an entry without ``n_critic_updates`` trains with.
 DEFAULT_CRITIC_EPOCHS = inspect.signature(NPG).parameters["n_critic_updates"].default

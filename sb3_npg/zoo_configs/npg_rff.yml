@@ -40,11 +40,13 @@ Swimmer-v5: &rff-swimmer
   n_timesteps: !!float 1e6
   gamma: 0.9999
 
-# log-std -1: at 0 the exploration noise's control cost outweighed what a random gait earns.
-# See docs/results/halfcheetah_1m.md.
+# log-std -1: at 0 the exploration noise's control cost outweighed what a random gait earns. delta 0.2: the best of
+# three candidates by the worst of ten seeds at 1M steps. See docs/results/halfcheetah_1m.md and
+# docs/results/ten_seeds.md.
 HalfCheetah-v5:
   <<: *rff-defaults
   n_timesteps: !!float 6e6
+  delta: 0.2
   policy_kwargs: "dict(n_features=500, log_std_init=-1.0)"
 
 # 20 value-fit epochs per iteration (TRPO's in rl-zoo): they raised the worst of 5 seeds at 1M steps.
@@ -65,14 +67,15 @@ Humanoid-v5:
   delta: 0.1
   policy_kwargs: "dict(n_features=500, log_std_init=-1.9)"
 
-# gamma 0.99 / lambda 0.95, 10k samples, log-std -2.5, 1000 features, no contact forces observed: each measured.
-# See docs/results/tianshou.md.
+# gamma 0.99 / lambda 0.95, 10k samples, log-std -2.5, 1000 features, no contact forces observed, delta 0.1: each
+# measured. See docs/results/tianshou.md and docs/results/ten_seeds.md.
 Ant-v5:
   <<: *rff-defaults
   n_timesteps: !!float 3e7
   n_steps: 10000
   gamma: 0.99
   gae_lambda: 0.95
+  delta: 0.1
   env_kwargs:
     include_cfrc_ext_in_observation: false
   policy_kwargs: "dict(n_features=1000, log_std_init=-2.5)"
