@@ -41,8 +41,8 @@ Swimmer-v5: &rff-swimmer
   gamma: 0.9999
 
 # log-std -1: at 0 the exploration noise's control cost outweighed what a random gait earns. delta 0.2: the best of
-# three candidates by the worst of ten seeds at 1M steps. See docs/results/halfcheetah_1m.md and
-# docs/results/ten_seeds.md.
+# three candidates screened on the two worst seeds, then run on ten, all to 1M steps (the full budget is untested
+# with it). See docs/results/halfcheetah_1m.md and docs/results/ten_seeds.md.
 HalfCheetah-v5:
   <<: *rff-defaults
   n_timesteps: !!float 6e6
