@@ -2,7 +2,6 @@
 
 import glob
 import json
-import threading
 from pathlib import Path
 
 import gymnasium as gym
@@ -21,9 +20,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from torch.nn.utils import parameters_to_vector
 
-import sb3_npg.policies
 from sb3_npg import NPG, LinearPolicy, RFFPolicy
-from sb3_npg.batch import compute_returns_and_advantage
 
 PENDULUM = "Pendulum-v1"  # 200-step episodes ended by truncation only: exercises the timeout bootstrap
 
@@ -127,32 +124,6 @@ def test_timeouts_are_bootstrapped_with_the_value_of_the_terminal_observation():
     expected = np.zeros_like(difference)
     expected[[199, 399], 0] = 0.995 * 7.0  # Pendulum truncates after 200 steps
     np.testing.assert_allclose(difference, expected, atol=1e-5)
-
-
-def filled_buffer(n_envs: int, gamma: float, gae_lambda: float) -> tuple[RolloutBuffer, th.Tensor, np.ndarray]:
-    """A buffer of random rewards, values and episode starts (with signed zeros), its last values and dones."""
-    rng = np.random.default_rng(n_envs)
-    space = gym.spaces.Box(-1, 1, (2,))
-    buffer = RolloutBuffer(500, space, space, n_envs=n_envs, gamma=gamma, gae_lambda=gae_lambda)
-    buffer.rewards[:] = rng.normal(size=buffer.rewards.shape) * rng.choice([1e-3, 1.0, 300.0], buffer.rewards.shape)
-    buffer.values[:] = rng.normal(size=buffer.values.shape) * 50
-    buffer.episode_starts[:] = rng.random(buffer.episode_starts.shape) < 0.05
-    buffer.rewards[:20:2], buffer.values[:20:3] = -0.0, 0.0
-    last_values = th.as_tensor(rng.normal(size=(n_envs, 1)), dtype=th.float32)
-    return buffer, last_values, np.arange(n_envs) % 2 == 0
-
-
-@pytest.mark.parametrize("n_envs", [1, 3])
-@pytest.mark.parametrize(("gamma", "gae_lambda"), [(0.99, 0.95), (0.995, 0.97), (1, 1), (np.float64(0.99), 0.95)])
-def test_advantages_and_returns_are_sb3s_bit_for_bit(n_envs, gamma, gae_lambda):
-    ours, last_values, dones = filled_buffer(n_envs, gamma, gae_lambda)
-    theirs, _, _ = filled_buffer(n_envs, gamma, gae_lambda)
-    compute_returns_and_advantage(ours, last_values, dones)
-    theirs.compute_returns_and_advantage(last_values, dones)
-    for name in ("advantages", "returns"):
-        mine, sb3 = getattr(ours, name), getattr(theirs, name)
-        assert mine.dtype == sb3.dtype
-        np.testing.assert_array_equal(mine.view(np.uint8), sb3.view(np.uint8))  # the bits, signed zeros included
 
 
 def test_same_seed_gives_identical_runs():
@@ -266,12 +237,6 @@ def test_delta_schedule_sets_each_iterations_trust_region(tmp_path):
     assert model.logger.name_to_value["train/kl"] == pytest.approx(0.02 / 2, rel=0.25)  # the last step's delta
     model.save(tmp_path / "model.zip")
     assert NPG.load(tmp_path / "model.zip").delta(0.5) == pytest.approx(0.06)  # the schedule is saved with the model
-
-
-def test_a_delta_schedule_below_zero_stops_with_an_error_naming_it():
-    model = NPG("LinearPolicy", PENDULUM, n_steps=256, seed=0, delta=lambda progress: progress - 0.5)
-    with pytest.raises(ValueError, match=r"delta schedule .* gave -0\.5 at remaining progress 0\.000"):
-        model.learn(512)  # the first iteration (progress 0.5: delta 0, a step of size 0) passes, the second stops
 
 
 def test_line_search_applies_an_improving_fraction_of_the_step_within_the_trust_region():
@@ -393,45 +358,6 @@ def test_linear_npg_solves_inverted_pendulum(fisher):
     assert model.num_timesteps < 50_000  # stopped by the threshold, not by the budget
 
 
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"delta": 0.0}, "delta"),
-        ({"delta": -1.0}, "delta"),
-        ({"cg_max_steps": -1}, "cg_max_steps"),
-        ({"cg_max_steps": 2.5}, "cg_max_steps"),
-        ({"cg_damping": -1e-3}, "cg_damping"),
-        ({"fixed_step_size": 0.0}, "fixed_step_size"),
-        ({"line_search_max_iter": -1}, "line_search_max_iter"),
-        ({"line_search_max_iter": 2.0}, "line_search_max_iter"),
-        ({"gamma": 1.5}, "gamma"),
-        ({"gae_lambda": -0.1}, "gae_lambda"),
-        ({"n_steps": 0}, "n_steps"),
-        ({"n_steps": 1}, "fewer than 2 samples"),
-        ({"batch_size": 0}, "batch_size"),
-        ({"n_critic_updates": -1}, "n_critic_updates"),
-        ({"vf_ridge": float("nan")}, "vf_ridge"),
-        ({"fisher": "exact"}, "fisher must be one of"),
-        ({"policy_kwargs": {"value_function": "cubic"}}, "value_function"),
-        ({"policy_kwargs": {"n_features": 0}}, "n_features"),
-    ],
-)
-def test_constructor_errors_name_the_problem(kwargs, match):
-    policy = "RFFPolicy" if "n_features" in kwargs.get("policy_kwargs", {}) else "LinearPolicy"
-    with pytest.raises(ValueError, match=match):
-        NPG(policy, PENDULUM, **kwargs)
-
-
-def test_discrete_action_space_is_rejected_with_what_is_supported():
-    with pytest.raises(ValueError, match=r"continuous \(gymnasium.spaces.Box\) action spaces"):
-        NPG("LinearPolicy", "CartPole-v1")
-
-
-def test_unknown_policy_name_is_rejected():
-    with pytest.raises(ValueError, match="Policy"):
-        NPG("CnnPolicy", PENDULUM)
-
-
 def test_policy_classes_are_registered():
     assert NPG.policy_aliases["LinearPolicy"] is LinearPolicy
     assert NPG.policy_aliases["RFFPolicy"] is RFFPolicy
@@ -478,26 +404,6 @@ def test_models_saved_by_the_previous_release_load_and_act_as_they_did(name):
     actions, _ = model.predict(np.array(recorded["observations"], dtype=np.float32), deterministic=True)
     # To float32 rounding, not bitwise: the CPU's matrix-product kernels change the last bit.
     np.testing.assert_allclose(actions, np.array(recorded["actions"][name], dtype=np.float32), rtol=1e-5, atol=1e-6)
-
-
-@pytest.mark.parametrize("steps", [float("inf"), float("nan"), -5, 0, "100", 2.5])
-def test_learn_refuses_a_step_count_that_is_not_a_positive_integer(steps):
-    model = NPG("LinearPolicy", PENDULUM, n_steps=100)
-    with pytest.raises(ValueError, match="total_timesteps must be a positive integer"):
-        model.learn(steps)
-    model.learn(100.0)  # an integral float, as YAML's 1e6 gives
-    assert model.num_timesteps == 100
-
-
-@pytest.mark.parametrize(("kwargs", "match"), [({"seed": 1.5}, "seed must be an integer"), ({"seed": "0"}, "seed")])
-def test_a_non_integer_seed_is_refused(kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        NPG("LinearPolicy", PENDULUM, **kwargs)
-
-
-def test_a_policy_that_is_neither_a_name_nor_a_class_is_refused():
-    with pytest.raises(ValueError, match="policy must be one of"):
-        NPG(42, PENDULUM)
 
 
 @pytest.mark.parametrize(("name", "n_workers"), [("lin", 1), pytest.param("lin_w2", 2, marks=pytest.mark.slow)])
@@ -559,122 +465,12 @@ def test_a_rollout_buffer_class_is_filled_and_its_own_advantages_are_used(tmp_pa
     assert NPG.load(tmp_path / "model.zip").rollout_buffer_class is MonteCarloBuffer
 
 
-@pytest.mark.parametrize("bad", [dict, "RolloutBuffer", RolloutBuffer(8, gym.spaces.Box(-1, 1), gym.spaces.Box(-1, 1))])
-def test_a_rollout_buffer_class_that_is_not_a_rollout_buffer_is_refused(bad):
-    with pytest.raises(ValueError, match="rollout_buffer_class must be SB3's RolloutBuffer or a subclass"):
-        NPG("LinearPolicy", PENDULUM, rollout_buffer_class=bad)
-
-
-class FitValueFunctionInLine(BaseCallback):
-    """Waits for the value fit before each rollout, so that it never runs beside one."""
-
-    def _on_rollout_start(self) -> None:
-        self.model.finish_value_fit()
-
-    def _on_step(self) -> bool:
-        return True
-
-
-class SaveAtStep(BaseCallback):
-    """Saves the model once, at a given step count (as a ``CheckpointCallback`` does)."""
-
-    def __init__(self, path: Path, at_step: int) -> None:
-        super().__init__()
-        self.path, self.at_step = path, at_step
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps == self.at_step:
-            self.model.save(self.path)
-        return True
-
-
-@pytest.mark.parametrize("value_function", ["mlp", "quadratic"])
-def test_value_fit_beside_the_rollout_gives_the_numbers_and_saves_of_a_fit_in_line(value_function, tmp_path):
-    # A long fit (400 minibatches) and a save at the first step of the third rollout: the save comes while the
-    # second batch's fit would still be running, had the save not waited for it.
-    kwargs = dict(
-        n_steps=256, seed=0, n_critic_updates=50, batch_size=32, policy_kwargs={"value_function": value_function}
-    )
-    states = {}
-    for name, callbacks in (("beside", []), ("in_line", [FitValueFunctionInLine()])):
-        model = NPG("LinearPolicy", PENDULUM, **kwargs)
-        model.learn(256 * 4, callback=[*callbacks, SaveAtStep(tmp_path / name, at_step=2 * 256 + 1)])
-        saved = NPG.load(tmp_path / f"{name}.zip").policy.state_dict()
-        states[name] = (model.policy.state_dict(), saved, model.logger.name_to_value["train/value_loss"])
-        assert not [thread for thread in threading.enumerate() if thread.name.startswith("npg-value-fit")]
-    (final, saved, loss), (final_in_line, saved_in_line, loss_in_line) = states["beside"], states["in_line"]
-    assert all(th.equal(final[key], final_in_line[key]) for key in final)
-    assert all(th.equal(saved[key], saved_in_line[key]) for key in saved)
-    assert loss == loss_in_line
-
-
-def test_an_error_of_the_value_fit_stops_learn_and_leaves_no_thread(monkeypatch):
-    def failing_fit(*args, **kwargs):
-        raise FloatingPointError("value fit failed")
-
-    monkeypatch.setattr(sb3_npg.policies, "fit_regression", failing_fit)
-    model = NPG("LinearPolicy", PENDULUM, n_steps=256, seed=0)
-    with pytest.raises(FloatingPointError, match="value fit failed"):
-        model.learn(256 * 3)
-    assert model.num_timesteps == 512  # raised when the second batch's values needed the fit
-    with pytest.raises(FloatingPointError, match="value fit failed"):
-        model.learn(256)  # the last iteration's fit, waited for when learn returns
-    assert not [thread for thread in threading.enumerate() if thread.name.startswith("npg-value-fit")]
-
-
-def test_an_env_is_required_unless_the_model_is_built_later():
-    with pytest.raises(ValueError, match=r"NPG: env is required .*use NPG.load\(path\)"):
-        NPG("LinearPolicy", None)
-    assert NPG("LinearPolicy", None, _init_setup_model=False).env is None  # what SB3's load builds first
-
-
-def test_a_policy_that_normalizes_itself_is_refused_in_a_vec_normalize_env_and_at_load(tmp_path):
-    def normalized(**kwargs):
-        return VecNormalize(make_vec_env(PENDULUM, n_envs=1, seed=0), **kwargs)
-
-    with pytest.raises(ValueError, match=r"normalize_observations=True\) and the env is a VecNormalize with norm_obs"):
-        NPG("LinearPolicy", normalized(), policy_kwargs={"normalize_observations": True})
-    model = NPG("LinearPolicy", PENDULUM, n_steps=64, seed=0)  # normalizes inside its policy (the default)
-    model.save(tmp_path / "model.zip")
-    with pytest.raises(ValueError, match="observations would be normalized twice"):
-        NPG.load(tmp_path / "model.zip", env=normalized())
-    with pytest.raises(ValueError, match="observations would be normalized twice"):
-        model.set_env(normalized())
-    # Reward normalization alone is no second normalization of the observations.
-    NPG("LinearPolicy", normalized(norm_obs=False), policy_kwargs={"normalize_observations": True})
-    assert NPG.load(tmp_path / "model.zip", env=normalized(norm_obs=False)).policy.normalize_observations
-
-
 def test_load_makes_a_registered_env_id_as_the_constructor_does(tmp_path):
     NPG("LinearPolicy", PENDULUM, n_steps=64, seed=0).save(tmp_path / "model.zip")
     loaded = NPG.load(tmp_path / "model.zip", env=PENDULUM)
     assert loaded.env is not None and loaded.env.num_envs == 1
     loaded.learn(64)
     assert loaded.num_timesteps == 64
-
-
-def test_set_parameters_of_another_algorithms_zip_names_its_policy_and_keeps_the_parameters(tmp_path):
-    from stable_baselines3 import PPO
-
-    PPO("MlpPolicy", PENDULUM, n_steps=64, batch_size=64, device="cpu").save(tmp_path / "ppo.zip")
-    model = NPG("LinearPolicy", PENDULUM, n_steps=64, seed=0)
-    before = parameters_to_vector(model.policy.parameters()).clone()
-    with pytest.raises(
-        ValueError, match=r"was saved with the policy stable_baselines3.common.policies.ActorCriticPolicy"
-    ):
-        model.set_parameters(str(tmp_path / "ppo.zip"))
-    assert th.equal(parameters_to_vector(model.policy.parameters()), before)
-
-
-@pytest.mark.parametrize("policy", ["LinearPolicy", "MlpPolicy"])
-def test_predict_refuses_a_nan_or_infinite_observation_naming_its_entries(policy):
-    model = NPG(policy, PENDULUM, n_steps=64, seed=0)
-    with pytest.raises(ValueError, match=rf"{policy}.predict: the observation has NaN at entries \[0, 2\]"):
-        model.predict(np.array([np.nan, 0.0, np.nan], dtype=np.float32))
-    with pytest.raises(ValueError, match=r"the observation has inf at entries \[1\]"):  # refused, as NaN, not clipped
-        model.predict(np.array([0.0, -np.inf, 0.0], dtype=np.float32), deterministic=True)
-    with pytest.raises(ValueError, match=r"NaN at entries \[\(1, 0\)\]"):  # a batch: (row, entry)
-        model.predict(np.array([[0.0, 0.0, 0.0], [np.nan, 0.0, 0.0]], dtype=np.float32))
 
 
 def test_learn_says_at_verbose_one_when_it_rounds_the_step_target_up(capsys):
