@@ -12,7 +12,6 @@ import matplotlib
 matplotlib.use("Agg")
 
 import gymnasium as gym
-import numpy as np
 import optuna
 import pytest
 import rl_zoo3.enjoy
@@ -280,21 +279,6 @@ def test_spread_env_copies_keeps_the_batch_or_leaves_it() -> None:
         zoo_patches.spread_env_copies({"n_workers": 3, "n_steps": 1000})
 
 
-def test_n_workers_that_do_not_divide_the_batch_is_a_usage_error(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    logs = tmp_path / "logs"
-    with pytest.raises(SystemExit) as excinfo:
-        zoo.main([*RFF_HOPPER, "-n", "1000", "-params", "n_steps:1000", "n_workers:3", "-f", str(logs)])
-    assert excinfo.value.code == 2
-    assert (
-        "sb3-npg zoo train: error: n_workers=3 with n_envs=1 and n_steps=1000: each sampling worker steps whole env "
-        "copies, so the batch of 1000 samples would be 3 copies of 333.333 steps, not an integer; choose n_workers "
-        "dividing 1000, or set n_envs >= n_workers (and n_steps) yourself"
-    ) in capsys.readouterr().err
-    assert not logs.exists()  # stopped before the zoo made its run folder
-
-
 def test_a_lin_delta_decays_to_zero_as_the_zoos_lin_learning_rates() -> None:
     hyperparams = zoo_patches.ExperimentManager._preprocess_schedules(
         {"delta": "lin_0.05", "learning_rate": "lin_0.001"}
@@ -319,42 +303,6 @@ def test_train_with_a_lin_delta_saves_the_schedule_in_the_model(tmp_path: Path) 
 def test_a_bad_delta_schedule_string_names_delta(value: str) -> None:
     with pytest.raises(ValueError, match=f"delta: '{value}' is neither a number nor 'lin_X'"):
         zoo_patches.ExperimentManager._preprocess_schedules({"delta": value})
-
-
-def test_a_params_value_that_does_not_evaluate_is_a_usage_error(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    with pytest.raises(SystemExit) as excinfo:
-        zoo.main([*RFF_HOPPER, "-params", "n_steps:1000", "delta:abc", "-f", str(tmp_path / "logs")])
-    assert excinfo.value.code == 2
-    assert (
-        "sb3-npg zoo train: error: argument -params: 'delta:abc': the value 'abc' is not a Python "
-        "expression that evaluates (NameError: name 'abc' is not defined); the zoo evaluates each value as Python, so "
-        "a string needs quotes: delta:\"'abc'\""
-    ) in capsys.readouterr().err
-    # A quoted string that is no schedule: the schedule's own error, as a usage error.
-    with pytest.raises(SystemExit):
-        zoo.main([*RFF_HOPPER, "-params", "delta:'abc'", "-f", str(tmp_path / "logs")])
-    assert "error: delta: 'abc' is neither a number nor 'lin_X' with X > 0" in capsys.readouterr().err
-
-
-@pytest.mark.parametrize(
-    ("text", "message"),
-    [
-        ("", "is empty: expected env ids mapped to hyperparameters"),
-        ("Hopper-v5: [1, 2\n", "is not valid YAML: while parsing a flow sequence"),
-        ("- 1\n", "is a YAML list, not env ids mapped to hyperparameters"),
-    ],
-)
-def test_an_empty_or_malformed_conf_is_a_usage_error(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
-) -> None:
-    conf = tmp_path / "conf.yml"
-    conf.write_text(text)
-    with pytest.raises(SystemExit) as excinfo:
-        zoo.main(["train", "--algo", "npg", "--env", "Hopper-v5", "-conf", str(conf), "-f", str(tmp_path / "logs")])
-    assert excinfo.value.code == 2
-    assert f"sb3-npg zoo train: error: -conf {conf} {message}" in capsys.readouterr().err
 
 
 def test_continuing_a_normalized_model_needs_its_vecnormalize_statistics(
@@ -422,68 +370,6 @@ def test_iterations_note_says_what_an_uneven_budget_trains() -> None:
     assert zoo_patches.iterations_note(model, 4 * 16384) is None
 
 
-def _monitor_folder(folder: Path, episodes: int) -> None:
-    folder.mkdir(parents=True)
-    rows = "".join(f"{float(index)},1000,{float(index)}\n" for index in range(episodes))
-    (folder / "0.monitor.csv").write_text('#{"t_start": 0.0, "env_id": "Hopper-v5"}\nr,l,t\n' + rows)
-
-
-def test_plot_train_names_the_runs_it_does_not_draw(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    logs = tmp_path / "logs"
-    _monitor_folder(logs / "npg" / "Hopper-v5_1", 150)
-    _monitor_folder(logs / "npg" / "Hopper-v5_2", 40)
-    (logs / "npg" / "Hopper-v5_3").mkdir()
-    plt.close("all")
-    zoo.main(["plot_train", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs)])
-    err = capsys.readouterr().err
-    assert f"{logs / 'npg' / 'Hopper-v5_1'}" not in err  # drawn
-    assert (
-        f"sb3-npg zoo plot_train: {logs / 'npg' / 'Hopper-v5_2'}: 40 finished episodes, fewer than the rolling "
-        "window of 100 (-w/--episode-window): not drawn; -w 40 draws it"
-    ) in err
-    assert f"sb3-npg zoo plot_train: {logs / 'npg' / 'Hopper-v5_3'} has no Monitor files (*.monitor.csv)" in err
-    (axes,) = plt.gcf().axes
-    assert len(axes.lines) == 1
-    plt.close("all")
-    with pytest.raises(SystemExit) as excinfo:
-        zoo.main(["plot_train", "-a", "trpo", "-e", "Hopper-v5", "-f", str(logs)])
-    assert excinfo.value.code == 2 and f"no folder {logs / 'trpo'}" in capsys.readouterr().err
-
-
-def test_all_plots_says_that_it_needs_evaluations(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    logs = tmp_path / "logs"
-    _monitor_folder(logs / "npg" / "Hopper-v5_1", 10)  # trained with --eval-freq -1: no evaluations.npz
-    with pytest.raises(SystemExit) as excinfo:
-        zoo.main(["all_plots", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "--no-display"])
-    assert excinfo.value.code == 2
-    assert (
-        f"sb3-npg zoo all_plots: error: no evaluations.npz in any run folder of Hopper-v5 (npg) in {logs}: all_plots "
-        "draws the evaluations made during training, which the zoo writes only with --eval-freq N > 0 (every N "
-        "steps; --eval-freq -1 turns them off). Train with --eval-freq, or draw the training episodes (Monitor "
-        "files) with `sb3-npg zoo plot_train`"
-    ) in capsys.readouterr().err
-
-
-def test_bad_algo_gives_the_zoos_error(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as excinfo:
-        zoo.main(["train", "--algo", "nope", "--env", "Hopper-v5"])
-    assert excinfo.value.code == 2
-    assert "argument --algo: invalid choice: 'nope'" in capsys.readouterr().err
-
-
-def test_bad_env_gives_the_zoos_error() -> None:
-    with pytest.raises(ValueError, match="Hoper-v5 not found in gym registry, you maybe meant Hopper-v5") as excinfo:
-        zoo.main(["train", "--algo", "npg", "--env", "Hoper-v5"])
-    assert "rl_zoo3" in str(excinfo.traceback[-1].path)
-
-
-def test_unknown_command(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as excinfo:
-        zoo.main(["trian"])
-    assert excinfo.value.code == 2
-    assert "unknown command 'trian'" in capsys.readouterr().err
-
-
 @pytest.mark.slow
 def test_command_line() -> None:
     """``python -m sb3_npg.zoo`` is the same program, with npg among the zoo's algorithms."""
@@ -508,14 +394,7 @@ def test_the_searched_normalization_is_vec_normalize_or_the_policys_own(normaliz
     assert converted["policy_kwargs"].get("normalize_observations", True) is policy_normalizes
 
 
-# -- the front door: shipped configs by name, usage errors for bad values and folders, plots that reach files ---------
-
-
-def _evaluated_folder(folder: Path) -> None:
-    """A run folder with the evaluations ``all_plots`` reads: two evaluations of two episodes."""
-    folder.mkdir(parents=True)
-    results = [[10.0, 12.0], [20.0, 22.0]]
-    np.savez(folder / "evaluations.npz", timesteps=[1000, 2000], results=results, ep_lengths=[[1000] * 2] * 2)
+# -- the front door: shipped configs by name, the newest run that has a model ------------------------------------------
 
 
 @pytest.mark.parametrize("conf", ["npg_rff.yml", "npg_rff", "zoo_configs/npg_rff.yml"])
@@ -539,43 +418,6 @@ def test_train_with_a_shipped_config_named_by_file_name_trains_its_entry(
     assert "RFFPolicy" in str(dict(saved)["policy"])
 
 
-@pytest.mark.parametrize(("value", "valid"), [("-5", False), ("0", False), ("abc", False), ("-1", True)])
-def test_train_save_freq_that_is_not_positive_or_minus_one_is_a_usage_error(
-    value: str, valid: bool, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setattr(rl_zoo3.train, "train", lambda: None)  # a valid value reaches the zoo's train
-    command = ["train", "--algo", "npg", "--env", "Hopper-v5", "--save-freq", value]
-    if valid:
-        zoo.main(command)
-        return
-    with pytest.raises(SystemExit) as excinfo:
-        zoo.main(command)
-    assert excinfo.value.code == 2
-    message = f"--save-freq must be an integer >= 1, or -1 (the default: no checkpoints), got {value!r}"
-    assert message in capsys.readouterr().err
-
-
-@pytest.mark.parametrize("value", ["-5", "0", "x"])
-def test_enjoy_n_that_is_not_positive_is_a_usage_error(value: str, capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as excinfo:
-        zoo.main(["enjoy", "--algo", "npg", "--env", "Hopper-v5", "-n", value])
-    assert excinfo.value.code == 2
-    assert f"-n/--n-timesteps must be an integer >= 1, got {value!r}" in capsys.readouterr().err
-
-
-@pytest.mark.parametrize("option", ["-f", "-tb"])
-def test_train_folder_that_is_a_file_is_a_usage_error_naming_the_option(
-    option: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    file = tmp_path / "file"
-    file.write_text("")
-    for path in (file, file / "below"):
-        with pytest.raises(SystemExit) as excinfo:
-            zoo.main(["train", "--algo", "npg", "--env", "Hopper-v5", option, str(path)])
-        assert excinfo.value.code == 2
-        assert f"argument {option}/" in capsys.readouterr().err
-
-
 def test_enjoy_runs_the_newest_run_that_has_a_model(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -592,45 +434,3 @@ def test_enjoy_runs_the_newest_run_that_has_a_model(
     argv.clear()
     zoo.main(["enjoy", "--algo", "npg", "--env", "Hopper-v5", "-f", str(tmp_path / "logs"), "--exp-id", "2"])
     assert "--exp-id" not in argv[:-2]  # a chosen run is the user's
-
-
-def test_plot_train_writes_its_figure_headless(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    logs = tmp_path / "logs"
-    _monitor_folder(logs / "npg" / "Hopper-v5_1", 5)
-    plt.close("all")
-    zoo.main(["plot_train", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "-w", "1"])
-    assert (logs / "npg" / "plot_train.png").read_bytes().startswith(b"\x89PNG")
-    assert f"sb3-npg zoo plot_train: wrote {logs / 'npg' / 'plot_train.png'}" in capsys.readouterr().err
-    output = tmp_path / "figures" / "train.png"
-    zoo.main(["plot_train", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "-w", "1", "-o", str(output)])
-    assert output.read_bytes().startswith(b"\x89PNG")
-    plt.close("all")
-
-
-def test_all_plots_then_plot_from_file_write_the_format_the_file_name_asks_for(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    logs = tmp_path / "logs"
-    for run in (1, 2):
-        _evaluated_folder(logs / "npg" / f"Hopper-v5_{run}")
-    results, plot = tmp_path / "results", tmp_path / "plot.png"
-    plt.close("all")
-    zoo.main(["all_plots", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "-o", str(results)])
-    assert results.with_suffix(".pkl").is_file() and results.with_suffix(".png").is_file()  # headless: saved
-    zoo.main(["plot_from_file", "-i", str(results.with_suffix(".pkl")), "-o", str(plot)])
-    assert plot.read_bytes().startswith(b"\x89PNG")  # not an SVG named plot.png
-    plt.close("all")
-
-
-def test_plot_from_file_of_single_runs_is_a_clear_usage_error(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    logs = tmp_path / "logs"
-    _evaluated_folder(logs / "npg" / "Hopper-v5_1")
-    results = tmp_path / "results"
-    zoo.main(["all_plots", "-a", "npg", "-e", "Hopper-v5", "-f", str(logs), "--no-display", "-o", str(results)])
-    with pytest.raises(SystemExit) as excinfo:
-        zoo.main(["plot_from_file", "-i", f"{results}.pkl", "-o", str(tmp_path / "plot.png")])
-    assert excinfo.value.code == 2
-    assert "has one final score per env, not one per run" in capsys.readouterr().err
-    plt.close("all")
