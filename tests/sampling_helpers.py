@@ -9,10 +9,14 @@ that exits its process (``exit_at``) or blocks forever (``hang_at``) at a given 
 
 import os
 import threading
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
+
+if TYPE_CHECKING:
+    from sb3_npg import NPG
 
 LENGTHS = (5, 9, 12)
 TIME_LIMIT = 10
@@ -86,3 +90,13 @@ class FaultEnv(ClockEnv):
 
 gym.register("SamplingClock-v0", entry_point=f"{__name__}:ClockEnv", max_episode_steps=TIME_LIMIT)
 gym.register("SamplingFault-v0", entry_point=f"{__name__}:FaultEnv", max_episode_steps=TIME_LIMIT)
+
+
+def parameters(model: "NPG") -> dict[str, th.Tensor]:
+    return {name: tensor.clone() for name, tensor in model.policy.state_dict().items()}
+
+
+def assert_same_parameters(first: dict[str, th.Tensor], second: dict[str, th.Tensor]) -> None:
+    assert first.keys() == second.keys()
+    for name, tensor in first.items():
+        assert th.equal(tensor, second[name]), name
