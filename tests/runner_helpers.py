@@ -4,6 +4,8 @@ and trainings that block until they are signalled, so that a test interrupts a r
 racing a subprocess).
 """
 
+import hashlib
+import json
 import os
 import subprocess
 import sys
@@ -11,6 +13,9 @@ import time
 from pathlib import Path
 
 from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
+
+from sb3_npg.experiments import RunSpec
+from sb3_npg.experiments.layout import SPEC_FILE
 
 ROOT = Path(__file__).resolve().parent.parent
 # 1e-4 of the configs' budgets with 1000-step iterations: one or two iterations per run.
@@ -89,3 +94,13 @@ def scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
     accumulator = EventAccumulator(str(folder), size_guidance={SCALARS: 0})
     accumulator.Reload()
     return {tag: [(e.step, e.value) for e in accumulator.Scalars(tag)] for tag in accumulator.Tags()[SCALARS]}
+
+
+def file_digests(folder: Path) -> dict[Path, str]:
+    """The SHA-256 of every file below ``folder``: equal digests before and after mean nothing was touched."""
+    return {path: hashlib.sha256(path.read_bytes()).hexdigest() for path in folder.rglob("*") if path.is_file()}
+
+
+def saved_spec(run_dir: Path) -> RunSpec:
+    """The run spec a run folder holds."""
+    return RunSpec.from_dict(json.loads((run_dir / SPEC_FILE).read_text()))

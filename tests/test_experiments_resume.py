@@ -22,6 +22,7 @@ from runner_helpers import (
     TABLE1_ARGS,
     TABLE1_RUNS,
     cli,
+    file_digests,
     hold_env,
     is_alive,
     scalars,
@@ -92,7 +93,7 @@ def test_a_finished_run_with_other_evaluation_settings_is_evaluated_again_with_i
     out = tmp_path / "results"
     shutil.copytree(table1_out / "table1", out / "table1")
     run_dir = out / "table1" / TABLE1_RUNS[0]
-    trained = _digests(run_dir / "npg")
+    trained = file_digests(run_dir / "npg")
     before = {name: (run_dir / name).read_bytes() for name in ("run.json", "evaluation.json", SPEC_FILE)}
     args = [*TABLE1_ARGS[:-2], TABLE1_RUNS[0], "--eval-episodes", "3", "--out", str(out)]  # was 2
     (spec,) = build_grid("table1", budget=1e-4, seeds=1, only=TABLE1_RUNS[:1], extra_params={"n_steps": "1000"})
@@ -105,7 +106,7 @@ def test_a_finished_run_with_other_evaluation_settings_is_evaluated_again_with_i
     assert (
         len(evaluation["stoc"]["returns"]) == 3 and json.loads((run_dir / SPEC_FILE).read_text())["eval_episodes"] == 3
     )
-    assert _digests(run_dir / "npg") == trained and sorted(path.name for path in run_dir.glob("train*.log")) == [
+    assert file_digests(run_dir / "npg") == trained and sorted(path.name for path in run_dir.glob("train*.log")) == [
         "train.log"
     ]
     # The finished evaluation is kept, never overwritten: copied aside before the new one.
@@ -113,10 +114,6 @@ def test_a_finished_run_with_other_evaluation_settings_is_evaluated_again_with_i
     assert {name: (kept / name).read_bytes() for name in before} == before
     # Another budget trains another model: still refused.
     assert run_state(dataclasses.replace(spec, n_timesteps=2 * spec.n_timesteps), out) == "different"
-
-
-def _digests(folder: Path) -> dict[Path, str]:
-    return {path: hashlib.sha256(path.read_bytes()).hexdigest() for path in folder.rglob("*") if path.is_file()}
 
 
 def _rollout_steps(path: Path) -> list[int]:
@@ -177,7 +174,7 @@ def test_an_interrupted_run_is_refused_never_overwritten_when_rerun_with_other_s
     settings: list[str], differs: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     run_dir = _interrupted_run(tmp_path, ["n_steps:512"])
-    before = _digests(run_dir)
+    before = file_digests(run_dir)
     grid = ["table1", "--seeds", "0", "--only", "linear__Swimmer-v5__seed0", *settings, "--eval-episodes", "1"]
     assert main(["list", *grid, "--out", str(tmp_path)]) == 0
     assert capsys.readouterr().out.startswith("different  linear__Swimmer-v5__seed0:")
@@ -185,7 +182,7 @@ def test_an_interrupted_run_is_refused_never_overwritten_when_rerun_with_other_s
     error = capsys.readouterr().err
     assert "made with other settings; they are kept" in error and f"{run_dir}: {differs}" in error
     assert "use another --out, or delete them" in error
-    assert _digests(run_dir) == before
+    assert file_digests(run_dir) == before
     # The unit of work of both executors refuses it too (a Ray task, a runner of an older command line).
     (spec,) = build_grid(
         "table1",
@@ -196,7 +193,7 @@ def test_an_interrupted_run_is_refused_never_overwritten_when_rerun_with_other_s
     )
     result = execute_run(dataclasses.replace(spec, eval_episodes=1).to_dict(), str(tmp_path), save_freq=2048)
     assert result["status"] == "failed" and differs in result["message"] and "it is kept" in result["message"]
-    assert _digests(run_dir) == before
+    assert file_digests(run_dir) == before
 
 
 @pytest.mark.slow
@@ -225,7 +222,7 @@ def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: P
     newest = first_part / "rl_model_3000_steps.zip"
     newest.write_bytes(newest.read_bytes()[:500])
     assert newest_checkpoint(spec, run_dir)[2] == 2000
-    kept = _digests(first_part)
+    kept = file_digests(first_part)
     (first_events,) = (run_dir / "tb").glob("*/*/events.out.tfevents.*")
     assert _rollout_steps(first_events) == [1000, 2000, 3000]
     first_events_digest = hashlib.sha256(first_events.read_bytes()).hexdigest()
@@ -246,7 +243,7 @@ def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: P
     ).read_bytes()
 
     # The first part is untouched; the continuation went on in the same TensorBoard run from step 2000.
-    assert _digests(first_part) == kept
+    assert file_digests(first_part) == kept
     assert hashlib.sha256(first_events.read_bytes()).hexdigest() == first_events_digest
     events = sorted(first_events.parent.glob("events.out.tfevents.*"))
     assert events[0] == first_events and _rollout_steps(events[1]) == [3000, 4000]
@@ -272,9 +269,9 @@ def test_interrupted_run_continues_from_its_newest_intact_checkpoint(tmp_path: P
     # A run trained to its budget but not evaluated (stopped during the evaluation) is only evaluated.
     (run_dir / MARKER_FILE).unlink()
     (run_dir / "evaluation.json").unlink()
-    trained_files = _digests(run_dir / "npg")
+    trained_files = file_digests(run_dir / "npg")
     assert main(["run", *args]) == 0
-    assert run_state(spec, tmp_path) == "done" and _digests(run_dir / "npg") == trained_files
+    assert run_state(spec, tmp_path) == "done" and file_digests(run_dir / "npg") == trained_files
     assert sorted(path.name for path in run_dir.glob("train*.log")) == ["train.from2000.log"]
 
 
