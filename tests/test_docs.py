@@ -5,6 +5,7 @@ warnings as errors.
 """
 
 import importlib
+import json
 import os
 import re
 import shlex
@@ -214,6 +215,53 @@ def _run(words: list[str], cwd: Path, timeout: int = 900) -> subprocess.Complete
     return result
 
 
+#: Marks the start of each step in the output of ``_run_in_one_process``.
+STEP_MARK = "\n==== documented step "
+
+#: Runs documented Python blocks and ``python -m MODULE ...`` commands one after another in one interpreter, so that
+#: torch, SB3 and MuJoCo are imported once rather than once per step. Each block gets its own namespace, as a fresh
+#: ``python -c`` would; each step starts a fresh warning registry, so that it warns as it would alone.
+ONE_PROCESS_DRIVER = f"""
+import json, runpy, sys, warnings
+for index, step in enumerate(json.loads(sys.argv[1])):
+    for stream in (sys.stdout, sys.stderr):
+        print({STEP_MARK!r} + str(index), file=stream, flush=True)
+    warnings.simplefilter("default")
+    if isinstance(step, str):
+        exec(compile(step, "<documented block " + str(index) + ">", "exec"), {{"__name__": "__main__"}})
+        continue
+    sys.argv = [step[2], *step[3:]]
+    try:
+        runpy.run_module(step[2], run_name="__main__", alter_sys=True)
+    except SystemExit as stop:
+        if stop.code not in (None, 0):
+            raise
+"""
+
+
+def _run_in_one_process(steps: list[str | list[str]], cwd: Path) -> list[tuple[str, str]]:
+    """
+    Run documented steps in order in one fresh interpreter.
+
+    :param steps: Python blocks (a ``str``) and commands (their words, ``python -m MODULE ...``)
+    :param cwd: the folder they run in
+    :return: each step's stdout and stderr
+    """
+    for step in steps:
+        assert isinstance(step, str) or step[:2] == ["python", "-m"], step
+    result = subprocess.run(
+        [sys.executable, "-c", ONE_PROCESS_DRIVER, json.dumps(steps)],
+        cwd=cwd,
+        env={**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"},
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert result.returncode == 0, f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    outs, errs = (stream.split(STEP_MARK)[1:] for stream in (result.stdout, result.stderr))
+    return [(out.split("\n", 1)[-1], err.split("\n", 1)[-1]) for out, err in zip(outs, errs, strict=True)]
+
+
 def _shorter(words: list[str]) -> list[str]:
     """:return: a documented command with a short budget: fewer steps and episodes, the same flags otherwise"""
     words = list(words)
@@ -246,47 +294,59 @@ def test_the_quick_start_runs_as_written_and_its_model_alone_acts(tmp_path):
     block = code_block_after("## Quick start")
     assert "model.learn(2_000_000" in block and "20_000 for a first look" in block
     script = block.replace("model.learn(2_000_000", "model.learn(20_000")
-    subprocess.run([sys.executable, "-c", script], cwd=tmp_path, check=True, timeout=900)
+    getup, filmstrip = quick_start_commands()
+    _, (getup_out, getup_err), _ = _run_in_one_process([script, _shorter(getup), _shorter(filmstrip)], tmp_path)
     assert sorted(path.name for path in tmp_path.iterdir() if path.suffix == ".zip") == ["hopper_rff.zip"]
+    assert "hopper_rff.zip" in getup_out
+    assert "warning" not in getup_err.lower()  # the policy's statistics are in the zip: nothing else is looked for
+    assert (tmp_path / "figures" / "getup.png").is_file() and (tmp_path / "figures" / "getup.mp4").is_file()
+
+
+def quick_start_commands() -> tuple[list[str], list[str]]:
+    """:return: the words of the README's getup and filmstrip commands, after its quick start"""
     text = README.read_text()
     getup = re.search(r"Then `(python -m simplepol_envs\.getup [^`]+)`", text)
-    assert getup is not None
-    result = _run(_shorter(getup.group(1).split()), tmp_path)
-    assert "hopper_rff.zip" in result.stdout
-    assert "warning" not in result.stderr  # the policy's statistics are in the zip: nothing else is looked for
     filmstrip = re.search(r"`(MUJOCO_GL=egl python -m simplepol_envs\.filmstrip [^`]+)`", re.sub(r"\n", " ", text))
-    assert filmstrip is not None
-    _run(_shorter(split_command(filmstrip.group(1))[0]), tmp_path)
-    assert (tmp_path / "figures" / "getup.png").is_file() and (tmp_path / "figures" / "getup.mp4").is_file()
+    assert getup is not None and filmstrip is not None
+    return getup.group(1).split(), split_command(filmstrip.group(1))[0]
 
 
 @pytest.mark.slow
 def test_the_getting_started_page_runs_as_written(tmp_path):
-    """Its Python blocks in order, in one folder (the first trains what the next loads), then its commands."""
+    """
+    Its Python blocks in order, in one folder (the first trains what the next loads), then its commands; the getup
+    and filmstrip commands are the README's quick start's (whose filmstrip adds ``--video``), which its test runs.
+    """
     blocks = fenced_blocks(GETTING_STARTED, "python")
     assert "model.learn(2_000_000)" in blocks[0] and "20_000 for a first look" in blocks[0]
     literal_call = 'NPG("RFFPolicy", "SimpleHopperDiverse-v0", '
     assert literal_call in blocks[0]
-    for block in blocks:
-        # The README's quick start test trains the first look's 20_000 steps; here a smaller batch does.
-        script = block.replace("model.learn(2_000_000)", "model.learn(2_048)")
-        script = script.replace(literal_call, literal_call + "n_steps=1024, ")
-        subprocess.run([sys.executable, "-c", script], cwd=tmp_path, check=True, timeout=900)
-    assert (tmp_path / "hopper_rff.zip").is_file() and list((tmp_path / "runs").iterdir())
+    # The README's quick start test trains the first look's 20_000 steps; here a smaller batch does.
+    steps: list[str | list[str]] = [
+        block.replace("model.learn(2_000_000)", "model.learn(2_048)").replace(
+            literal_call, literal_call + "n_steps=1024, "
+        )
+        for block in blocks
+    ]
     (tmp_path / "zoo_configs").symlink_to(ROOT / "zoo_configs")
-    ran = []
+    ran, run_by_the_quick_start_test = [], []
     for block in fenced_blocks(GETTING_STARTED, "bash"):
         for command in block_commands(block):
             words = split_command(command)[-1]
             if words[0] == "tensorboard":  # a server: its flag is checked, it is not started
                 assert words[1:] == ["--logdir", "runs"]
+            elif "pip" in words:  # what made this environment
                 continue
-            if "pip" in words:  # what made this environment
-                continue
-            _run(_shorter(words), tmp_path)
-            ran.append(words[2] if words[0] == "python" else words[0])
-    assert ran == ["simplepol_envs.getup", "simplepol_envs.filmstrip", "sb3_npg.zoo", "sb3_npg.zoo"]
-    assert (tmp_path / "figures" / "getup.png").is_file()
+            elif words in quick_start_commands() or [*words, "--video"] in quick_start_commands():
+                run_by_the_quick_start_test.append(words[2])
+            else:
+                steps.append(_shorter(words))
+                ran.append(words[2])
+    assert run_by_the_quick_start_test == ["simplepol_envs.getup", "simplepol_envs.filmstrip"]
+    assert ran == ["sb3_npg.zoo", "sb3_npg.zoo"]
+    _run_in_one_process(steps, tmp_path)
+    assert (tmp_path / "hopper_rff.zip").is_file() and list((tmp_path / "runs").iterdir())
+    assert list((tmp_path / "logs" / "npg").glob("SimpleHopperDiverse-v0_1/SimpleHopperDiverse-v0.zip"))
 
 
 @pytest.mark.slow
