@@ -86,28 +86,17 @@ def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> No
     program = target / "bin" / "sb3-npg"
     work = tmp_path / "work"
     work.mkdir()
-    imported = _run(
-        [sys.executable, "-c", "import sb3_npg, simplepol_envs; print(sb3_npg.__file__, simplepol_envs.__file__)"],
-        work,
-        env,
-    )
-    assert all(Path(path).is_relative_to(target) for path in imported.split()), imported
-
-    # The shipped policies load from the installed package, also through the simplepol commands' entry point.
-    loaded = _run(
-        [
-            sys.executable,
-            "-c",
-            "import sb3_npg.pretrained as p; p.load('SimpleHopperDiverse-v0'); print(p.path('SimpleHopperDiverse-v0'))",
-        ],
-        work,
-        env,
-    )
-    assert Path(loaded.strip()).is_relative_to(target), loaded
+    # The packages and the shipped policies load from the installed package (one interpreter for both).
+    script = "import sb3_npg, simplepol_envs, sb3_npg.pretrained as p; p.load('SimpleHopperDiverse-v0'); "
+    script += "print(sb3_npg.__file__, simplepol_envs.__file__, p.path('SimpleHopperDiverse-v0'))"
+    loaded = _run([sys.executable, "-c", script], work, env)
+    assert all(Path(path).is_relative_to(target) for path in loaded.split()), loaded
+    # The shipped policies load also through the simplepol commands' entry point.
     getup = _run([sys.executable, "-m", "simplepol_envs.getup", "SimpleHopperDiverse-v0", "--episodes", "1"], work, env)
     assert str(target / "sb3_npg" / "pretrained" / "models") in getup
 
-    # train --algo npg without -conf reads the shipped npg_linear.yml.
+    # train --algo npg without -conf reads the shipped npg_linear.yml from the installed package (a config named by
+    # its file name resolves the same way: tests/test_zoo.py trains one from outside the checkout).
     _run([program, "zoo", "train", "--algo", "npg", "--env", "Hopper-v5", "-n", "8192"], work, env)
     saved = work / "logs" / "npg" / "Hopper-v5_1" / "Hopper-v5"
     args = dict(yaml.load((saved / "args.yml").read_text(), Loader=yaml.UnsafeLoader))
@@ -115,19 +104,6 @@ def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> No
     config = dict(yaml.load((saved / "config.yml").read_text(), Loader=yaml.UnsafeLoader))
     shipped = read_config(DEFAULT_CONFIG)["Hopper-v5"]
     assert config["n_steps"] == shipped["n_steps"] and config["policy"] == shipped["policy"]
-
-    # A shipped config named by its file name, from outside the checkout.
-    _run(
-        [program, "zoo", "train", "--algo", "npg", "--env", "Hopper-v5", "-conf", "npg_rff.yml", "-n", "8192"],
-        work,
-        env,
-    )
-    config = dict(
-        yaml.load(
-            (saved.parent.parent / "Hopper-v5_2" / "Hopper-v5" / "config.yml").read_text(), Loader=yaml.UnsafeLoader
-        )
-    )
-    assert config["policy"] == read_config("npg_rff.yml")["Hopper-v5"]["policy"]
 
     # The runner; the commands it prints name the installed configs, which run from anywhere.
     listed = _run([program, "experiments", "list", "table1"], work, env)
