@@ -123,7 +123,7 @@ MEASURED_BATCHES = {("npg_rff.yml", "Humanoid-v5"): 1250}
 #: rose with it (see their comments).
 MEASURED_DELTAS = {
     ("npg_rff.yml", "Humanoid-v5"): 0.1,
-    ("npg_rff.yml", "Ant-v5"): 0.1,
+    ("npg_rff.yml", "Ant-v5"): 0.2,
     ("npg_rff.yml", "HalfCheetah-v5"): 0.2,
 }
 

@@ -67,15 +67,16 @@ Humanoid-v5:
   delta: 0.1
   policy_kwargs: "dict(n_features=500, log_std_init=-1.9)"
 
-# gamma 0.99 / lambda 0.95, 10k samples, log-std -2.5, 1000 features, no contact forces observed, delta 0.1: each
-# measured. See docs/results/tianshou.md and docs/results/ten_seeds.md.
+# gamma 0.99 / lambda 0.95, 10k samples, log-std -2.5, 1000 features, no contact forces observed: each measured.
+# delta 0.2: the better of two candidates (0.1, 0.2), each run on ten seeds to 1M steps (the full budget is
+# untested with it). See docs/results/tianshou.md and docs/results/ten_seeds.md.
 Ant-v5:
   <<: *rff-defaults
   n_timesteps: !!float 3e7
   n_steps: 10000
   gamma: 0.99
   gae_lambda: 0.95
-  delta: 0.1
+  delta: 0.2
   env_kwargs:
     include_cfrc_ext_in_observation: false
   policy_kwargs: "dict(n_features=1000, log_std_init=-2.5)"
