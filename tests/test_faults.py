@@ -345,7 +345,7 @@ def test_env_arguments_are_checked_in_the_constructor(env_id: str, kwargs: dict[
         simplepol_envs.make(env_id, **kwargs)
 
 
-# -- command lines: every number checked, --only that matches nothing fails -----------------------------------------
+# -- the runner's and play's command lines: every number checked, --only that matches nothing fails -----------------
 
 
 @pytest.mark.parametrize(
@@ -380,15 +380,6 @@ def test_report_of_a_missing_folder_fails(tmp_path: Path, capsys: pytest.Capture
     (tmp_path / "empty" / "table1").mkdir(parents=True)
     assert main(["report", "table1", "--out", str(tmp_path / "empty")]) == 2
     assert "No finished runs" in capsys.readouterr().err
-
-
-def test_zoo_n_must_be_positive(capsys: pytest.CaptureFixture) -> None:
-    from sb3_npg import zoo
-
-    for value in ("-5", "0", "many"):
-        with pytest.raises(SystemExit) as stopped:
-            zoo.main(["train", "--algo", "npg", "--env", PENDULUM, "-n", value])
-        assert stopped.value.code == 2 and "-n/--n-timesteps must be an integer >= 1" in capsys.readouterr().err
 
 
 def test_play_numbers_are_checked(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -99,6 +99,13 @@ def test_train_save_freq_that_is_not_positive_or_minus_one_is_a_usage_error(
     assert message in capsys.readouterr().err
 
 
+def test_train_n_that_is_not_positive_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    for value in ("-5", "0", "many"):
+        with pytest.raises(SystemExit) as stopped:
+            zoo.main(["train", "--algo", "npg", "--env", "Pendulum-v1", "-n", value])
+        assert stopped.value.code == 2 and "-n/--n-timesteps must be an integer >= 1" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("value", ["-5", "0", "x"])
 def test_enjoy_n_that_is_not_positive_is_a_usage_error(value: str, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as excinfo:
