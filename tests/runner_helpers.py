@@ -4,7 +4,9 @@ and trainings that block until they are signalled, so that a test interrupts a r
 racing a subprocess).
 """
 
+import contextlib
 import hashlib
+import io
 import json
 import os
 import subprocess
@@ -15,6 +17,7 @@ from pathlib import Path
 from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
 
 from sb3_npg.experiments import RunSpec
+from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.layout import SPEC_FILE
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -46,6 +49,20 @@ def cli(*args: str, env: dict[str, str] | None = None, timeout: float = 300) -> 
     """Run ``python -m sb3_npg.experiments`` in a subprocess."""
     command = [sys.executable, "-m", "sb3_npg.experiments", *args]
     return subprocess.run(command, capture_output=True, text=True, env=env, timeout=timeout, cwd=ROOT)
+
+
+def run_here(*args: str) -> subprocess.CompletedProcess:
+    """
+    Run the runner's ``main`` in this process, with its output captured as :func:`cli` captures it: no interpreter
+    start, for the commands that need no process of their own (no lock held, no signal, no environment of their own).
+    """
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        try:
+            code = main(list(args))
+        except SystemExit as stopped:  # argparse's usage errors
+            code = stopped.code
+    return subprocess.CompletedProcess(["sb3_npg.experiments", *args], code, stdout.getvalue(), stderr.getvalue())
 
 
 def hold_env(folder: Path) -> dict[str, str]:

@@ -21,10 +21,10 @@ from runner_helpers import (
     ROOT,
     TABLE1_ARGS,
     TABLE1_RUNS,
-    cli,
     file_digests,
     hold_env,
     is_alive,
+    run_here,
     scalars,
     start_runner,
     wait_for_held_training,
@@ -69,7 +69,7 @@ def test_interrupted_grid_resumes_and_finishes_only_the_rest(table1_out: Path, t
     assert redo.is_dir() and not (redo / MARKER_FILE).exists()
     assert not (redo / "npg" / "Hopper-v5_1" / "Hopper-v5.zip").exists()
 
-    rerun = cli("run", *TABLE1_ARGS, "--parallel-runs", "2", "--out", str(out))
+    rerun = run_here("run", *TABLE1_ARGS, "--parallel-runs", "2", "--out", str(out))
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     assert "1 done, 1 to run" in rerun.stdout and f"done {redo.name}" in rerun.stdout
     assert {path: path.stat().st_mtime_ns for path in done.rglob("*") if path.is_file()} == kept
@@ -82,7 +82,7 @@ def test_interrupted_grid_resumes_and_finishes_only_the_rest(table1_out: Path, t
     pd.testing.assert_frame_equal(
         pd.read_csv(out / "report" / "table1.csv"), pd.read_csv(table1_out / "report" / "table1.csv")
     )
-    again = cli("run", *TABLE1_ARGS, "--out", str(out))
+    again = run_here("run", *TABLE1_ARGS, "--out", str(out))
     assert again.returncode == 0 and "2 done, 0 to run" in again.stdout
 
 
@@ -98,7 +98,7 @@ def test_a_finished_run_with_other_evaluation_settings_is_evaluated_again_with_i
     args = [*TABLE1_ARGS[:-2], TABLE1_RUNS[0], "--eval-episodes", "3", "--out", str(out)]  # was 2
     (spec,) = build_grid("table1", budget=1e-4, seeds=1, only=TABLE1_RUNS[:1], extra_params={"n_steps": "1000"})
     assert run_state(dataclasses.replace(spec, eval_episodes=3), out) == "unevaluated"
-    assert cli("list", *args).stdout.startswith(f"unevaluated {TABLE1_RUNS[0]}:")
+    assert run_here("list", *args).stdout.startswith(f"unevaluated {TABLE1_RUNS[0]}:")
     assert main(["run", *args]) == 0
     assert run_state(dataclasses.replace(spec, eval_episodes=3), out) == "done"
     assert run_state(dataclasses.replace(spec, eval_episodes=2), out) == "unevaluated"
@@ -333,7 +333,7 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
     # The same folder with another budget: finished, but not this run; `run` refuses instead of deleting it.
     (other,) = build_grid("table1", budget=2e-4, **fast)
     assert run_state(other, table1_out) == "different"
-    refused = cli(
+    refused = run_here(
         "run",
         "table1",
         "--seeds",
@@ -350,7 +350,7 @@ def test_damaged_runs_are_detected(table1_out: Path, tmp_path: Path) -> None:
         str(table1_out),
     )
     assert refused.returncode == 2 and "other settings" in refused.stderr
-    listed = cli("list", *TABLE1_ARGS, "--out", str(table1_out))
+    listed = run_here("list", *TABLE1_ARGS, "--out", str(table1_out))
     assert listed.returncode == 0 and listed.stdout.count("done ") == 2
 
 
@@ -373,9 +373,9 @@ def test_a_model_cut_to_a_third_is_reported_as_damaged_and_never_used(table1_out
     assert set(pd.read_csv(out / "report" / "table1.csv")["variant"]) == {"linear"}
     assert f"Left out of this report:\n\n- {run_dir} is damaged: {damage}" in (out / "report" / "table1.md").read_text()
     # The runner counts it as damaged, not done, and says what is damaged.
-    listed = cli("list", *TABLE1_ARGS, "--out", str(out))
+    listed = run_here("list", *TABLE1_ARGS, "--out", str(out))
     assert f"damaged    {TABLE1_RUNS[1]}:" in listed.stdout and f"done       {TABLE1_RUNS[0]}:" in listed.stdout
-    refused = cli("run", *TABLE1_ARGS, "--out", str(out))
+    refused = run_here("run", *TABLE1_ARGS, "--out", str(out))
     assert refused.returncode == 2 and f"{run_dir}: {damage}" in refused.stderr, refused.stderr
 
 
@@ -435,5 +435,5 @@ def test_a_killed_runner_takes_its_training_with_it(tmp_path: Path) -> None:
     assert ended and not is_alive(training)
     # Nothing goes on writing into the run folder, and the next runner may take it.
     assert not (out / "table1" / TABLE1_RUNS[0] / "npg" / "Hopper-v5_1" / "Hopper-v5.zip").exists()
-    listed = cli("list", *TABLE1_ARGS, "--out", str(out))
+    listed = run_here("list", *TABLE1_ARGS, "--out", str(out))
     assert listed.returncode == 0 and f"incomplete {TABLE1_RUNS[0]}:" in listed.stdout

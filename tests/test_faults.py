@@ -22,6 +22,7 @@ from runner_helpers import (
     cli,
     hold_env,
     is_alive,
+    run_here,
     start_runner,
     wait_for_held_training,
 )
@@ -426,7 +427,7 @@ def test_second_runner_is_refused_and_sigterm_stops_the_training(tmp_path: Path)
     assert not is_alive(training)  # no orphan left writing into the run folder
     assert not any(out.glob(f"table1/*/{MARKER_FILE}"))
     # The lock went with the runner: the next one may start.
-    assert cli("list", *TABLE1_ARGS, "--out", str(out)).returncode == 0
+    assert run_here("list", *TABLE1_ARGS, "--out", str(out)).returncode == 0
 
 
 def _copy_run(table1_out: Path, out: Path, run_id: str) -> Path:
