@@ -7,8 +7,8 @@
 #   default MLP, fitted on the previous iteration's data as in the paper.
 # - normalize: observations only (VecNormalize norm_obs, no reward normalization), as rl-zoo does for MuJoCo and as
 #   ARS found essential for linear policies; the policy then sees standardized observations.
-# - n_envs * n_steps: 4096 samples per iteration (measured on Hopper and Swimmer), 20k for Walker2d, Ant and Humanoid
-#   (not measured), 16384 for the Simple*-v0 tasks (measured).
+# - n_envs * n_steps: 4096 samples per iteration (measured on Hopper), 20k for Walker2d, Ant and Humanoid (not
+#   measured), 16384 for Swimmer-v5 and the Simple*-v0 tasks (measured).
 # - n_timesteps: the paper's Table 2 episodes-to-threshold for the linear policy times 1000 steps, rounded up, except
 #   Hopper-v5 and Swimmer-v5 (1M, measured) and the Simple*-v0 tasks (measured budgets; the paper gives none).
 #
@@ -30,9 +30,13 @@ Hopper-v5: &npg-defaults
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   policy_kwargs: "dict(log_std_init=0.0)"
 
+# gamma 0.9999: with 0.995 the linear policy stalled (the reward arrives slowly). 16384 samples per iteration: the
+# best of three candidates screened on the two worst of ten seeds, then run on ten; with 4096 three seeds of ten
+# did not swim. See docs/results/race.md and docs/results/ten_seeds.md.
 Swimmer-v5: &npg-swimmer
   <<: *npg-defaults
   n_timesteps: !!float 1e6
+  n_steps: 16384
   gamma: 0.9999
 
 HalfCheetah-v5:
@@ -85,7 +89,6 @@ SimpleAntTerminate-v0:
 # docs/results/one_answer.md).
 SimpleSwimmerDiverse-v0: &npg-simple-swimmer
   <<: *npg-swimmer
-  n_steps: 16384
   n_timesteps: !!float 3e6
 SimpleSwimmerPeaked-v0:
   <<: *npg-simple-swimmer
