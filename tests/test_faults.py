@@ -22,7 +22,6 @@ from runner_helpers import (
     cli,
     hold_env,
     is_alive,
-    run_here,
     start_runner,
     wait_for_held_training,
 )
@@ -35,7 +34,7 @@ from sb3_npg import NPG
 from sb3_npg.experiments.__main__ import main
 from sb3_npg.experiments.grid import build_grid
 from sb3_npg.experiments.layout import MARKER_FILE, model_path
-from sb3_npg.experiments.resume import run_state
+from sb3_npg.experiments.resume import lock_runs, run_state
 from simplepol_envs import play
 
 PENDULUM = "Pendulum-v1"
@@ -426,8 +425,9 @@ def test_second_runner_is_refused_and_sigterm_stops_the_training(tmp_path: Path)
     assert first.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM" in output, output
     assert not is_alive(training)  # no orphan left writing into the run folder
     assert not any(out.glob(f"table1/*/{MARKER_FILE}"))
-    # The lock went with the runner: the next one may start.
-    assert run_here("list", *TABLE1_ARGS, "--out", str(out)).returncode == 0
+    # The lock went with the runner: the next one may take it (lock_runs raises RunnerBusy while another holds it).
+    with lock_runs(out / "table1"):
+        pass
 
 
 def _copy_run(table1_out: Path, out: Path, run_id: str) -> Path:
