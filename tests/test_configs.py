@@ -86,17 +86,25 @@ def test_an_installed_wheel_trains_with_its_shipped_config(tmp_path: Path) -> No
     program = target / "bin" / "sb3-npg"
     work = tmp_path / "work"
     work.mkdir()
-    # The packages and the shipped policies load from the installed package (one interpreter for both).
-    script = "import sb3_npg, simplepol_envs, sb3_npg.pretrained as p; p.load('SimpleHopperDiverse-v0'); "
-    script += "print(sb3_npg.__file__, simplepol_envs.__file__, p.path('SimpleHopperDiverse-v0'))"
+    # The packages, the shipped policies and a config named by its file name (as `-conf npg_rff.yml`) come from the
+    # installed package (one interpreter for all three).
+    script = "; ".join(
+        [
+            "import sb3_npg, simplepol_envs, sb3_npg.pretrained as p, sb3_npg.zoo as z",
+            "p.load('SimpleHopperDiverse-v0')",
+            "policy = p.path('SimpleHopperDiverse-v0')",
+            "print(sb3_npg.__file__, simplepol_envs.__file__, policy, z.shipped_config('npg_rff'))",
+        ]
+    )
     loaded = _run([sys.executable, "-c", script], work, env)
     assert all(Path(path).is_relative_to(target) for path in loaded.split()), loaded
+    assert Path(loaded.split()[-1]).name == "npg_rff.yml", loaded
     # The shipped policies load also through the simplepol commands' entry point.
     getup = _run([sys.executable, "-m", "simplepol_envs.getup", "SimpleHopperDiverse-v0", "--episodes", "1"], work, env)
     assert str(target / "sb3_npg" / "pretrained" / "models") in getup
 
-    # train --algo npg without -conf reads the shipped npg_linear.yml from the installed package (a config named by
-    # its file name resolves the same way: tests/test_zoo.py trains one from outside the checkout).
+    # train --algo npg without -conf reads the shipped npg_linear.yml from the installed package (training with a
+    # config named by its file name, from outside the checkout: tests/test_zoo.py).
     _run([program, "zoo", "train", "--algo", "npg", "--env", "Hopper-v5", "-n", "8192"], work, env)
     saved = work / "logs" / "npg" / "Hopper-v5_1" / "Hopper-v5"
     args = dict(yaml.load((saved / "args.yml").read_text(), Loader=yaml.UnsafeLoader))

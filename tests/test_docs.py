@@ -322,12 +322,9 @@ def test_the_getting_started_page_runs_as_written(tmp_path):
     literal_call = 'NPG("RFFPolicy", "SimpleHopperDiverse-v0", '
     assert literal_call in blocks[0]
     # The README's quick start test trains the first look's 20_000 steps; here a smaller batch does.
-    steps: list[str | list[str]] = [
-        block.replace("model.learn(2_000_000)", "model.learn(2_048)").replace(
-            literal_call, literal_call + "n_steps=1024, "
-        )
-        for block in blocks
-    ]
+    shorter = [block.replace("model.learn(2_000_000)", "model.learn(2_048)") for block in blocks]
+    steps: list[str | list[str]] = [block.replace(literal_call, literal_call + "n_steps=1024, ") for block in shorter]
+    readme_commands = quick_start_commands()
     (tmp_path / "zoo_configs").symlink_to(ROOT / "zoo_configs")
     ran, run_by_the_quick_start_test = [], []
     for block in fenced_blocks(GETTING_STARTED, "bash"):
@@ -337,7 +334,7 @@ def test_the_getting_started_page_runs_as_written(tmp_path):
                 assert words[1:] == ["--logdir", "runs"]
             elif "pip" in words:  # what made this environment
                 continue
-            elif words in quick_start_commands() or [*words, "--video"] in quick_start_commands():
+            elif words in readme_commands or [*words, "--video"] in readme_commands:
                 run_by_the_quick_start_test.append(words[2])
             else:
                 steps.append(_shorter(words))
